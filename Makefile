@@ -1,0 +1,39 @@
+# vidforecast: `make demo` and `make test` work on a fresh machine (they install on first use).
+SHELL := /bin/bash
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-$(shell cat pyproject.toml | sha1sum | cut -c1-12)
+DATA ?= ../shared/data
+
+.PHONY: install test test-fast demo bench data-check data-build clean
+
+$(STAMP): pyproject.toml
+	@command -v python3 >/dev/null || { echo "python3 is required"; exit 1; }
+	@test -x $(PY) || python3 -m venv $(VENV)
+	@# torch first, pinned: this CPU wheel is what the project is tested with, and an unpinned
+	@# torch may pull a multi-GB CUDA build.
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet "torch==2.13.0" || $(PY) -m pip install --quiet "torch>=2.2,<=2.14.1"
+	$(PY) -m pip install --quiet -e ".[dev]"
+	@rm -f $(VENV)/.installed-*
+	@touch $(STAMP)
+
+install: $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow"
+
+data-check: $(STAMP)
+	$(VENV)/bin/vidforecast data check $(DATA) --json data_check.json
+
+data-build: $(STAMP)
+	$(VENV)/bin/vidforecast data build $(DATA)
+
+demo: $(STAMP)
+	$(VENV)/bin/vidforecast demo
+
+clean:
+	rm -rf $(VENV) .pytest_cache

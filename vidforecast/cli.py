@@ -1,0 +1,98 @@
+"""The ``vidforecast`` command line: a thin layer over the stages; each command's work lives in its module."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from vidforecast.errors import InputError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
+data_app = typer.Typer(no_args_is_help=True, help="Motion data: check, convert to the training cache, look at it.")
+app.add_typer(data_app, name="data")
+console = Console(stderr=True)
+
+
+def _fail(message: str) -> None:
+    console.print(f"[red]error:[/red] {message}", highlight=False)
+    raise typer.Exit(1)
+
+
+def _write_json_atomic(path: Path, doc: dict) -> None:
+    from vidforecast.io_utils import write_text_atomic
+
+    write_text_atomic(path, json.dumps(doc, indent=2) + "\n")
+
+
+@data_app.command("check")
+def data_check(
+    data_dir: Path = typer.Argument(..., help="The shared data folder, or one data set's folder (e.g. .../h36m)."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the table as JSON here."),
+    limit: int = typer.Option(0, help="Use at most this many files per data set (0: all)."),
+    workers: int = typer.Option(0, help="Worker processes (0: all CPU cores)."),
+) -> None:
+    """Retarget every data set found in DATA_DIR to SMPL and report its size and retargeting error."""
+    from vidforecast.datasets.check import run_check
+
+    try:
+        reports = run_check(data_dir, limit=limit, workers=workers or None, console=console)
+    except InputError as err:
+        _fail(str(err))
+    if json_out:
+        _write_json_atomic(json_out, {"datasets": [r.as_json() for r in reports]})
+    if any(r.failed for r in reports):
+        raise typer.Exit(1)
+
+
+@data_app.command("build")
+def data_build(
+    data_dir: Path = typer.Argument(..., help="The shared data folder, or one data set's folder."),
+    cache_dir: Optional[Path] = typer.Option(None, help="Where the cache goes (default $VIDFORECAST_CACHE or ~/.cache/vidforecast/retargeted)."),
+    workers: int = typer.Option(0, help="Worker processes (0: all CPU cores)."),
+) -> None:
+    """Convert every data set in DATA_DIR into the 25 fps SMPL training cache (one .npz per split)."""
+    from vidforecast.datasets.check import run_check
+
+    try:
+        reports = run_check(data_dir, workers=workers or None, console=console, cache_dir=cache_dir, write=True)
+    except InputError as err:
+        _fail(str(err))
+    if any(r.failed for r in reports):
+        raise typer.Exit(1)
+
+
+@data_app.command("show")
+def data_show(
+    motion_file: Path = typer.Argument(..., help="A motion file (BVH, H3.6M/CMU exp-map text, AMC, AMASS npz; .xz too)."),
+    out: Path = typer.Option(Path("retarget.png"), "--out", help="PNG strip to write."),
+    frames: int = typer.Option(6, help="How many frames to show."),
+) -> None:
+    """Draw the source skeleton beside its SMPL retargeting, a few frames side by side, as a PNG."""
+    from vidforecast.datasets.preview import render_retarget_strip
+
+    try:
+        render_retarget_strip(motion_file, out, n_frames=frames)
+    except InputError as err:
+        _fail(str(err))
+    console.print(f"wrote {out}")
+
+
+@app.command()
+def info() -> None:
+    """Version, configurations and what this machine can do."""
+    from vidforecast import __version__
+
+    print(f"vidforecast {__version__}")
+
+
+def main() -> None:
+    try:
+        app()
+    except KeyboardInterrupt:
+        sys.exit(130)

@@ -1,0 +1,1 @@
+"""Motion-capture readers, retargeting to SMPL, the training cache and the data check."""
