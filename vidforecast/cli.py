@@ -54,6 +54,7 @@ def data_check(
 def data_build(
     data_dir: Path = typer.Argument(..., help="The shared data folder, or one data set's folder."),
     cache_dir: Optional[Path] = typer.Option(None, help="Where the cache goes (default $VIDFORECAST_CACHE or ~/.cache/vidforecast/retargeted)."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the check table as JSON here."),
     workers: int = typer.Option(0, help="Worker processes (0: all CPU cores)."),
 ) -> None:
     """Convert every data set in DATA_DIR into the 25 fps SMPL training cache (one .npz per split)."""
@@ -63,6 +64,8 @@ def data_build(
         reports = run_check(data_dir, workers=workers or None, console=console, cache_dir=cache_dir, write=True)
     except InputError as err:
         _fail(str(err))
+    if json_out:
+        _write_json_atomic(json_out, {"datasets": [r.as_json() for r in reports]})
     if any(r.failed for r in reports):
         raise typer.Exit(1)
 

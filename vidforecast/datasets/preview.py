@@ -13,6 +13,7 @@ from vidforecast.datasets.retarget import retarget
 from vidforecast.datasets.source import SourceMotion, source_forward_kinematics
 from vidforecast.errors import InputError
 from vidforecast.io_utils import atomic_path
+from vidforecast.rotations import aa_to_matrix, axis_rotation
 
 PANEL_PX = 260
 PX_PER_M = 110.0
@@ -52,15 +53,18 @@ def render_retarget_strip(motion_file: Path, out: Path, n_frames: int = 6) -> Pa
     h, w = 2 * PANEL_PX, n_frames * PANEL_PX
     canvas = np.full((h + 30, w, 3), 255, np.uint8)
     for col, f in enumerate(picks):
+        # turn both so the body faces the viewer (+z), whatever its heading in the world
+        fwd = aa_to_matrix(result.pose_aa_source_fps[f, :3])[:, 2]
+        face = axis_rotation("y", -np.arctan2(fwd[0], fwd[2]))
         for row, view in enumerate(("front", "side")):
             for k, (pos, parents, color, left) in enumerate((
-                ((src_pos[f] - src_pos[f, root]) * scale, source.skeleton.parents, SOURCE_BGR, src_left),
-                (smpl_pos[f] - smpl_pos[f, 0], smpl.PARENTS, SMPL_BGR, smpl_left),
+                ((src_pos[f] - src_pos[f, root]) * scale @ face.T, source.skeleton.parents, SOURCE_BGR, src_left),
+                ((smpl_pos[f] - smpl_pos[f, 0]) @ face.T, smpl.PARENTS, SMPL_BGR, smpl_left),
             )):
                 origin = np.array([(2 * col + k + 0.5) * PANEL_PX / 2, row * PANEL_PX + PANEL_PX * 0.45 + 30])
                 _draw(canvas, origin, pos, parents, color, left, view)
         cv2.putText(canvas, f"frame {f}", (col * PANEL_PX + 8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1)
-    legend = f"{motion_file.name}: source (blue) | SMPL retarget (green); left side red; rows: front, side"
+    legend = f"{motion_file.name}: source (blue) | SMPL retarget (green); left side red; rows: front, side (body turned to face the viewer)"
     cv2.putText(canvas, legend, (8, h + 22), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1)
     with atomic_path(Path(out)) as tmp:
         if not cv2.imwrite(str(tmp), canvas):

@@ -48,8 +48,10 @@ class JointMap:
 
     skeleton: str
     joints: dict[str, str]
-    # Source joints whose left/right pair defines the leg length (hip->knee->ankle chain).
-    description: str = ""
+    # Unmapped SMPL joints that share the rotation between the drivers above and below them
+    # (a spine bends along its length); other unmapped joints keep the identity (collars,
+    # hands: they follow their parent).
+    interpolate: tuple[str, ...] = ("spine1", "spine2")
 
 
 @dataclass(frozen=True)
@@ -162,7 +164,7 @@ def retarget(motion: SourceMotion, joint_map: JointMap, fps_out: float = FPS) ->
         p = src_dir(seg.a, seg.b)
         g0 = rotation_between(ref @ seg.rest_local, p) @ ref
         glob[j] = _twist_by_bend(j, seg, g0, p, src_dir, by_driver) @ g0
-    local = _local_rotations(glob)
+    local = _local_rotations(glob, {names.index(n) for n in joint_map.interpolate})
     pose_src = matrix_to_aa(local).reshape(n_frames, 72)
 
     scale = smpl.LEG_LENGTH_M / _source_leg_length(motion, joint_map)
@@ -222,14 +224,14 @@ def _twist_by_bend(j, seg, g0, p, src_dir, by_driver) -> np.ndarray:
     return _about(p, theta)
 
 
-def _local_rotations(glob: dict[int, np.ndarray]) -> np.ndarray:
+def _local_rotations(glob: dict[int, np.ndarray], interpolate: set[int]) -> np.ndarray:
     """(F, 24, 3, 3) parent-relative rotations; unmapped joints slerp between drivers or stay identity."""
     n_frames = glob[0].shape[0]
     full: dict[int, np.ndarray] = dict(glob)
     for j in range(1, smpl.N_JOINTS):
         if j in full:
             continue
-        chain, d = _chain_to_driver(j, glob)
+        chain, d = _chain_to_driver(j, glob) if j in interpolate else ([j], None)
         if d is None:
             full[j] = full[int(smpl.PARENTS[j])]
             continue

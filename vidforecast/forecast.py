@@ -1,0 +1,63 @@
+"""From observed world-frame motion to a forecast: fill occlusions, canonicalise, predict, undo.
+
+Sequences are (B, F, 75): 72 SMPL axis-angle values (global orientation first) and the pelvis
+translation in metres, in the y-up world, at 25 fps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+from torch import Tensor
+
+from vidforecast.canonical import CanonicalFrame, frame_at, from_canonical, to_canonical
+from vidforecast.model import TwoChannelTransformer, pad_observation
+from vidforecast.training.occlusion import hold_fill, linear_fill
+
+Recovery = Literal["model", "linear", "hold"]
+
+
+@dataclass
+class Prepared:
+    """Model input (B, T, 75) in the canonical frame, and that frame."""
+
+    x: Tensor
+    frame: CanonicalFrame
+
+
+def prepare(observed: Tensor, n_future: int, missing: Tensor | None = None) -> Prepared:
+    """Hold-fill missing values (B, N, 75 bool), canonicalise at the last frame, pad to T frames."""
+    if missing is not None:
+        observed = hold_fill(observed, missing)
+    frame = frame_at(observed, observed.shape[1] - 1)
+    return Prepared(pad_observation(to_canonical(observed, frame), n_future), frame)
+
+
+@torch.no_grad()
+def predict(
+    model: TwoChannelTransformer,
+    observed: Tensor,
+    missing: Tensor | None = None,
+    recovery: Recovery = "model",
+) -> tuple[Tensor, Tensor]:
+    """Forecast (B, T', 75) and the recovered observation (B, N, 75), both in the world frame.
+
+    ``recovery`` fills missing observed values: "model" with the model's own reconstruction
+    of the prefix (a first pass on the hold-filled input), "linear" by interpolation in
+    time, "hold" with the last value seen.
+    """
+    n_future = model.config.n_future
+    if missing is not None and missing.any():
+        if recovery == "linear":
+            observed = linear_fill(observed, missing)
+        elif recovery == "model":
+            first = prepare(observed, n_future, missing)
+            recon = from_canonical(model(first.x)[:, : observed.shape[1]], first.frame)
+            observed = torch.where(missing, recon, hold_fill(observed, missing))
+        else:
+            observed = hold_fill(observed, missing)
+    prep = prepare(observed, n_future)
+    out = from_canonical(model(prep.x), prep.frame)
+    return out[:, observed.shape[1]:], observed

@@ -1,0 +1,47 @@
+"""Differentiable batched rotation helpers in torch (column vectors, axis-angle in radians)."""
+
+from __future__ import annotations
+
+import torch
+from smplx.lbs import batch_rodrigues
+from torch import Tensor
+
+
+def aa_to_matrix(aa: Tensor) -> Tensor:
+    """(..., 3) axis-angle -> (..., 3, 3)."""
+    return batch_rodrigues(aa.reshape(-1, 3)).reshape(aa.shape[:-1] + (3, 3))
+
+
+def matrix_to_aa(mat: Tensor) -> Tensor:
+    """(..., 3, 3) -> (..., 3) axis-angle, angle in [0, pi], via a quaternion (stable near 0 and pi)."""
+    m = mat.reshape(-1, 3, 3)
+    m00, m11, m22 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
+    # Shepperd: build the quaternion from the largest of the four candidate components.
+    cand = torch.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], -1)
+    best = cand.argmax(-1)
+    s = torch.sqrt(cand.gather(-1, best[:, None]).clamp_min(1e-12))[:, 0] * 2  # 4 * |largest component|
+    w = torch.stack([s / 4, (m[:, 2, 1] - m[:, 1, 2]) / s, (m[:, 0, 2] - m[:, 2, 0]) / s, (m[:, 1, 0] - m[:, 0, 1]) / s], -1)
+    x = torch.stack([(m[:, 2, 1] - m[:, 1, 2]) / s, s / 4, (m[:, 0, 1] + m[:, 1, 0]) / s, (m[:, 0, 2] + m[:, 2, 0]) / s], -1)
+    y = torch.stack([(m[:, 0, 2] - m[:, 2, 0]) / s, (m[:, 0, 1] + m[:, 1, 0]) / s, s / 4, (m[:, 1, 2] + m[:, 2, 1]) / s], -1)
+    z = torch.stack([(m[:, 1, 0] - m[:, 0, 1]) / s, (m[:, 0, 2] + m[:, 2, 0]) / s, (m[:, 1, 2] + m[:, 2, 1]) / s, s / 4], -1)
+    q = torch.stack([w, x, y, z], 1).gather(1, best[:, None, None].expand(-1, 1, 4))[:, 0]
+    q = q * torch.where(q[:, :1] < 0, -1.0, 1.0)  # w >= 0: angle in [0, pi]
+    vec = q[:, 1:]
+    sin_half = vec.norm(dim=-1, keepdim=True)
+    angle = 2 * torch.atan2(sin_half, q[:, :1])
+    scale = torch.where(sin_half > 1e-8, angle / sin_half.clamp_min(1e-12), 2.0 / q[:, :1].clamp_min(1e-12))
+    return (vec * scale).reshape(mat.shape[:-2] + (3,))
+
+
+def yaw_matrix(yaw: Tensor) -> Tensor:
+    """(...,) rotation angle about +y -> (..., 3, 3)."""
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    zero, one = torch.zeros_like(yaw), torch.ones_like(yaw)
+    return torch.stack([c, zero, s, zero, one, zero, -s, zero, c], -1).reshape(yaw.shape + (3, 3))
+
+
+def rotation_angle(a: Tensor, b: Tensor) -> Tensor:
+    """Angle (radians) of the rotation between (..., 3, 3) matrices a and b."""
+    rel = a.transpose(-1, -2) @ b
+    cos = ((rel.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2).clamp(-1.0, 1.0)
+    return torch.acos(cos)

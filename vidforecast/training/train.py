@@ -1,0 +1,145 @@
+"""``vidforecast train``: fit the 2CH-TR on the retargeted cache, with occlusion augmentation."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from vidforecast import skeleton as smpl
+from vidforecast.canonical import to_canonical
+from vidforecast.forecast import prepare
+from vidforecast.model import CONFIGS, ModelConfig, TwoChannelTransformer
+from vidforecast.training.data import WindowSet
+from vidforecast.training.occlusion import expand_mask, time_consistent_mask, whole_prefix_mask
+
+
+@dataclass
+class TrainConfig:
+    """Recipe. ``steps`` of Adam with warm-up then cosine decay; occlusion on a share of batches."""
+
+    model: str = "small"
+    steps: int = 20000
+    batch: int = 256
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    warmup: int = 500
+    seed: int = 0
+    occlusion_share: float = 0.5  # of samples; half time-consistent, half whole-prefix
+    occlusion_ratio: tuple[float, float] = (0.2, 0.8)
+    mirror: bool = True
+    joint_loss_weight: float = 1.0  # metres of joint error vs radians/metres of parameter error
+    recon_weight: float = 0.5  # the observed rows: the reconstruction used for occlusion recovery
+    checkpoint_every: int = 1000
+    threads: int = 0  # 0: all cores
+
+    def model_config(self) -> ModelConfig:
+        return CONFIGS[self.model]
+
+
+def lr_at(step: int, cfg: TrainConfig) -> float:
+    if step < cfg.warmup:
+        return cfg.lr * (step + 1) / cfg.warmup
+    progress = (step - cfg.warmup) / max(1, cfg.steps - cfg.warmup)
+    return cfg.lr * 0.5 * (1 + math.cos(math.pi * min(1.0, progress)))
+
+
+def joints_of(x: Tensor) -> Tensor:
+    """(..., 75) -> (..., 24, 3) joint positions in metres (root at the translation)."""
+    return smpl.forward_kinematics(x[..., :72], x[..., 72:75]).joints_m
+
+
+def make_batch(windows: WindowSet, cfg: TrainConfig, mc: ModelConfig, rng: np.random.Generator):
+    """Model input (B, T, 75) and target (B, T, 75), both canonical; prefix occluded on a share of samples."""
+    world = torch.from_numpy(windows.sample(cfg.batch, rng, cfg.mirror))
+    observed = world[:, : mc.n_observed]
+    n_occ = int(round(cfg.batch * cfg.occlusion_share))
+    missing = torch.zeros_like(observed, dtype=torch.bool)
+    if n_occ:
+        ratio = rng.uniform(*cfg.occlusion_ratio, size=n_occ)
+        half = n_occ // 2
+        m = np.concatenate([time_consistent_mask(half, mc.n_observed, ratio[:half], rng),
+                            whole_prefix_mask(n_occ - half, mc.n_observed, ratio[half:], rng)])
+        missing[-n_occ:] = expand_mask(torch.from_numpy(m))
+    prep = prepare(observed, mc.n_future, missing)
+    target = to_canonical(world, prep.frame)
+    return prep.x, target
+
+
+def loss_fn(pred: Tensor, target: Tensor, cfg: TrainConfig, n_observed: int) -> Tensor:
+    """L1 on parameters (observed rows down-weighted) + mean joint distance on the forecast rows."""
+    l1 = (pred - target).abs().mean(dim=(0, 2))
+    weights = torch.ones_like(l1)
+    weights[:n_observed] = cfg.recon_weight
+    param = (l1 * weights).sum() / weights.sum()
+    fut_p, fut_t = pred[:, n_observed:], target[:, n_observed:]
+    joints = (joints_of(fut_p) - joints_of(fut_t)).norm(dim=-1).mean()
+    return param + cfg.joint_loss_weight * joints
+
+
+@dataclass
+class TrainState:
+    step: int = 0
+    losses: list[float] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+def train(
+    windows: WindowSet,
+    cfg: TrainConfig,
+    checkpoint: Path | None = None,
+    resume: bool = False,
+    on_step: Callable[[int, float], None] | None = None,
+    device: str | None = None,
+) -> tuple[TwoChannelTransformer, TrainState]:
+    """Train; checkpoints (torch state, our own file) every ``checkpoint_every`` steps for ``--resume``."""
+    device = device or ("cuda" if torch.cuda.is_available() else "cpu")
+    torch.set_num_threads(cfg.threads or os.cpu_count() or 1)
+    torch.manual_seed(cfg.seed)
+    mc = cfg.model_config()
+    model = TwoChannelTransformer(mc).to(device)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    state = TrainState()
+    rng = np.random.default_rng(cfg.seed)
+    if resume and checkpoint is not None and checkpoint.exists():
+        saved = torch.load(checkpoint, map_location=device, weights_only=False)  # our own file
+        model.load_state_dict(saved["model"])
+        opt.load_state_dict(saved["optimizer"])
+        state = TrainState(**saved["state"])
+        rng.bit_generator.state = saved["rng"]
+    model.train()
+    start = time.perf_counter() - state.seconds
+    while state.step < cfg.steps:
+        for group in opt.param_groups:
+            group["lr"] = lr_at(state.step, cfg)
+        x, target = make_batch(windows, cfg, mc, rng)
+        loss = loss_fn(model(x.to(device)), target.to(device), cfg, mc.n_observed)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+        state.step += 1
+        state.losses.append(float(loss))
+        state.seconds = time.perf_counter() - start
+        if on_step:
+            on_step(state.step, float(loss))
+        if checkpoint is not None and (state.step % cfg.checkpoint_every == 0 or state.step == cfg.steps):
+            _save_checkpoint(checkpoint, model, opt, state, rng, cfg)
+    model.eval()
+    return model, state
+
+
+def _save_checkpoint(path: Path, model, opt, state: TrainState, rng, cfg: TrainConfig) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "state": asdict(state),
+                "rng": rng.bit_generator.state, "config": asdict(cfg)}, tmp)
+    os.replace(tmp, path)
