@@ -87,6 +87,32 @@ def data_show(
 
 
 @app.command()
+def train(
+    config: str = typer.Option("small", help="Model configuration (see `vidforecast info`)."),
+    steps: int = typer.Option(20000, help="Optimizer steps (an upper bound when --minutes is given)."),
+    minutes: Optional[float] = typer.Option(None, help="Fit the number of steps to this time budget."),
+    batch: int = typer.Option(256, help="Windows per step."),
+    lr: float = typer.Option(1e-3, help="Peak learning rate (warm-up, then cosine decay)."),
+    seed: int = typer.Option(0, help="Random seed (data sampling, occlusions, initialisation)."),
+    cache_dir: Optional[Path] = typer.Option(None, help="The retargeted cache (`vidforecast data build`)."),
+    datasets: str = typer.Option("h36m,bandai_namco,cmu_expmap,cmu_asfamc", help="Cached data sets to train on (their train splits)."),
+    out: Path = typer.Option(Path("runs/2chtr_smpl_trans.safetensors"), help="Where the trained weights go."),
+    checkpoint: Path = typer.Option(Path("runs/train_checkpoint.pt"), help="Periodic checkpoint for --resume."),
+    resume: bool = typer.Option(False, help="Continue from --checkpoint."),
+    quiet: bool = typer.Option(False, help="No progress bar."),
+) -> None:
+    """Train the translation-aware 2CH-TR on the retargeted cache (CUDA when present, else all CPU cores)."""
+    from vidforecast.training.run import run_training
+
+    try:
+        run_training(config=config, steps=steps, minutes=minutes, batch=batch, lr=lr, seed=seed, cache_dir=cache_dir,
+                     datasets=[d for d in datasets.split(",") if d], out=out, checkpoint=checkpoint, resume=resume,
+                     console=console, quiet=quiet)
+    except InputError as err:
+        _fail(str(err))
+
+
+@app.command()
 def info() -> None:
     """Version, configurations and what this machine can do."""
     from vidforecast import __version__

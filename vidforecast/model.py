@@ -46,8 +46,10 @@ class ModelConfig:
 # "small" and "tiny" are sized for batch-1 CPU inference on one thread (< 2 ms, < 1.5 ms).
 CONFIGS: dict[str, ModelConfig] = {
     "paper": ModelConfig(d_model=128, n_heads=8, n_layers=6, d_ff=512),  # 2.41M params (P=75)
-    "small": ModelConfig(d_model=80, n_heads=2, n_layers=2, d_ff=320),  # 329k
-    "tiny": ModelConfig(d_model=64, n_heads=2, n_layers=2, d_ff=128),  # 148k
+    # No dropout in the CPU-sized configs: on CPU its random masks cost half a training step,
+    # and with ~0.5M frames of mocap plus mirroring and occlusion these models underfit first.
+    "small": ModelConfig(d_model=80, n_heads=2, n_layers=2, d_ff=320, dropout=0.0),  # 329k
+    "tiny": ModelConfig(d_model=64, n_heads=2, n_layers=2, d_ff=128, dropout=0.0),  # 148k
 }
 
 

@@ -30,11 +30,17 @@ def axis_rotation(axis: str, angle_rad: float | np.ndarray) -> np.ndarray:
     return Rotation.from_euler(axis, np.atleast_1d(angle_rad)).as_matrix().squeeze()
 
 
+def _time_grids(n_frames: int, src_fps: float, dst_fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Source and target sample times (s); the target grid never runs past the last source sample."""
+    src_t = np.arange(n_frames) / src_fps
+    n_out = int(np.floor(src_t[-1] * dst_fps + 1e-6)) + 1
+    return src_t, np.minimum(np.arange(n_out) / dst_fps, src_t[-1])
+
+
 def resample_rotations(mats: np.ndarray, src_fps: float, dst_fps: float) -> np.ndarray:
     """Resample (F, J, 3, 3) rotations from ``src_fps`` to ``dst_fps`` with slerp per joint."""
     n_frames, n_joints = mats.shape[:2]
-    src_t = np.arange(n_frames) / src_fps
-    dst_t = np.arange(0.0, src_t[-1] + 1e-9, 1.0 / dst_fps)
+    src_t, dst_t = _time_grids(n_frames, src_fps, dst_fps)
     out = np.empty((len(dst_t), n_joints, 3, 3))
     for j in range(n_joints):
         slerp = Slerp(src_t, Rotation.from_matrix(mats[:, j]))
@@ -45,8 +51,7 @@ def resample_rotations(mats: np.ndarray, src_fps: float, dst_fps: float) -> np.n
 def resample_linear(values: np.ndarray, src_fps: float, dst_fps: float) -> np.ndarray:
     """Resample (F, ...) values linearly in time, on the same grid as ``resample_rotations``."""
     n_frames = values.shape[0]
-    src_t = np.arange(n_frames) / src_fps
-    dst_t = np.arange(0.0, src_t[-1] + 1e-9, 1.0 / dst_fps)
+    src_t, dst_t = _time_grids(n_frames, src_fps, dst_fps)
     flat = values.reshape(n_frames, -1)
     out = np.stack([np.interp(dst_t, src_t, flat[:, k]) for k in range(flat.shape[1])], axis=1)
     return out.reshape((len(dst_t),) + values.shape[1:])

@@ -155,6 +155,7 @@ def write_cache(name: str, results: list[ClipResult], cache_dir: Path) -> list[P
                 clip_name=np.array([c.path for c in clips]),
                 fps=np.float32(FPS),
             )
+        os.chmod(tmp.name, 0o644)
         os.replace(tmp.name, target)
         written.append(target)
     return written

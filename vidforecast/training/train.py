@@ -99,8 +99,13 @@ def train(
     resume: bool = False,
     on_step: Callable[[int, float], None] | None = None,
     device: str | None = None,
+    budget_s: float | None = None,
 ) -> tuple[TwoChannelTransformer, TrainState]:
-    """Train; checkpoints (torch state, our own file) every ``checkpoint_every`` steps for ``--resume``."""
+    """Train; checkpoints (torch state, our own file) every ``checkpoint_every`` steps for ``--resume``.
+
+    With ``budget_s`` the step count is fitted to the time budget after the first 50 steps
+    (the learning-rate schedule then spans exactly the steps that fit).
+    """
     device = device or ("cuda" if torch.cuda.is_available() else "cpu")
     torch.set_num_threads(cfg.threads or os.cpu_count() or 1)
     torch.manual_seed(cfg.seed)
@@ -115,6 +120,8 @@ def train(
         opt.load_state_dict(saved["optimizer"])
         state = TrainState(**saved["state"])
         rng.bit_generator.state = saved["rng"]
+        cfg.steps = saved["config"]["steps"]
+        budget_s = None
     model.train()
     start = time.perf_counter() - state.seconds
     while state.step < cfg.steps:
@@ -127,10 +134,12 @@ def train(
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
         opt.step()
         state.step += 1
-        state.losses.append(float(loss))
+        state.losses.append(float(loss.detach()))
         state.seconds = time.perf_counter() - start
+        if budget_s is not None and state.step == 50:
+            cfg.steps = max(51, min(cfg.steps, int(budget_s * 50 / state.seconds)))
         if on_step:
-            on_step(state.step, float(loss))
+            on_step(state.step, state.losses[-1])
         if checkpoint is not None and (state.step % cfg.checkpoint_every == 0 or state.step == cfg.steps):
             _save_checkpoint(checkpoint, model, opt, state, rng, cfg)
     model.eval()

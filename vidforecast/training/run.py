@@ -1,0 +1,65 @@
+"""The ``train`` command's work: load the cache, train with a progress bar, write weights + card."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from vidforecast.datasets.catalog import dataset_by_name
+from vidforecast.datasets.convert import default_cache_dir
+from vidforecast.errors import InputError
+from vidforecast.training.data import load_windows
+from vidforecast.training.train import TrainConfig, train
+from vidforecast.weights import save_model
+
+
+def run_training(*, config: str, steps: int, minutes: float | None, batch: int, lr: float, seed: int,
+                 cache_dir: Path | None, datasets: list[str], out: Path, checkpoint: Path, resume: bool,
+                 console: Console, quiet: bool = False) -> dict:
+    cache_dir = cache_dir or default_cache_dir()
+    files = [cache_dir / f"{name}_train.npz" for name in datasets]
+    missing = [str(f) for f in files if not f.exists()]
+    if missing:
+        raise InputError(missing[0], "does not exist; build the cache first with `vidforecast data build DATA_DIR`")
+    cfg = TrainConfig(model=config, steps=steps, batch=batch, lr=lr, seed=seed)
+    windows = load_windows(files, cfg.model_config().n_frames)
+    console.print(f"training '{config}' on {len(windows.starts):,} windows from {len(windows.names):,} clips "
+                  f"({', '.join(datasets)}), {os.cpu_count()} CPU threads" + (", CUDA" if torch.cuda.is_available() else ""))
+    start = time.time()
+    with Progress(TextColumn("train"), BarColumn(), MofNCompleteColumn(), TextColumn("loss {task.fields[loss]:.4f}"),
+                  TimeElapsedColumn(), TimeRemainingColumn(), console=console, disable=quiet) as progress:
+        task = progress.add_task("train", total=cfg.steps, loss=float("nan"))
+
+        def on_step(step: int, loss: float) -> None:
+            progress.update(task, completed=step, total=cfg.steps, loss=loss)
+
+        model, state = train(windows, cfg, checkpoint=checkpoint, resume=resume, on_step=on_step,
+                             budget_s=minutes * 60 if minutes else None)
+    card = {
+        "model": "2CH-TR (translation-aware: 72 SMPL axis-angle + 3 pelvis translation)",
+        "config_name": config,
+        "config": asdict(model.config),
+        "training": {
+            "recipe": asdict(cfg),
+            "steps": state.step,
+            "seconds": round(state.seconds, 1),
+            "hardware": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPU threads"
+                        + (", CUDA" if torch.cuda.is_available() else ""),
+            "final_loss_mean_last_100": round(sum(state.losses[-100:]) / max(1, len(state.losses[-100:])), 5),
+            "torch": torch.__version__,
+        },
+        "data": {name: {"split": "train", "licence": dataset_by_name(name).licence} for name in datasets},
+        "splits": "held out: Human3.6M S11; Bandai-Namco clips whose name's sha1 first byte is 0 mod 10; CMU exp-map test/ folder",
+        "windows": len(windows.starts),
+    }
+    save_model(model, out, card)
+    console.print(f"wrote {out} and {out.with_suffix('.json')} ({state.step} steps, {time.time() - start:.0f} s)")
+    return card
