@@ -113,11 +113,56 @@ def train(
 
 
 @app.command()
-def info() -> None:
-    """Version, configurations and what this machine can do."""
-    from vidforecast import __version__
+def evaluate(
+    weights: Optional[Path] = typer.Option(None, help="Weights file (default: the shipped weights)."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the tables as JSON here."),
+    cache_dir: Optional[Path] = typer.Option(None, help="The retargeted cache holding the held-out *_test.npz splits."),
+    update_card: bool = typer.Option(False, help="Write the tables into the weights' model card."),
+) -> None:
+    """Held-out errors of 2CH-TR against zero-velocity and damped constant velocity, clean and occluded."""
+    from vidforecast.training.evaluate import evaluate as run_eval
+    from vidforecast.training.report import print_tables, store_in_card
+    from vidforecast.weights import DEFAULT_WEIGHTS, load_model
 
-    print(f"vidforecast {__version__}")
+    try:
+        model = load_model(weights)
+        result = run_eval(model, cache_dir)
+    except InputError as err:
+        _fail(str(err))
+    print_tables(result)
+    if json_out:
+        _write_json_atomic(json_out, result)
+    if update_card:
+        store_in_card(weights or DEFAULT_WEIGHTS, result)
+
+
+@app.command()
+def bench(
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the figures as JSON here."),
+    repeats: int = typer.Option(300, help="Timed forecasts per measurement."),
+) -> None:
+    """Latency (batch 1, one thread and all threads) and batch-256 throughput of every configuration."""
+    from vidforecast.bench import bench_all
+
+    result = bench_all(repeats)
+    table = Table(title=f"2CH-TR forecast timing on this CPU ({result['threads_all']} threads, torch {result['torch']})")
+    for col in ("config", "params", "batch 1, 1 thread: median ms", "p90 ms", "batch 1, all threads: median ms", "p90 ms", "batch 256: forecasts/s"):
+        table.add_column(col, justify="right")
+    for name, r in result["configs"].items():
+        l1, la = r["latency_ms"]["batch1_threads1"], r["latency_ms"]["batch1_all_threads"]
+        label = name + (" (default)" if name == result["default"] else "")
+        table.add_row(label, f"{r['params']:,}", f"{l1['median']:.3f}", f"{l1['p90']:.3f}", f"{la['median']:.3f}", f"{la['p90']:.3f}", f"{r['batch256_forecasts_per_s']:,.0f}")
+    Console().print(table)
+    if json_out:
+        _write_json_atomic(json_out, result)
+
+
+@app.command()
+def info() -> None:
+    """Version, model configurations, default weights and what this machine can do."""
+    from vidforecast.info import print_info
+
+    print_info(Console())
 
 
 def main() -> None:

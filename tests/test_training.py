@@ -1,0 +1,69 @@
+import numpy as np
+import pytest
+import torch
+
+from vidforecast.forecast import predict
+from vidforecast.model import CONFIGS, TwoChannelTransformer
+from vidforecast.training.baselines import damped_constant_velocity, zero_velocity
+from vidforecast.training.data import MIRROR_PERM, MIRROR_SIGN, WindowSet
+from vidforecast.training.evaluate import errors
+from vidforecast.training.train import TrainConfig, train
+
+
+def generated_windows(n_frames=3000, seed=0) -> WindowSet:
+    """Smooth periodic 'motion' with a drifting translation: learnable, not constant."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n_frames)[:, None] / 25.0
+    motion = 0.3 * np.sin(2 * np.pi * rng.uniform(0.3, 1.2, 75) * t + rng.uniform(0, 6, 75))
+    motion[:, 72:] = np.cumsum(0.03 * np.cos(0.2 * t + rng.uniform(0, 6, 3)), axis=0)
+    return WindowSet(motion.astype(np.float32), np.arange(n_frames - 35), 35, ["generated"])
+
+
+@pytest.fixture
+def one_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def test_a_few_training_steps_lower_the_loss(one_thread, tmp_path):
+    cfg = TrainConfig(model="tiny", steps=60, batch=32, warmup=5, lr=3e-3, checkpoint_every=30, threads=1,
+                      occlusion_share=0.0)
+    model, state = train(generated_windows(), cfg, checkpoint=tmp_path / "ckpt.pt")
+    first, last = np.mean(state.losses[:5]), np.mean(state.losses[-5:])
+    assert last < 0.7 * first, (first, last)
+    assert (tmp_path / "ckpt.pt").exists()
+    # resuming from the final checkpoint continues at its step and keeps the weights
+    cfg2 = TrainConfig(model="tiny", steps=60, batch=32, warmup=5, lr=3e-3, checkpoint_every=30, threads=1,
+                       occlusion_share=0.0)
+    model2, state2 = train(generated_windows(), cfg2, checkpoint=tmp_path / "ckpt.pt", resume=True)
+    assert state2.step == 60
+    for a, b in zip(model.state_dict().values(), model2.state_dict().values()):
+        assert torch.equal(a, b)
+
+
+def test_untrained_model_forecast_is_zero_velocity():
+    model = TwoChannelTransformer(CONFIGS["tiny"]).eval()
+    obs = torch.from_numpy(generated_windows().gather(np.array([0, 100])))[:, :10].double()
+    model = model.double()
+    forecast, _ = predict(model, obs)
+    assert torch.allclose(forecast, zero_velocity(obs, 25), atol=1e-6)
+
+
+def test_baselines_and_errors():
+    obs = torch.zeros(2, 10, 75, dtype=torch.float64)
+    obs[:, :, 72] = torch.arange(10, dtype=torch.float64)  # 1 m per frame along x
+    dcv = damped_constant_velocity(obs, 25)
+    assert torch.allclose(dcv[:, 0, 72], torch.full((2,), 9.5, dtype=torch.float64))
+    assert torch.allclose(dcv[:, -1, 72], torch.full((2,), 9 + (1 - 0.5**25), dtype=torch.float64))
+    e = errors(dcv, dcv)
+    assert max(e.mpjpe_mm + e.root_mm + e.orient_deg) < 1e-6
+    e = errors(zero_velocity(obs, 25), dcv)
+    assert e.mpjpe_mm[0] < 1e-6 and abs(e.root_mm[0] - 750.0) < 1e-6  # first horizon: frame 2 = 0.5 + 0.25 m
+
+
+def test_mirroring_twice_is_the_identity():
+    x = np.random.default_rng(0).normal(size=(4, 35, 75)).astype(np.float32)
+    twice = (x[..., MIRROR_PERM] * MIRROR_SIGN)[..., MIRROR_PERM] * MIRROR_SIGN
+    assert np.array_equal(twice, x)

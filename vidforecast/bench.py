@@ -1,0 +1,56 @@
+"""``vidforecast bench``: forecast latency and throughput of each configuration on this CPU.
+
+A benchmark, not a test: medians and 90th percentiles of repeated timings, all configurations
+measured in one run so they can be compared side by side.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+import torch
+
+from vidforecast.model import CONFIGS, TwoChannelTransformer, count_parameters
+
+DEFAULT_CONFIG = "small"
+
+
+def _times_ms(fn, repeats: int, warmup: int = 20) -> np.ndarray:
+    for _ in range(warmup):
+        fn()
+    out = np.empty(repeats)
+    for i in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out[i] = (time.perf_counter() - t0) * 1000
+    return out
+
+
+def bench_model(config_name: str, repeats: int = 300) -> dict:
+    """Batch-1 latency on one thread and on all threads; forecasts per second at batch 256."""
+    model = TwoChannelTransformer(CONFIGS[config_name]).eval()
+    c = model.config
+    x1 = torch.randn(1, c.n_frames, c.n_params) * 0.3
+    x256 = torch.randn(256, c.n_frames, c.n_params) * 0.3
+    result: dict = {"params": count_parameters(model), "latency_ms": {}}
+    threads_before = torch.get_num_threads()
+    try:
+        with torch.inference_mode():
+            for label, threads in (("batch1_threads1", 1), ("batch1_all_threads", os.cpu_count() or 1)):
+                torch.set_num_threads(threads)
+                t = _times_ms(lambda: model(x1), repeats)
+                result["latency_ms"][label] = {"median": round(float(np.median(t)), 3), "p90": round(float(np.percentile(t, 90)), 3)}
+            torch.set_num_threads(os.cpu_count() or 1)
+            t = _times_ms(lambda: model(x256), max(10, repeats // 20), warmup=3)
+            result["batch256_forecasts_per_s"] = round(256 / (float(np.median(t)) / 1000), 1)
+    finally:
+        torch.set_num_threads(threads_before)
+    return result
+
+
+def bench_all(repeats: int = 300) -> dict:
+    """``{"default": NAME, "configs": {NAME: {...}}}`` for every configuration."""
+    return {"default": DEFAULT_CONFIG, "threads_all": os.cpu_count(), "torch": torch.__version__,
+            "configs": {name: bench_model(name, repeats) for name in CONFIGS}}

@@ -1,0 +1,298 @@
+"""Read FrankMocap's per-frame prediction pickles (``--save_pred_pkl``) safely.
+
+FrankMocap (facebookresearch/frankmocap) writes ``<out_dir>/mocap/<name>_prediction_result.pkl``
+for every frame in which it found at least one person (``mocap_utils/demo_utils.py``
+``save_pred_to_pkl``). The files are pickles; they are read here with
+:mod:`vidforecast.safe_pickle`, which refuses anything but plain containers and numpy arrays,
+so a malicious file cannot run code. See ``docs/frankmocap_format.md`` for the layout.
+
+People are NOT tracked: FrankMocap re-sorts them by bbox area every frame, so a detection's
+position in its frame's list is not an identity.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vidforecast.errors import InputError
+from vidforecast.safe_pickle import UnloadedTorchTensor, load_pickle
+
+SUFFIX = "_prediction_result.pkl"
+N_BODY_JOINTS_IMG = 49
+_INDEX_NAME = re.compile(r"^(?:scene_)?(\d+)$")
+NEEDS_BODY = "vidforecast needs body outputs (run demo.demo_bodymocap or demo.demo_frankmocap with --save_pred_pkl)"
+HAND_PROBLEM = f"is a FrankMocap hand-demo output (hands only); {NEEDS_BODY}"
+
+
+@dataclass
+class Detection:
+    """One person in one frame, as FrankMocap wrote it.
+
+    bbox_xywh: (4,) float64, the detector's box [x, y, w, h] in original-image pixels.
+    pose_aa: (72,) float32 SMPL axis-angle (radians), 24 joints x 3, global orientation first,
+        in the camera frame (x right, y down, z forward) as seen through the crop. Frank demo
+        (SMPL-X body): joints 22 and 23 carry no meaning, wrists 20 and 21 come from the hands.
+    betas: (10,) float32 SMPL shape coefficients.
+    camera_wp: (3,) float64 weak-perspective camera [s, tx, ty] of the 224x224 crop
+        (crop-normalised units: a body point X in metres lands at crop coords s*X[:2] + [tx, ty]
+        in [-1, 1]).
+    bbox_top_left: (2,) float64 the crop's top-left corner in original-image pixels.
+    bbox_scale_ratio: 224 / crop side in pixels.
+    joints_img: (49, 3) float64 joints in original-image pixels (x, y; z only scaled), from
+        ``pred_joints_img`` (body demo, and frank demo with optimisation-based integration) or
+        ``pred_body_joints_img`` (frank demo, copy-paste integration); None if neither is there.
+    """
+
+    bbox_xywh: np.ndarray
+    pose_aa: np.ndarray
+    betas: np.ndarray
+    camera_wp: np.ndarray
+    bbox_top_left: np.ndarray
+    bbox_scale_ratio: float
+    joints_img: np.ndarray | None
+
+
+@dataclass
+class MocapFrames:
+    """A folder of FrankMocap predictions.
+
+    folder: the folder read.
+    n_frames_hint: the video's frame count when the caller gave it, else None (frames after the
+        last detection leave no file, so the folder alone cannot tell).
+    frames: video frame index -> detections, in index order. Frames with no file are absent; a
+        file whose every entry is None (regression failed) gives an empty list.
+    skipped: (file name, reason) for single files that could not be used; each such frame is
+        treated as a frame without detections.
+    demo_type: 'body' (demo_bodymocap) or 'frank' (demo_frankmocap).
+    """
+
+    folder: Path
+    n_frames_hint: int | None
+    frames: dict[int, list[Detection]]
+    skipped: list[tuple[str, str]] = field(default_factory=list)
+    demo_type: str = "body"
+
+
+def mocap_dir_candidates(video: Path) -> list[Path]:
+    """Where :func:`find_mocap_dir` looks, in order."""
+    video = Path(video)
+    return [
+        video.parent / video.stem / "mocap",
+        video.parent / "mocap_output" / "mocap",
+        video.parent / f"{video.stem}_mocap",
+        video.parent / "mocap",
+    ]
+
+
+def _has_predictions(folder: Path) -> bool:
+    try:
+        return folder.is_dir() and any(p.name.endswith(SUFFIX) for p in folder.iterdir())
+    except OSError:
+        return False
+
+
+def find_mocap_dir(video: Path) -> Path:
+    """The folder of FrankMocap outputs that belongs to ``video``.
+
+    Looks, in this order, for a folder holding ``*_prediction_result.pkl`` files:
+
+    1. ``<video dir>/<video stem>/mocap/`` (FrankMocap run with ``--out_dir <video dir>/<stem>``);
+    2. ``<video dir>/mocap_output/mocap/`` (``--out_dir ./mocap_output``, as in FrankMocap's README);
+    3. ``<video dir>/<video stem>_mocap/`` (the ``mocap`` folder renamed after the video);
+    4. ``<video dir>/mocap/`` (``--out_dir <video dir>``).
+
+    Raises :class:`InputError` naming the video and all four places if none has outputs.
+    """
+    video = Path(video)
+    candidates = mocap_dir_candidates(video)
+    for folder in candidates:
+        if _has_predictions(folder):
+            return folder
+    looked = ", ".join(str(c) for c in candidates)
+    raise InputError(video, f"has no FrankMocap outputs; looked in {looked} (pass --mocap DIR)")
+
+
+def _natural_key(name: str) -> list:
+    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", name)]
+
+
+def _frame_indices(files: list[Path]) -> tuple[dict[Path, int], bool]:
+    """Each file's video frame index, and whether the names carried the indices."""
+    names = {f: f.name[: -len(SUFFIX)] for f in files}
+    matches = {f: _INDEX_NAME.match(n) for f, n in names.items()}
+    if all(matches.values()):
+        return {f: int(m.group(1)) for f, m in matches.items()}, True
+    ordered = sorted(files, key=lambda f: _natural_key(names[f]))
+    return {f: i for i, f in enumerate(ordered)}, False
+
+
+def _type_name(value: Any) -> str:
+    if isinstance(value, UnloadedTorchTensor):
+        return "a torch tensor"
+    return f"a {type(value).__name__}"
+
+
+def _array(path: Path, where: str, value: Any, shapes: tuple[tuple[int, ...], ...], out_shape: tuple[int, ...],
+           dtype: type) -> np.ndarray:
+    """``value`` as a finite numeric array of one of ``shapes``, reshaped to ``out_shape``."""
+    if isinstance(value, (list, tuple)):
+        try:
+            value = np.asarray(value)
+        except ValueError:
+            raise InputError(path, f"has a ragged list in {where}") from None
+    if not isinstance(value, np.ndarray):
+        raise InputError(path, f"has {_type_name(value)} in {where} where a numeric array belongs")
+    if value.dtype.kind not in "iuf":
+        raise InputError(path, f"has a {value.dtype} array in {where} where a numeric array belongs")
+    if value.shape not in shapes:
+        want = " or ".join(str(s) for s in shapes)
+        raise InputError(path, f"has {where} of shape {value.shape}, expected {want}")
+    if value.dtype.kind == "f" and not np.isfinite(value).all():
+        raise InputError(path, f"has NaN or infinite values in {where}")
+    return value.reshape(out_shape).astype(dtype)
+
+
+def _scalar(path: Path, where: str, value: Any) -> float:
+    if isinstance(value, np.ndarray) and value.size == 1 and value.dtype.kind in "iuf":
+        value = value.reshape(()).item()
+    if isinstance(value, np.generic) and value.dtype.kind in "iuf":
+        value = value.item()
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(path, f"has {_type_name(value)} in {where} where a number belongs")
+    value = float(value)
+    if not np.isfinite(value):
+        raise InputError(path, f"has a NaN or infinite {where}")
+    if value <= 0:
+        raise InputError(path, f"has a non-positive {where} ({value:g})")
+    return value
+
+
+def _detection(path: Path, k: int, person: Any, bbox: Any) -> Detection:
+    where = f"pred_output_list[{k}]"
+    if not isinstance(person, dict):
+        raise InputError(path, f"has {_type_name(person)} in {where} where a person's dict belongs")
+    for key in ("pred_body_pose", "pred_betas", "pred_camera", "bbox_top_left", "bbox_scale_ratio"):
+        if key not in person:
+            raise InputError(path, f"has no '{key}' in {where}")
+    joints_key = next((key for key in ("pred_body_joints_img", "pred_joints_img") if key in person), None)
+    joints = None
+    if joints_key is not None and person[joints_key] is not None:
+        joints = _array(path, f"{where}['{joints_key}']", person[joints_key],
+                        ((N_BODY_JOINTS_IMG, 3),), (N_BODY_JOINTS_IMG, 3), np.float64)
+    return Detection(
+        bbox_xywh=_array(path, f"body_bbox_list[{k}]", bbox, ((4,), (1, 4)), (4,), np.float64),
+        pose_aa=_array(path, f"{where}['pred_body_pose']", person["pred_body_pose"], ((1, 72), (72,)), (72,),
+                       np.float32),
+        betas=_array(path, f"{where}['pred_betas']", person["pred_betas"], ((1, 10), (10,)), (10,), np.float32),
+        camera_wp=_array(path, f"{where}['pred_camera']", person["pred_camera"], ((3,), (1, 3)), (3,), np.float64),
+        bbox_top_left=_array(path, f"{where}['bbox_top_left']", person["bbox_top_left"], ((2,), (1, 2)), (2,),
+                             np.float64),
+        bbox_scale_ratio=_scalar(path, f"{where}['bbox_scale_ratio']", person["bbox_scale_ratio"]),
+        joints_img=joints,
+    )
+
+
+def read_frame_file(path: Path) -> tuple[str, list[Detection]]:
+    """(demo type, detections) of one ``*_prediction_result.pkl``; InputError naming it if unusable."""
+    path = Path(path)
+    data = load_pickle(path)
+    if not isinstance(data, dict):
+        raise InputError(path, f"holds {_type_name(data)}, not the dict a FrankMocap prediction file holds")
+    if "pred_output_list" not in data:
+        raise InputError(path, "has no 'pred_output_list', so it is not a FrankMocap prediction file")
+    demo_type = data.get("demo_type")
+    outputs = data["pred_output_list"]
+    if not isinstance(outputs, (list, tuple)):
+        raise InputError(path, f"has {_type_name(outputs)} as 'pred_output_list' where a list belongs")
+    if demo_type is None:  # not written by save_pred_to_pkl; guess from the keys
+        first = next((p for p in outputs if isinstance(p, dict)), {})
+        demo_type = "hand" if "left_hand" in first else "frank" if "pred_body_joints_img" in first else "body"
+    if demo_type == "hand":
+        raise InputError(path, HAND_PROBLEM)
+    if demo_type not in ("body", "frank"):
+        raise InputError(path, f"has demo_type {demo_type!r}; expected 'body' or 'frank'")
+    bboxes = data.get("body_bbox_list")
+    if not isinstance(bboxes, (list, tuple)):
+        raise InputError(path, "has no 'body_bbox_list' list")
+    if len(bboxes) != len(outputs):
+        raise InputError(path, f"has {len(bboxes)} body bboxes but {len(outputs)} entries in 'pred_output_list'")
+    detections = [
+        _detection(path, k, person, bboxes[k])
+        for k, person in enumerate(outputs)
+        if person is not None
+    ]
+    return demo_type, detections
+
+
+def load_mocap(folder: Path, n_video_frames: int | None = None) -> MocapFrames:
+    """Read every ``*_prediction_result.pkl`` in ``folder`` (not recursively).
+
+    Frame indices come from the file names: ``00042`` (video input, FrankMocap's ``%05d`` of the
+    0-based frame index) and ``scene_00042`` (webcam) give frame 42. If any name is something
+    else (image-folder input keeps the images' own basenames), the files are numbered 0, 1, 2...
+    in natural sort order of their names (``img2`` before ``img10``) instead; frames without a
+    detection leave no file, so in that case the numbering skips them and no gaps can be seen.
+
+    A file that is unreadable, truncated, refused by the safe unpickler, or holds arrays of the
+    wrong shape or non-finite values is put in ``skipped`` with its reason and treated as a
+    frame without detections. Errors (:class:`InputError`): no such folder; no prediction files;
+    no file readable; a frame index at or beyond ``n_video_frames``; only hand-demo outputs;
+    body-demo and frank-demo outputs mixed in one folder; two files for one frame.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(folder, "is not a folder" if folder.exists() else "does not exist")
+    files = sorted(p for p in folder.iterdir() if p.name.endswith(SUFFIX) and not p.name.startswith("."))
+    if not files:
+        raise InputError(folder, f"holds no FrankMocap *{SUFFIX} files")
+    indices, from_names = _frame_indices(files)
+    seen: dict[int, Path] = {}
+    for f in files:
+        if indices[f] in seen:
+            raise InputError(f, f"is a second file for frame {indices[f]} (with {seen[indices[f]].name})")
+        seen[indices[f]] = f
+    if n_video_frames is not None:
+        for f in files:
+            if indices[f] >= n_video_frames:
+                what = f"frame {indices[f]}" if from_names else f"file number {indices[f] + 1} in sorted order"
+                raise InputError(f, f"is for {what}, but the video has only {n_video_frames} frames "
+                                    f"(0 to {n_video_frames - 1})")
+
+    frames: dict[int, list[Detection]] = {}
+    skipped: list[tuple[str, str]] = []
+    types: dict[str, Path] = {}
+    hand_files: list[Path] = []
+    first_error: tuple[str, str] | None = None
+    for f in sorted(files, key=lambda p: indices[p]):
+        try:
+            demo_type, detections = read_frame_file(f)
+        except InputError as err:
+            if err.problem == HAND_PROBLEM:
+                hand_files.append(f)
+            skipped.append((f.name, err.problem))
+            first_error = first_error or skipped[-1]
+            continue
+        types.setdefault(demo_type, f)
+        frames[indices[f]] = detections
+    if not frames:
+        if hand_files and len(hand_files) == len(files):
+            raise InputError(folder, f"holds FrankMocap hand-demo outputs only (e.g. {hand_files[0].name}); "
+                                     f"{NEEDS_BODY}")
+        assert first_error is not None
+        raise InputError(folder, f"has no readable FrankMocap prediction file: all {len(files)} failed "
+                                 f"(first: {first_error[0]} {first_error[1]})")
+    if len(types) > 1:
+        raise InputError(folder, f"mixes FrankMocap body-demo and frank-demo outputs ({types['body'].name} is "
+                                 f"'body', {types['frank'].name} is 'frank'); keep one run per folder")
+    return MocapFrames(
+        folder=folder,
+        n_frames_hint=n_video_frames,
+        frames=frames,
+        skipped=skipped,
+        demo_type=next(iter(types)),
+    )

@@ -1,0 +1,35 @@
+"""Printing evaluation tables and storing them in a model card."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+from vidforecast.io_utils import write_text_atomic
+from vidforecast.weights import card_path
+
+METRICS = (("mpjpe_mm", "MPJPE mm"), ("root_mm", "root mm"), ("orient_deg", "orient deg"))
+
+
+def print_tables(result: dict, console: Console | None = None) -> None:
+    console = console or Console()
+    for split, body in result["splits"].items():
+        table = Table(title=f"{split} ({body['windows']} windows)")
+        table.add_column("model")
+        table.add_column("metric")
+        for ms in body["horizons_ms"]:
+            table.add_column(f"{ms} ms", justify="right")
+        for model, metrics in body["models"].items():
+            for key, label in METRICS:
+                table.add_row(model, label, *(f"{v:.1f}" if "mm" in key else f"{v:.2f}" for v in metrics[key]))
+        console.print(table)
+
+
+def store_in_card(weights: Path, result: dict) -> None:
+    path = card_path(weights)
+    card = json.loads(path.read_text()) if path.exists() else {}
+    card["evaluation"] = result
+    write_text_atomic(path, json.dumps(card, indent=2) + "\n")
