@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-$(shell cat pyproject.toml | sha1sum | cut -c1-12)
 DATA ?= ../shared/data
 
-.PHONY: install test test-fast demo bench data-check data-build clean
+.PHONY: install system-libs test test-fast demo bench data-check data-build clean
 
 $(STAMP): pyproject.toml
 	@command -v python3 >/dev/null || { echo "python3 is required"; exit 1; }
@@ -14,11 +14,21 @@ $(STAMP): pyproject.toml
 	@# torch may pull a multi-GB CUDA build.
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet "torch==2.13.0" || $(PY) -m pip install --quiet "torch>=2.2,<=2.14.1"
-	$(PY) -m pip install --quiet -e ".[dev]"
+	$(PY) -m pip install --quiet -e ".[dev,render]"
+	@# after pyrender, which pins PyOpenGL 3.1.0 (no OSMesa support); pip's conflict warning is expected
+	$(PY) -m pip install --quiet "PyOpenGL>=3.1.5"
+	@$(MAKE) --no-print-directory system-libs
 	@rm -f $(VENV)/.installed-*
 	@touch $(STAMP)
 
 install: $(STAMP)
+
+# Offscreen rendering needs the system's OpenGL and OSMesa libraries (Debian/Ubuntu names).
+system-libs:
+	@if ldconfig -p 2>/dev/null | grep -q libOSMesa; then echo "OSMesa: present"; \
+	elif command -v apt-get >/dev/null && [ "$$(id -u)" = 0 ]; then \
+	  apt-get install -y -qq libgl1 libosmesa6 >/dev/null 2>&1 || (apt-get update -qq && apt-get install -y -qq libgl1 libosmesa6); \
+	else echo "OSMesa is missing: install it yourself (Debian/Ubuntu: sudo apt-get install libgl1 libosmesa6); rendering is skipped until then"; fi
 
 test: $(STAMP)
 	$(PY) -m pytest -q

@@ -49,12 +49,12 @@ def run_check(
                 from vidforecast.datasets.convert import default_cache_dir
 
                 for path in write_cache(spec.name, results, cache_dir or default_cache_dir()):
-                    console.print(f"cached {path}")
+                    console.print(f"cached {path}", soft_wrap=True)
             reports.append(report)
     console.print(report_table(reports))
     for report in reports:
         for bad in report.failed:
-            console.print(f"[yellow]skipped[/yellow] {bad['error']}", highlight=False)
+            console.print(f"[yellow]skipped[/yellow] {bad['error']}", highlight=False, soft_wrap=True)
     return reports
 
 

@@ -1,0 +1,155 @@
+import numpy as np
+import pytest
+
+from vidforecast import render
+from vidforecast.skeleton import PARENTS, REST_JOINTS_M
+
+GL_OK, GL_REASON = render.renderer_available()
+needs_gl = pytest.mark.skipif(not GL_OK, reason=f"offscreen OpenGL (OSMesa) is not available: {GL_REASON}")
+
+GREEN = (0.0, 0.8, 0.0, 1.0)
+RED = (0.9, 0.0, 0.0, 1.0)
+# deliberately off-centre, non-square pixels: catches swapped or flipped axes
+CAMERA = render.Camera(fx=300.0, fy=330.0, cx=150.0, cy=110.0, width=320, height=240)
+
+
+def t_pose(x=0.0, y=0.0, z=3.0):
+    """The SMPL rest skeleton facing the camera, OpenCV camera axes (y down): 180 deg about x."""
+    return REST_JOINTS_M * [1.0, -1.0, -1.0] + [x, y, z]
+
+
+def is_colour(px, rgb):
+    """px (..., 4) uint8 is drawn and its dominant channel is that of rgb."""
+    px = np.asarray(px, dtype=int)
+    main = int(np.argmax(rgb[:3]))
+    others = [c for c in range(3) if c != main]
+    return (px[..., 3] == 255) & np.all(px[..., [main]] > px[..., others] + 60, axis=-1)
+
+
+@pytest.fixture(scope="module")
+def renderer():
+    r = render.SkeletonRenderer(CAMERA, PARENTS)
+    yield r
+    r.close()
+
+
+def test_renderer_available_reports_a_reason():
+    ok, text = render.renderer_available()
+    assert isinstance(ok, bool) and isinstance(text, str) and text
+    if ok:
+        assert "OpenGL" in text
+
+
+@needs_gl
+def test_one_skeleton_is_green_where_its_joints_project(renderer):
+    joints = t_pose(z=3.0)
+    img = renderer.render([(joints, GREEN)])
+    assert img.shape == (240, 320, 4) and img.dtype == np.uint8
+    uv = np.rint(CAMERA.project(joints)).astype(int)
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] < 320) & (uv[:, 1] >= 0) & (uv[:, 1] < 240)
+    assert inside.sum() >= 20
+    px = img[uv[inside, 1], uv[inside, 0]]
+    assert is_colour(px, GREEN).all()
+    for corner in (img[0, 0], img[0, -1], img[-1, 0], img[-1, -1]):
+        assert corner[3] == 0
+    assert 0.005 < (img[..., 3] > 0).mean() < 0.5
+    # head above feet: camera y is down, so the head's row is smaller
+    head, l_ankle = uv[15], uv[7]
+    assert head[1] < l_ankle[1]
+    assert is_colour(img[head[1], head[0]], GREEN)
+
+
+@needs_gl
+@pytest.mark.parametrize("point", [(0.0, 0.0, 2.0), (0.4, -0.25, 2.5), (-0.6, 0.3, 3.0), (0.2, 0.5, 1.5)])
+def test_projection_matches_the_opencv_pinhole(renderer, point):
+    one = render.SkeletonRenderer(CAMERA, np.array([-1]), render.SkeletonStyle(joint_radius_m=0.02))
+    try:
+        img = one.render([(np.array([point]), GREEN)])
+    finally:
+        one.close()
+    ys, xs = np.nonzero(img[..., 3])
+    assert len(xs) > 10
+    expected = CAMERA.project(np.array(point))
+    assert np.hypot(xs.mean() - expected[0], ys.mean() - expected[1]) < 0.5  # measured: < 0.1 px
+
+
+@needs_gl
+def test_two_skeletons_two_colours(renderer):
+    left, right = t_pose(x=-0.9, z=4.0), t_pose(x=0.9, z=4.0)
+    img = renderer.render([(left, RED), (right, GREEN)])
+    for joints, colour, other in ((left, RED, GREEN), (right, GREEN, RED)):
+        uv = np.rint(CAMERA.project(joints[[0, 3, 6, 9, 12, 15]])).astype(int)  # the spine, never hidden by the other
+        px = img[uv[:, 1], uv[:, 0]]
+        assert is_colour(px, colour).all()
+        assert not is_colour(px, other).any()
+
+
+@needs_gl
+def test_nearer_skeleton_hides_farther_and_alpha_is_the_colours(renderer):
+    near, far = t_pose(z=2.5), t_pose(z=5.0)
+    img = renderer.render([(far, RED), (near, (0.0, 0.8, 0.0, 0.5))])
+    uv = np.rint(CAMERA.project(near[[0, 3, 6]])).astype(int)
+    px = img[uv[:, 1], uv[:, 0]]
+    assert np.isin(px[:, 3], [127, 128]).all() and (px[:, 1] > px[:, 0] + 60).all()
+
+
+@needs_gl
+def test_empty_missing_and_bad_input(renderer):
+    assert not renderer.render([]).any()
+    gone = np.full((24, 3), np.nan)
+    assert not renderer.render([(gone, GREEN)]).any()
+    behind = t_pose(z=-3.0)
+    assert not renderer.render([(behind, GREEN)]).any()
+    partial = t_pose()
+    partial[20:] = np.nan  # wrists and hands unknown: the rest is still drawn
+    assert renderer.render([(partial, GREEN)])[..., 3].any()
+    with pytest.raises(ValueError):
+        renderer.render([(np.zeros((10, 3)), GREEN)])
+    with pytest.raises(ValueError):
+        renderer.render([(t_pose(), (0, 255, 0, 255))])
+
+
+@needs_gl
+def test_shader_programs_are_compiled_once(renderer):
+    """Regression: under OSMesa pyrender's own cache missed on every draw (see render._make_program_cache)."""
+    for i in range(3):
+        renderer.render([(t_pose(x=0.1 * i), GREEN), (t_pose(x=-0.5), RED)])
+    assert len(renderer._r._renderer._program_cache._program_cache) == 1
+
+
+def test_composite_is_alpha_blending():
+    frame = np.array([[[10, 20, 30], [10, 20, 30], [10, 20, 30], [200, 100, 0]]], np.uint8)  # BGR
+    over = np.array([[[255, 0, 0, 0], [255, 0, 0, 255], [0, 0, 255, 128], [0, 0, 0, 0]]], np.uint8)  # RGBA
+    out = render.composite(frame, over)
+    assert out.dtype == np.uint8 and out.shape == frame.shape
+    assert out[0, 0].tolist() == [10, 20, 30]  # transparent: frame unchanged
+    assert out[0, 1].tolist() == [0, 0, 255]  # opaque red (RGB) is BGR (0, 0, 255)
+    a = 128 / 255
+    assert out[0, 2].tolist() == [round(255 * a + 10 * (1 - a)), round(20 * (1 - a)), round(30 * (1 - a))]
+    assert out[0, 3].tolist() == [200, 100, 0]
+    assert frame[0, 1].tolist() == [10, 20, 30]  # input untouched
+    assert render.composite(frame, np.zeros((1, 4, 4), np.uint8)).tolist() == frame.tolist()
+    with pytest.raises(ValueError):
+        render.composite(frame, np.zeros((2, 4, 4), np.uint8))
+
+
+def test_forecast_colours_are_graded_greens():
+    cols = render.forecast_colours(5)
+    assert len(cols) == 5 and render.forecast_colours(0) == []
+    assert len(render.forecast_colours(1)) == 1
+    for r, g, b, a in cols:
+        assert g > r + 0.3 and g > b + 0.3 and a == 1.0
+    brightness = [sum(c[:3]) for c in cols]
+    assert brightness == sorted(brightness, reverse=True)  # light (near future) -> dark (1 s)
+    r, g, b, _ = render.OBSERVED_RGBA
+    assert r > g + 0.5 and r > b + 0.5
+
+
+def test_skeleton_geometry_counts():
+    style = render.SkeletonStyle(sphere_subdivisions=1, cylinder_sections=8)
+    pos, nrm, faces, owner = render.skeleton_geometry(np.stack([t_pose(), t_pose(x=1)]), PARENTS, style)
+    n_sphere, n_tube = 42, 16
+    assert len(pos) == len(nrm) == len(owner) == 2 * (24 * n_sphere + 23 * n_tube)
+    assert faces.max() < len(pos)
+    assert np.allclose(np.linalg.norm(nrm, axis=1), 1.0, atol=1e-5)
+    assert set(owner.tolist()) == {0, 1}

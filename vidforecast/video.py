@@ -1,0 +1,309 @@
+"""Reading and writing video files.
+
+Reading goes through OpenCV. Writing prefers H.264 (libx264, yuv420p, ``+faststart``), which
+every browser plays, through the ffmpeg binary that the ``imageio-ffmpeg`` wheel ships; where
+that is missing it falls back to OpenCV's MPEG-4 Part 2 ('mp4v') encoder with a warning (such
+a file plays in VLC and most desktop players, but not in most browsers).
+
+A :class:`VideoWriter` writes to a temporary file beside its target and renames it onto the
+target only when it is closed without error, so a crash never leaves a half-written video.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import math
+import os
+import subprocess
+import tempfile
+import warnings
+from dataclasses import dataclass
+from fractions import Fraction
+from pathlib import Path
+from typing import Iterator
+
+import cv2
+import numpy as np
+
+from vidforecast.errors import InputError
+from vidforecast.io_utils import atomic_path
+
+log = logging.getLogger(__name__)
+
+ENCODER_X264 = "libx264 (imageio-ffmpeg)"
+ENCODER_MP4V = "mp4v (OpenCV)"
+MIN_FPS, MAX_FPS = 1.0, 240.0
+# libx264 settings: "veryfast" keeps encoding well ahead of rendering on a 2-core machine;
+# CRF 20 is visually clean for thin skeleton overlays.
+X264_PRESET = "veryfast"
+X264_CRF = 20
+
+
+@dataclass
+class VideoInfo:
+    path: Path
+    fps: float
+    width: int
+    height: int
+    n_frames: int  # as the container reports it: exact for files we write, an estimate for some others
+
+
+def _open_capture(path: Path) -> cv2.VideoCapture:
+    if not path.exists():
+        raise InputError(path, "does not exist")
+    if path.is_dir():
+        raise InputError(path, "is a folder, not a video file")
+    if not os.access(path, os.R_OK):
+        raise InputError(path, "is not readable (permission denied)")
+    cap = cv2.VideoCapture(str(path))
+    if not cap.isOpened():
+        cap.release()
+        raise InputError(path, "cannot be opened as a video (OpenCV found no readable video stream)")
+    return cap
+
+
+def probe(path: str | Path) -> VideoInfo:
+    """Frame rate, size and frame count of a video; :class:`InputError` if it cannot be used."""
+    path = Path(path)
+    cap = _open_capture(path)
+    try:
+        fps = float(cap.get(cv2.CAP_PROP_FPS))
+        width = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH))
+        height = int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        n_frames = max(int(cap.get(cv2.CAP_PROP_FRAME_COUNT)), 0)
+        ok, frame = cap.read()
+    finally:
+        cap.release()
+    if not ok or frame is None or width <= 0 or height <= 0:
+        raise InputError(path, "has no decodable video frames")
+    if not math.isfinite(fps) or not (MIN_FPS <= fps <= MAX_FPS):
+        raise InputError(
+            path,
+            f"reports an fps of {fps:g}; it needs a constant frame rate between {MIN_FPS:g} and {MAX_FPS:g} "
+            "(re-encode it, e.g. `ffmpeg -i IN -r 30 OUT.mp4`)",
+        )
+    return VideoInfo(path=path, fps=fps, width=width, height=height, n_frames=n_frames)
+
+
+def read_frames(path: str | Path) -> Iterator[np.ndarray]:
+    """Yield the frames of a video in order, each BGR uint8 (H, W, 3)."""
+    path = Path(path)
+    cap = _open_capture(path)
+    try:
+        while True:
+            ok, frame = cap.read()
+            if not ok:
+                return
+            if frame.ndim == 2:
+                frame = cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
+            yield frame
+    finally:
+        cap.release()
+
+
+@functools.lru_cache(maxsize=1)
+def _ffmpeg_with_x264() -> str | None:
+    """Path of imageio-ffmpeg's ffmpeg if it has libx264, else None (the reason goes to the log)."""
+    try:
+        import imageio_ffmpeg
+
+        exe = imageio_ffmpeg.get_ffmpeg_exe()
+    except Exception as err:  # ImportError, or RuntimeError when the binary is missing
+        log.info("imageio-ffmpeg unavailable: %s", err)
+        return None
+    try:
+        out = subprocess.run([exe, "-hide_banner", "-encoders"], capture_output=True, text=True, timeout=30).stdout
+    except (OSError, subprocess.SubprocessError) as err:
+        log.info("%s -encoders failed: %s", exe, err)
+        return None
+    if not any(line.split()[1:2] == ["libx264"] for line in out.splitlines()):
+        log.info("%s has no libx264 encoder", exe)
+        return None
+    return exe
+
+
+def encoder_available() -> str:
+    """The encoder a :class:`VideoWriter` would use now: ``ENCODER_X264`` or ``ENCODER_MP4V``."""
+    return ENCODER_X264 if _ffmpeg_with_x264() else ENCODER_MP4V
+
+
+class VideoWriter:
+    """Write BGR uint8 frames to a video file, atomically.
+
+    Use as a context manager (or call :meth:`close`, or :meth:`abort` to discard)::
+
+        with VideoWriter("out.mp4", fps=30, width=1280, height=720) as w:
+            for frame in frames:
+                w.write(frame)
+
+    The target appears only when the block ends without an exception. H.264 in yuv420p needs
+    even dimensions: an odd width or height is padded by one replicated column or row, so the
+    file's size is ``(out_width, out_height)``.
+    """
+
+    def __init__(self, path: str | Path, fps: float, width: int, height: int):
+        self.path = Path(path)
+        fps = float(fps)
+        if not math.isfinite(fps) or fps <= 0:
+            raise ValueError(f"fps must be a positive number, got {fps}")
+        if int(width) <= 0 or int(height) <= 0:
+            raise ValueError(f"width and height must be positive, got {width}x{height}")
+        self.fps = fps
+        self.width, self.height = int(width), int(height)
+        self.out_width, self.out_height = self.width + self.width % 2, self.height + self.height % 2
+        self.n_written = 0
+        self._closed = True  # until the encoder has started
+        self._proc: subprocess.Popen | None = None
+        self._cv: cv2.VideoWriter | None = None
+        self._stderr = None
+        exe = _ffmpeg_with_x264()
+        self.encoder = ENCODER_X264 if exe else ENCODER_MP4V
+        if not exe:
+            warnings.warn(
+                f"{self.path}: ffmpeg with libx264 (imageio-ffmpeg) is unavailable, writing MPEG-4 'mp4v' "
+                "through OpenCV instead; browsers may not play it",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+        # The temporary file sits beside the target with the same suffix (the container follows it).
+        self._atomic = atomic_path(self.path, suffix=self.path.suffix or ".mp4")
+        try:
+            self._tmp = self._atomic.__enter__()  # InputError for a folder that cannot be created or written
+        except OSError as err:  # e.g. the "folder" is a file, or (as root) a read-only file system
+            raise InputError(self.path.parent, f"cannot hold a new file ({err.strerror or err})") from err
+        try:
+            if exe:
+                self._start_ffmpeg(exe)
+            else:
+                self._start_opencv()
+        except BaseException as err:
+            self._release()
+            self._atomic.__exit__(type(err), err, err.__traceback__)  # removes the temporary file
+            raise
+        self._closed = False
+
+    def _start_ffmpeg(self, exe: str) -> None:
+        cmd = [
+            exe, "-y", "-hide_banner", "-loglevel", "error",
+            "-f", "rawvideo", "-pix_fmt", "bgr24", "-s", f"{self.out_width}x{self.out_height}",
+            "-r", str(Fraction(self.fps).limit_denominator(100_000)),  # 29.97 -> 2997/100, exact NTSC stays 30000/1001
+            "-i", "-", "-an",
+            "-c:v", "libx264", "-preset", X264_PRESET, "-crf", str(X264_CRF), "-pix_fmt", "yuv420p",
+            "-movflags", "+faststart",
+        ]
+        if not self.path.suffix:
+            cmd += ["-f", "mp4"]
+        cmd.append(str(self._tmp))
+        self._stderr = tempfile.TemporaryFile()
+        self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._stderr)
+
+    def _start_opencv(self) -> None:
+        fourcc = cv2.VideoWriter_fourcc(*"mp4v")
+        self._cv = cv2.VideoWriter(str(self._tmp), fourcc, self.fps, (self.out_width, self.out_height))
+        if not self._cv.isOpened():
+            raise InputError(self.path, "cannot be written: OpenCV could not open an 'mp4v' video writer")
+
+    def _ffmpeg_error(self) -> str:
+        if self._stderr is None:
+            return ""
+        self._stderr.seek(0)
+        return self._stderr.read().decode(errors="replace").strip()[-2000:]
+
+    def __enter__(self) -> "VideoWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+    def write(self, frame_bgr: np.ndarray) -> None:
+        """Append one BGR uint8 frame of shape (height, width, 3)."""
+        if self._closed:
+            raise RuntimeError(f"{self.path}: write() after close()")
+        frame = np.asarray(frame_bgr)
+        if frame.shape != (self.height, self.width, 3) or frame.dtype != np.uint8:
+            raise ValueError(
+                f"frame must be uint8 of shape {(self.height, self.width, 3)}, got {frame.dtype} {frame.shape}"
+            )
+        if (self.out_width, self.out_height) != (self.width, self.height):
+            frame = cv2.copyMakeBorder(
+                frame, 0, self.out_height - self.height, 0, self.out_width - self.width, cv2.BORDER_REPLICATE
+            )
+        if self._proc is not None:
+            try:
+                self._proc.stdin.write(np.ascontiguousarray(frame).data)
+            except (BrokenPipeError, OSError) as err:
+                self._proc.wait()
+                raise OSError(f"{self.path}: ffmpeg stopped while encoding ({self._ffmpeg_error() or err})") from err
+        else:
+            self._cv.write(frame)
+        self.n_written += 1
+
+    def close(self) -> None:
+        """Finish the file and move it onto the target. Closing twice is harmless."""
+        if self._closed:
+            return
+        try:
+            if self.n_written == 0:
+                raise ValueError(f"{self.path}: no frames were written")
+            if self._proc is not None:
+                self._proc.stdin.close()
+                rc = self._proc.wait()
+                if rc != 0:
+                    raise OSError(f"{self.path}: ffmpeg failed (exit {rc}): {self._ffmpeg_error()}")
+            else:
+                self._cv.release()
+            if self._tmp.stat().st_size == 0:
+                raise OSError(f"{self.path}: the encoder wrote an empty file")
+        except BaseException:
+            self.abort()
+            raise
+        self._closed = True
+        self._release()
+        self._atomic.__exit__(None, None, None)  # renames the temporary file onto the target
+
+    def abort(self) -> None:
+        """Stop encoding and delete the temporary file; the target is left as it was."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._proc is not None and self._proc.poll() is None:
+            self._proc.kill()
+            self._proc.wait()
+        if self._cv is not None:
+            self._cv.release()
+        self._release()
+        try:
+            raise _Aborted()
+        except _Aborted as err:
+            # atomic_path removes its temporary file when the block raises; this exception is ours
+            # and goes no further.
+            try:
+                self._atomic.__exit__(_Aborted, err, err.__traceback__)
+            except _Aborted:
+                pass
+
+    def _release(self) -> None:
+        if self._proc is not None and self._proc.stdin and not self._proc.stdin.closed:
+            try:
+                self._proc.stdin.close()
+            except OSError:
+                pass
+        if self._stderr is not None:
+            self._stderr.close()
+            self._stderr = None
+
+    def __del__(self):
+        # A writer dropped without close() leaves no temporary file behind.
+        try:
+            if not self._closed:
+                self.abort()
+        except Exception:
+            pass
+
+
+class _Aborted(Exception):
+    pass
