@@ -43,7 +43,13 @@ data-build: $(STAMP)
 	$(VENV)/bin/vidforecast data build $(DATA)
 
 demo: $(STAMP)
-	$(VENV)/bin/vidforecast demo
+	@mkdir -p out
+	$(VENV)/bin/vidforecast run samples/walk_turn.mp4 --out out/walk_turn_forecast.mp4 --json out/walk_turn_forecast.json
+	@echo "demo output: out/walk_turn_forecast.mp4 (annotated video) and out/walk_turn_forecast.json (forecasts)"
+
+bench: $(STAMP)
+	@mkdir -p out
+	$(VENV)/bin/vidforecast bench --json out/bench.json
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -158,6 +158,70 @@ def bench(
 
 
 @app.command()
+def run(
+    video: Path = typer.Argument(..., help="The video (any format OpenCV reads)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Annotated video to write (H.264 .mp4)."),
+    mocap: Optional[Path] = typer.Option(None, help="FrankMocap output folder (default: searched beside the video)."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Also export the forecasts as JSON (see `vidforecast schema`)."),
+    focal: Optional[float] = typer.Option(None, help="Focal length in pixels (default sqrt(W^2 + H^2))."),
+    weights: Optional[Path] = typer.Option(None, help="Weights file (default: the shipped weights)."),
+    no_video: bool = typer.Option(False, "--no-video", help="Forecast only; write no video."),
+    person: Optional[list[int]] = typer.Option(None, "--person", help="Only these track ids (repeatable)."),
+    every: int = typer.Option(5, help="Draw every k-th observed and forecast frame."),
+    json_every: int = typer.Option(1, help="Keep every k-th forecast in the JSON."),
+    quiet: bool = typer.Option(False, help="No progress bars."),
+) -> None:
+    """Forecast the next second of every person in VIDEO from its FrankMocap outputs."""
+    from vidforecast.pipeline import RunOptions, run_clip
+
+    if out is None and not no_video:
+        out = video.with_name(video.stem + "_forecast.mp4")
+    opts = RunOptions(out_video=None if no_video else out, json_out=json_out, mocap_dir=mocap, focal_px=focal,
+                      weights=weights, persons=tuple(person) if person else None, every=every,
+                      json_every=json_every, quiet=quiet)
+    try:
+        s = run_clip(video, opts, console)
+    except InputError as err:
+        _fail(str(err))
+    for note in s.notes:
+        console.print(f"[yellow]note[/yellow] {note}", highlight=False, soft_wrap=True)
+    wrote = ", ".join(str(p) for p in (opts.out_video, json_out) if p)
+    console.print(f"{s.persons} persons tracked, {s.frames_forecast} frames forecast, {s.wall_s:.1f} s wall for "
+                  f"{s.video_s:.1f} s of video (real-time factor {s.realtime_factor:.2f})"
+                  + (f"; wrote {wrote}" if wrote else ""), highlight=False, soft_wrap=True)
+
+
+@app.command()
+def batch(
+    in_dir: Path = typer.Argument(..., help="Folder of videos, each with its FrankMocap outputs beside it."),
+    out: Path = typer.Option(..., "--out", help="Output folder."),
+    jobs: int = typer.Option(1, help="Clips processed in parallel."),
+    json_out: bool = typer.Option(False, "--json", help="Also export each clip's forecasts as JSON."),
+    force: bool = typer.Option(False, help="Redo clips whose outputs are newer than their inputs."),
+    weights: Optional[Path] = typer.Option(None, help="Weights file (default: the shipped weights)."),
+    quiet: bool = typer.Option(False, help="No progress bars."),
+) -> None:
+    """Run every video in IN_DIR; a failing clip does not stop the others; exit 0 only if all succeeded."""
+    from vidforecast.batch import print_batch_table, run_batch
+
+    try:
+        rows = run_batch(in_dir, out, jobs=jobs, json_out=json_out, force=force, weights=weights, quiet=quiet, console=console)
+    except InputError as err:
+        _fail(str(err))
+    print_batch_table(rows, Console())
+    if any(r.status == "failed" for r in rows):
+        raise typer.Exit(1)
+
+
+@app.command()
+def schema() -> None:
+    """Print the JSON Schema of the forecast export."""
+    from vidforecast.export import schema as load_schema
+
+    print(json.dumps(load_schema(), indent=2))
+
+
+@app.command()
 def info() -> None:
     """Version, model configurations, default weights and what this machine can do."""
     from vidforecast.info import print_info

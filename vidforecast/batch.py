@@ -1,0 +1,94 @@
+"""``vidforecast batch``: every video of a folder, one summary row each."""
+
+from __future__ import annotations
+
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+from vidforecast.errors import InputError
+
+VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v")
+
+
+@dataclass
+class BatchRow:
+    clip: str
+    status: str  # done | skipped | failed
+    persons: int = 0
+    frames: int = 0
+    seconds: float = 0.0
+    reason: str = ""
+
+
+def _outputs(video: Path, out_dir: Path, json_out: bool) -> list[Path]:
+    outs = [out_dir / f"{video.stem}_forecast.mp4"]
+    return outs + [out_dir / f"{video.stem}_forecast.json"] if json_out else outs
+
+
+def _up_to_date(video: Path, outs: list[Path]) -> bool:
+    if not all(o.exists() for o in outs):
+        return False
+    try:
+        from vidforecast.frankmocap import find_mocap_dir
+
+        inputs = [video.stat().st_mtime, find_mocap_dir(video).stat().st_mtime]
+    except InputError:
+        return False
+    return min(o.stat().st_mtime for o in outs) > max(inputs)
+
+
+def _one(args: tuple[str, str, bool, str | None, bool]) -> BatchRow:
+    from vidforecast.pipeline import RunOptions, run_clip
+
+    video, out_dir, json_out, weights, quiet = args
+    outs = _outputs(Path(video), Path(out_dir), json_out)
+    opts = RunOptions(out_video=outs[0], json_out=outs[1] if json_out else None,
+                      weights=Path(weights) if weights else None, quiet=quiet)
+    try:
+        s = run_clip(Path(video), opts, Console(stderr=True, quiet=quiet))
+    except InputError as err:
+        return BatchRow(Path(video).name, "failed", reason=str(err))
+    except Exception as err:  # one broken clip must not stop the batch; say what happened
+        return BatchRow(Path(video).name, "failed", reason=f"{type(err).__name__}: {err}")
+    return BatchRow(Path(video).name, "done", s.persons, s.frames_forecast, round(s.wall_s, 1), "; ".join(s.notes))
+
+
+def run_batch(in_dir: Path, out_dir: Path, jobs: int = 1, json_out: bool = False, force: bool = False,
+              weights: Path | None = None, quiet: bool = False, console: Console | None = None) -> list[BatchRow]:
+    in_dir, out_dir = Path(in_dir), Path(out_dir)
+    if not in_dir.is_dir():
+        raise InputError(in_dir, "is not a folder")
+    videos = sorted(p for p in in_dir.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES and p.is_file())
+    if not videos:
+        raise InputError(in_dir, f"holds no videos ({', '.join(VIDEO_SUFFIXES)})")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows: dict[str, BatchRow] = {}
+    todo = []
+    for v in videos:
+        if not force and _up_to_date(v, _outputs(v, out_dir, json_out)):
+            rows[v.name] = BatchRow(v.name, "skipped", reason="outputs newer than inputs (use --force)")
+        else:
+            todo.append((str(v), str(out_dir), json_out, str(weights) if weights else None, quiet or jobs > 1))
+    if jobs > 1 and len(todo) > 1:
+        with ProcessPoolExecutor(jobs) as pool:
+            for row in pool.map(_one, todo):
+                rows[row.clip] = row
+    else:
+        for job in todo:
+            row = _one(job)
+            rows[row.clip] = row
+    return [rows[v.name] for v in videos]
+
+
+def print_batch_table(rows: list[BatchRow], console: Console) -> None:
+    table = Table(title="batch")
+    for col in ("clip", "persons", "frames", "seconds", "status", "reason"):
+        table.add_column(col, justify="right" if col in ("persons", "frames", "seconds") else "left")
+    for r in rows:
+        colour = {"done": "green", "skipped": "cyan", "failed": "red"}[r.status]
+        table.add_row(r.clip, str(r.persons), str(r.frames), f"{r.seconds:.1f}", f"[{colour}]{r.status}[/{colour}]", r.reason)
+    console.print(table)

@@ -1,0 +1,81 @@
+"""The JSON export of ``vidforecast run --json``: a versioned document checked against its schema.
+
+The schema ships with the package (``vidforecast/data/forecast_schema.json``; ``vidforecast
+schema`` prints it). Arrays are rounded (metres to 0.1 mm, radians to 1e-5, pixels to 0.01).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+SCHEMA_VERSION = "1.0"
+
+
+def schema() -> dict:
+    return json.loads(resources.files("vidforecast").joinpath("data/forecast_schema.json").read_text())
+
+
+def validate(doc: dict) -> None:
+    """Raise ``jsonschema.ValidationError`` if ``doc`` does not follow the schema."""
+    import jsonschema
+
+    jsonschema.validate(doc, schema())
+
+
+@dataclass
+class PersonForecasts:
+    """All forecasts of one tracked person (camera frame, OpenCV axes, metres, radians).
+
+    frames: (K,) video frame index each forecast is made at; time_s: (K,)
+    observed_pose_aa: (K, 10, 72); observed_translation_m: (K, 10, 3); observed_filled: (K, 10) bool
+    forecast_time_s: (K, 25) absolute times; pose_aa: (K, 25, 72); translation_m: (K, 25, 3)
+    joints_m: (K, 25, 24, 3); joints_px: (K, 25, 24, 2)
+    """
+
+    person_id: int
+    frames: np.ndarray
+    time_s: np.ndarray
+    observed_pose_aa: np.ndarray
+    observed_translation_m: np.ndarray
+    observed_filled: np.ndarray
+    forecast_time_s: np.ndarray
+    pose_aa: np.ndarray
+    translation_m: np.ndarray
+    joints_m: np.ndarray
+    joints_px: np.ndarray
+
+
+def _r(a: np.ndarray, decimals: int) -> list:
+    return np.round(np.asarray(a, dtype=np.float64), decimals).tolist()
+
+
+def person_json(p: PersonForecasts, every: int = 1) -> dict:
+    keep = range(0, len(p.frames), max(1, every))
+    return {"id": int(p.person_id), "forecasts": [{
+        "frame": int(p.frames[k]),
+        "time_s": round(float(p.time_s[k]), 4),
+        "observed": {"translation_m": _r(p.observed_translation_m[k], 4), "pose_aa": _r(p.observed_pose_aa[k], 5),
+                     "filled": [bool(v) for v in p.observed_filled[k]]},
+        "forecast": {"time_s": _r(p.forecast_time_s[k], 4), "pose_aa": _r(p.pose_aa[k], 5),
+                     "translation_m": _r(p.translation_m[k], 4), "joints_m": _r(p.joints_m[k], 4),
+                     "joints_px": _r(p.joints_px[k], 2)},
+    } for k in keep]}
+
+
+def document(video: dict, camera: dict, model: dict, forecast_fps: float, persons: list[PersonForecasts],
+             every: int = 1) -> dict:
+    doc = {"schema_version": SCHEMA_VERSION, "video": video, "camera": camera, "model": model,
+           "forecast_fps": forecast_fps, "persons": [person_json(p, every) for p in persons]}
+    validate(doc)
+    return doc
+
+
+def write_document(path: Path, doc: dict) -> None:
+    from vidforecast.io_utils import write_text_atomic
+
+    write_text_atomic(Path(path), json.dumps(doc, separators=(",", ":")) + "\n")

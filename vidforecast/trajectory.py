@@ -1,0 +1,195 @@
+"""A track as SMPL motion: camera frame in metres, then the model's y-up world, then 25 fps.
+
+Frames, in order:
+
+- **camera frame** (OpenCV axes: x right, y down, z forward; metres): :func:`trajectory_of` turns
+  each detection's weak-perspective camera into the pelvis position (:mod:`vidforecast.camera`)
+  and its crop-relative global orientation into the camera-frame one.
+- **world frame** (the model's: y up, SMPL facing +z at identity orientation; metres): the camera
+  is assumed roughly **level** (its x axis horizontal, no roll, small pitch), so the world is the
+  camera turned by 180 degrees about x: ``v_world = R_CW @ v_camera`` with
+  ``R_CW = diag(1, -1, -1)`` (y down -> y up, z forward -> z backward, x unchanged; the camera sits
+  at the world origin looking along -z). :func:`camera_to_world` applies it to the global
+  orientation (``R_world = R_CW @ R_camera``) and to the translation. A tilted camera shows up as
+  a tilted world (people leaning, walking up or down a slope).
+- **25 fps** (:data:`vidforecast.motion.FPS`): :func:`resample_to` slerps the rotations and
+  interpolates the translation linearly onto the video's 25 fps timeline.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from vidforecast.camera import (
+    Intrinsics,
+    crop_geometry,
+    crop_ray_rotation,
+    pelvis_pixel,
+    pelvis_translation,
+    smooth_scale,
+)
+from vidforecast.motion import FPS
+from vidforecast.rotations import aa_to_matrix, matrix_to_aa
+from vidforecast.tracking import Track
+
+R_CW = np.diag([1.0, -1.0, -1.0])  # camera -> world (a rotation by 180 degrees about x); its own inverse
+
+
+@dataclass
+class Trajectory:
+    """One track as motion in the camera frame, at the video's frame rate (its own frames).
+
+    track_id: the :class:`~vidforecast.tracking.Track`'s id.
+    frames: (K,) int64 video frame indices.
+    times_s: (K,) float64 seconds, frames / video fps.
+    pose_aa: (K, 72) float64 SMPL axis-angle; global orientation (first 3) in the CAMERA frame
+        (OpenCV axes), corrected for the crop's viewing ray; the 23 body joints as FrankMocap gave them.
+    translation_m: (K, 3) float64 pelvis (SMPL joint 0) position, camera frame, metres, with the
+        depth smoothed over time.
+    betas: (K, 10) float32 SMPL shape, per detection.
+    focal_known: False when the focal length was a guess (``Intrinsics.default`` without one):
+        then depth (z) is scaled by f_true / f_guess, and so is motion toward or away from the
+        camera; lateral positions x, y hardly depend on f (x = z (u - cx) / f).
+    """
+
+    track_id: int
+    frames: np.ndarray
+    times_s: np.ndarray
+    pose_aa: np.ndarray
+    translation_m: np.ndarray
+    betas: np.ndarray
+    focal_known: bool = True
+
+    def __len__(self) -> int:
+        return int(self.frames.shape[0])
+
+
+def trajectory_of(track: Track, fps: float, intr: Intrinsics, focal_known: bool,
+                  smooth_window_s: float = 0.3) -> Trajectory:
+    """The camera-frame trajectory of one track.
+
+    Per detection: crop centre and side (:func:`~vidforecast.camera.crop_geometry`); global
+    orientation ``R_ray @ R_crop`` (:func:`~vidforecast.camera.crop_ray_rotation`); pelvis on the
+    ray through its projected pixel at depth ``2 f / (s b) + J0_z``
+    (:func:`~vidforecast.camera.pelvis_translation`). Depth jitter comes from the product s * b
+    (the body's scale in pixels per metre; s alone partly undoes the detector's box jitter), so
+    that product is smoothed over the track's times (:func:`~vidforecast.camera.smooth_scale`,
+    ``smooth_window_s``; 0 turns smoothing off).
+    """
+    if not fps > 0:
+        raise ValueError(f"fps must be positive, not {fps}")
+    dets = track.detections
+    frames = np.asarray(track.frames, dtype=np.int64)
+    times = frames / float(fps)
+    geometry = [crop_geometry(d) for d in dets]
+    centres = np.array([g[0] for g in geometry]).reshape(-1, 2)
+    sides = np.array([g[1] for g in geometry], dtype=np.float64)
+    cams = np.array([d.camera_wp for d in dets], dtype=np.float64).reshape(-1, 3)
+    px_per_m = cams[:, 0] * sides
+    if smooth_window_s > 0 and len(dets) > 1:
+        px_per_m = smooth_scale(px_per_m, times, smooth_window_s)
+    cams_smooth = cams.copy()
+    cams_smooth[:, 0] = px_per_m / sides
+    pelvis_px = np.array([pelvis_pixel(d) for d in dets]).reshape(-1, 2)
+    translation = pelvis_translation(cams_smooth, centres, sides, pelvis_px, intr)
+    pose = np.array([d.pose_aa for d in dets], dtype=np.float64).reshape(-1, 72)
+    if len(dets):
+        r_ray = crop_ray_rotation(centres, intr).reshape(-1, 3, 3)
+        pose[:, :3] = matrix_to_aa(r_ray @ aa_to_matrix(pose[:, :3]))
+    return Trajectory(
+        track_id=int(track.id),
+        frames=frames,
+        times_s=times,
+        pose_aa=pose,
+        translation_m=translation.reshape(-1, 3),
+        betas=np.array([d.betas for d in dets], dtype=np.float32).reshape(-1, 10),
+        focal_known=bool(focal_known),
+    )
+
+
+def _change_frame(pose_aa, translation_m, rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    pose = np.array(pose_aa, dtype=np.float64)
+    trans = np.asarray(translation_m, dtype=np.float64)
+    if pose.shape[-1] != 72 or trans.shape[-1] != 3 or pose.shape[:-1] != trans.shape[:-1]:
+        raise ValueError(f"pose_aa (..., 72) and translation_m (..., 3) do not match: {pose.shape}, {trans.shape}")
+    pose[..., :3] = matrix_to_aa(rot @ aa_to_matrix(pose[..., :3]))
+    return pose, trans @ rot.T
+
+
+def camera_to_world(pose_aa, translation_m) -> tuple[np.ndarray, np.ndarray]:
+    """Camera frame (OpenCV) -> the model's y-up world, for a level camera (module docstring).
+
+    pose_aa (..., 72): only the global orientation changes, ``R_world = R_CW @ R_camera``;
+    translation_m (..., 3): ``R_CW @ t``. Returns new arrays (float64).
+    """
+    return _change_frame(pose_aa, translation_m, R_CW)
+
+
+def world_to_camera(pose_aa, translation_m) -> tuple[np.ndarray, np.ndarray]:
+    """The inverse of :func:`camera_to_world`."""
+    return _change_frame(pose_aa, translation_m, R_CW.T)
+
+
+@dataclass
+class Resampled:
+    """A trajectory on a regular grid of the video's timeline.
+
+    times_s: (M,) grid times, seconds, multiples of 1 / fps_out (so tracks share a timeline).
+    pose_aa: (M, 72) slerped per joint. translation_m: (M, 3) linear in time.
+    observed: (M,) bool, False for grid points inside a gap of the track longer than
+        max_gap_s (their values are interpolated across the gap all the same: a placeholder
+        for the model's occlusion recovery to replace).
+    fps: the grid's rate.
+    """
+
+    times_s: np.ndarray
+    pose_aa: np.ndarray
+    translation_m: np.ndarray
+    observed: np.ndarray
+    fps: float = FPS
+
+
+def resample_to(pose_aa, translation_m, times_s, fps_out: float = FPS, max_gap_s: float = 0.4) -> Resampled:
+    """Resample (K, 72) poses and (K, 3) translations sampled at ``times_s`` onto a 1/fps_out grid.
+
+    The grid is every multiple of 1 / fps_out from the first sample time to the last (both within
+    1e-9 s). Rotations: per-joint slerp (``scipy.spatial.transform.Slerp``) between the two
+    neighbouring samples; translation: linear. Any frame (camera or world) works, rotations and
+    translations just have to be in the same one.
+    """
+    pose = np.asarray(pose_aa, dtype=np.float64)
+    trans = np.asarray(translation_m, dtype=np.float64)
+    t = np.asarray(times_s, dtype=np.float64).reshape(-1)
+    if pose.shape != (t.size, 72) or trans.shape != (t.size, 3):
+        raise ValueError(f"expected pose_aa ({t.size}, 72) and translation_m ({t.size}, 3), "
+                         f"got {pose.shape} and {trans.shape}")
+    if not fps_out > 0:
+        raise ValueError(f"fps_out must be positive, not {fps_out}")
+    if t.size and np.any(np.diff(t) <= 0):
+        raise ValueError("times_s must be strictly increasing")
+    if t.size == 0:
+        return Resampled(np.zeros(0), np.zeros((0, 72)), np.zeros((0, 3)), np.zeros(0, dtype=bool), fps_out)
+    eps = 1e-9
+    first = int(np.ceil(t[0] * fps_out - eps * fps_out))
+    last = int(np.floor(t[-1] * fps_out + eps * fps_out))
+    grid = np.arange(first, last + 1) / fps_out
+    if grid.size == 0:
+        return Resampled(grid, np.zeros((0, 72)), np.zeros((0, 3)), np.zeros(0, dtype=bool), fps_out)
+    query = np.clip(grid, t[0], t[-1])
+    if t.size == 1:
+        return Resampled(grid, np.repeat(pose, grid.size, 0), np.repeat(trans, grid.size, 0),
+                         np.ones(grid.size, dtype=bool), fps_out)
+    out_pose = np.empty((grid.size, 72))
+    for j in range(24):
+        slerp = Slerp(t, Rotation.from_rotvec(pose[:, 3 * j:3 * j + 3]))
+        out_pose[:, 3 * j:3 * j + 3] = slerp(query).as_rotvec()
+    out_trans = np.stack([np.interp(query, t, trans[:, k]) for k in range(3)], axis=1)
+    # a grid point is observed when it sits on a sample or between two samples at most max_gap_s apart
+    hi = np.clip(np.searchsorted(t, query, side="left"), 1, t.size - 1)
+    lo = hi - 1
+    on_sample = (np.abs(query - t[lo]) <= eps) | (np.abs(query - t[hi]) <= eps)
+    observed = on_sample | (t[hi] - t[lo] <= max_gap_s + eps)
+    return Resampled(grid, out_pose, out_trans, observed, fps_out)
