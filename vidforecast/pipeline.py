@@ -25,6 +25,7 @@ from vidforecast.camera import Intrinsics, project
 from vidforecast.errors import InputError
 from vidforecast.export import PersonForecasts, document, write_document
 from vidforecast.forecast import predict
+from vidforecast.io_utils import ensure_writable_folder
 from vidforecast.frankmocap import find_mocap_dir, load_mocap
 from vidforecast.model import TwoChannelTransformer
 from vidforecast.motion import FPS
@@ -151,6 +152,9 @@ def run_clip(video: Path, opts: RunOptions, console: Console | None = None,
     start = time.perf_counter()
     summary = ClipSummary(video=str(video))
     stage = lambda name, t0: summary.stage_s.__setitem__(name, round(time.perf_counter() - t0, 3))  # noqa: E731
+    for out in (opts.out_video, opts.json_out):  # fail before the work, not after it
+        if out is not None:
+            ensure_writable_folder(Path(out))
     t0 = time.perf_counter()
     info = probe(video)
     mocap = load_mocap(opts.mocap_dir or find_mocap_dir(Path(video)), info.n_frames)

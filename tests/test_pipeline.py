@@ -1,0 +1,130 @@
+"""End to end: `vidforecast run` on a short generated clip, and its bad-input sentences."""
+
+import json
+import os
+import pickle
+import shutil
+
+import cv2
+import jsonschema
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from vidforecast.cli import app
+from vidforecast.export import schema
+from vidforecast.model import CONFIGS, TwoChannelTransformer
+from vidforecast.render import renderer_available
+from vidforecast.synthetic import EstimatorNoise, generated_walk, make_clip
+from vidforecast.video import read_frames
+from vidforecast.weights import save_model
+
+needs_render = pytest.mark.skipif(not renderer_available()[0], reason=f"offscreen rendering unavailable: {renderer_available()[1]}")
+
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory):
+    root = tmp_path_factory.mktemp("clip")
+    walk = generated_walk(45, fps=30.0, start_xz=(-1.0, -4.0))
+    make_clip(root / "walk.mp4", root / "walk" / "mocap", [walk], fps=30.0, size=(320, 240), seed=0,
+              noise=EstimatorNoise.none(), ground_truth=None, label=None)
+    # untrained but for one bias: zero-velocity shifted 0.3 m sideways, so green never hides under red
+    model = TwoChannelTransformer(CONFIGS["tiny"])
+    model.temporal_channel.decoder.bias.data[72] = 0.3
+    save_model(model, root / "tiny.safetensors")
+    return root
+
+
+def _run(*args):
+    return CliRunner().invoke(app, ["run", *map(str, args), "--quiet"])
+
+
+@needs_render
+def test_run_draws_green_forecasts_where_they_project_and_writes_valid_json(clip, tmp_path):
+    out, js = tmp_path / "annotated.mp4", tmp_path / "forecasts.json"
+    result = _run(clip / "walk.mp4", "--out", out, "--json", js, "--weights", clip / "tiny.safetensors")
+    assert result.exit_code == 0, result.output
+    assert "1 persons tracked" in result.output
+    doc = json.loads(js.read_text())
+    jsonschema.validate(doc, schema())
+    person = doc["persons"][0]
+    assert person["forecasts"], "no forecasts"
+    frames_in = list(read_frames(clip / "walk.mp4"))
+    frames_out = list(read_frames(out))
+    assert len(frames_out) == len(frames_in) == doc["video"]["frames"]
+    fc = person["forecasts"][-1]
+    img = frames_out[fc["frame"]].astype(int)
+    b, g, r = img[..., 0], img[..., 1], img[..., 2]
+    green = (g > r + 40) & (g > b + 40)
+    hits = 0
+    for u, v in np.array(fc["forecast"]["joints_px"][-1]).round().astype(int):  # the last green skeleton
+        if 2 <= u < img.shape[1] - 2 and 2 <= v < img.shape[0] - 2:
+            hits += green[v - 2 : v + 3, u - 2 : u + 3].any()
+    assert hits >= 18, hits
+    for corner in (green[:20, :20], green[:20, -20:], green[-20:, :20], green[-20:, -20:]):
+        assert not corner.any()
+    assert not any(name.startswith(".annotated") for name in os.listdir(tmp_path))  # no temporary left
+
+
+def test_no_video_mode_and_thinned_json(clip, tmp_path):
+    js = tmp_path / "f.json"
+    result = _run(clip / "walk.mp4", "--no-video", "--json", js, "--json-every", "4", "--weights", clip / "tiny.safetensors")
+    assert result.exit_code == 0, result.output
+    full = len(range(9 * 30 // 25, 45))  # frames with 10 samples of 25 fps history
+    assert abs(len(json.loads(js.read_text())["persons"][0]["forecasts"]) - (full + 3) // 4) <= 1
+    assert not list(tmp_path.glob("*.mp4"))
+
+
+def test_bad_inputs_get_one_sentence_and_a_nonzero_exit(clip, tmp_path):
+    weights = ["--weights", clip / "tiny.safetensors", "--no-video"]
+    r = _run(tmp_path / "missing.mp4", *weights)
+    assert r.exit_code == 1 and "missing.mp4" in r.output
+    empty = tmp_path / "empty_mocap"
+    empty.mkdir()
+    r = _run(clip / "walk.mp4", "--mocap", empty, *weights)
+    assert r.exit_code == 1 and "holds no FrankMocap" in r.output
+    # nothing found beside a video: says where it looked
+    lonely = tmp_path / "lonely.mp4"
+    shutil.copy(clip / "walk.mp4", lonely)
+    r = _run(lonely, *weights)
+    assert r.exit_code == 1 and "looked in" in r.output
+    # frame files beyond the video's end
+    far = tmp_path / "far"
+    shutil.copytree(clip / "walk" / "mocap", far)
+    shutil.copy(far / "00010_prediction_result.pkl", far / "00999_prediction_result.pkl")
+    r = _run(clip / "walk.mp4", "--mocap", far, *weights)
+    assert r.exit_code == 1 and "00999_prediction_result.pkl" in r.output
+    # no writable output folder
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    r = _run(clip / "walk.mp4", "--json", blocker / "out.json", "--weights", clip / "tiny.safetensors", "--no-video")
+    assert r.exit_code == 1 and "a_file" in r.output
+
+
+class _Evil:
+    def __reduce__(self):
+        return (os.system, ("touch EVIL_MARKER",))
+
+
+def test_a_malicious_frame_among_good_ones_is_skipped_and_named(clip, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    mocap = tmp_path / "mocap"
+    shutil.copytree(clip / "walk" / "mocap", mocap)
+    (mocap / "00020_prediction_result.pkl").write_bytes(pickle.dumps(_Evil()))
+    r = _run(clip / "walk.mp4", "--mocap", mocap, "--no-video", "--weights", clip / "tiny.safetensors")
+    assert r.exit_code == 0, r.output
+    assert "00020_prediction_result.pkl" in r.output and "refusing to run code" in r.output
+    assert not (tmp_path / "EVIL_MARKER").exists()
+
+
+def test_a_person_with_too_little_history_is_skipped_and_said(tmp_path):
+    short = generated_walk(9, fps=30.0, start_xz=(0.5, -4.0))  # 0.3 s: under 10 frames at 25 fps
+    make_clip(None, tmp_path / "short" / "mocap", [short], fps=30.0, size=(320, 240), n_frames=20,
+              noise=EstimatorNoise.none(), ground_truth=None, label=None)
+    make_clip(tmp_path / "short.mp4", tmp_path / "unused" / "mocap", [short], fps=30.0, size=(320, 240), n_frames=20,
+              noise=EstimatorNoise.none(), ground_truth=None, label=None)
+    model = TwoChannelTransformer(CONFIGS["tiny"])
+    save_model(model, tmp_path / "tiny.safetensors")
+    r = _run(tmp_path / "short.mp4", "--mocap", tmp_path / "short" / "mocap", "--no-video", "--weights", tmp_path / "tiny.safetensors")
+    assert r.exit_code == 0, r.output
+    assert "person 0 skipped" in r.output and "0 persons tracked" in r.output
