@@ -54,3 +54,28 @@ def bench_all(repeats: int = 300) -> dict:
     """``{"default": NAME, "configs": {NAME: {...}}}`` for every configuration."""
     return {"default": DEFAULT_CONFIG, "threads_all": os.cpu_count(), "torch": torch.__version__,
             "configs": {name: bench_model(name, repeats) for name in CONFIGS}}
+
+
+def bench_pipeline(seconds: float = 4.0, weights=None) -> dict:
+    """Real-time factor of ``run`` on a generated 1280x720, 30 fps clip with two people, with and
+    without rendering, and each stage's milliseconds per video frame."""
+    import tempfile
+    from pathlib import Path
+
+    from vidforecast.pipeline import RunOptions, run_clip
+    from vidforecast.synthetic import generated_walk, make_clip
+
+    n = int(seconds * 30)
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        people = [generated_walk(n, 30.0, start_xz=(-2.0, -5.0)),
+                  generated_walk(n, 30.0, speed_m_s=1.0, start_xz=(2.0, -6.5), heading_rad=-np.pi / 2)]
+        make_clip(root / "bench.mp4", root / "bench" / "mocap", people, fps=30.0, size=(1280, 720), seed=1,
+                  ground_truth=None, label=None)
+        out: dict = {"clip": {"width": 1280, "height": 720, "fps": 30.0, "frames": n, "persons": 2}}
+        for label, opts in (("with_video", RunOptions(out_video=root / "out.mp4", weights=weights, quiet=True)),
+                            ("no_video", RunOptions(weights=weights, quiet=True))):
+            s = run_clip(root / "bench.mp4", opts)
+            out[label] = {"realtime_factor": round(s.realtime_factor, 2), "wall_s": round(s.wall_s, 2),
+                          "ms_per_frame": {k: round(v * 1000 / n, 2) for k, v in s.stage_s.items()}}
+    return out

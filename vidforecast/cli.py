@@ -140,9 +140,12 @@ def evaluate(
 def bench(
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the figures as JSON here."),
     repeats: int = typer.Option(300, help="Timed forecasts per measurement."),
+    pipeline: bool = typer.Option(True, help="Also time `run` on a generated 720p, 30 fps clip with two people."),
+    weights: Optional[Path] = typer.Option(None, help="Weights for the pipeline timing (default: the shipped weights)."),
 ) -> None:
-    """Latency (batch 1, one thread and all threads) and batch-256 throughput of every configuration."""
-    from vidforecast.bench import bench_all
+    """Latency (batch 1, one thread and all threads) and batch-256 throughput of every configuration,
+    and the real-time factor of `run` with and without rendering."""
+    from vidforecast.bench import bench_all, bench_pipeline
 
     result = bench_all(repeats)
     table = Table(title=f"2CH-TR forecast timing on this CPU ({result['threads_all']} threads, torch {result['torch']})")
@@ -153,6 +156,19 @@ def bench(
         label = name + (" (default)" if name == result["default"] else "")
         table.add_row(label, f"{r['params']:,}", f"{l1['median']:.3f}", f"{l1['p90']:.3f}", f"{la['median']:.3f}", f"{la['p90']:.3f}", f"{r['batch256_forecasts_per_s']:,.0f}")
     Console().print(table)
+    if pipeline:
+        try:
+            result["pipeline"] = p = bench_pipeline(weights=weights)
+        except InputError as err:
+            _fail(str(err))
+        table = Table(title="vidforecast run on a generated 1280x720, 30 fps clip, 2 people (ms per video frame)")
+        stages = list(p["with_video"]["ms_per_frame"])
+        for col in ("mode", "real-time factor", *stages):
+            table.add_column(col, justify="right")
+        for mode in ("with_video", "no_video"):
+            r = p[mode]
+            table.add_row(mode.replace("_", " "), f"{r['realtime_factor']:.2f}", *(f"{r['ms_per_frame'].get(k, 0):.2f}" for k in stages))
+        Console().print(table)
     if json_out:
         _write_json_atomic(json_out, result)
 

@@ -33,3 +33,9 @@ def print_info(console: Console) -> None:
                       f"data: {', '.join(card.get('data', {}))})")
     else:
         console.print(f"default weights: missing ({DEFAULT_WEIGHTS})")
+    from vidforecast.render import renderer_available
+    from vidforecast.video import encoder_available
+
+    ok, what = renderer_available()
+    console.print(f"renderer: {what}" if ok else f"renderer: unavailable ({what})", highlight=False, soft_wrap=True)
+    console.print(f"video encoder: {encoder_available()}", highlight=False)
