@@ -70,6 +70,10 @@ class Intrinsics:
             raise ValueError(f"focal length must be positive, not {f}")
         return Intrinsics(fx=f, fy=f, cx=width / 2.0, cy=height / 2.0, width=int(width), height=int(height))
 
+    def project(self, points_cam: np.ndarray) -> np.ndarray:
+        """(..., 3) camera-frame points -> (..., 2) pixels (see :func:`project`)."""
+        return project(points_cam, self)
+
     @property
     def matrix(self) -> np.ndarray:
         """(3, 3) calibration matrix K."""

@@ -30,44 +30,44 @@ def _write_json_atomic(path: Path, doc: dict) -> None:
     write_text_atomic(path, json.dumps(doc, indent=2) + "\n")
 
 
-@data_app.command("check")
-def data_check(
-    data_dir: Path = typer.Argument(..., help="The shared data folder, or one data set's folder (e.g. .../h36m)."),
-    json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the table as JSON here."),
-    limit: int = typer.Option(0, help="Use at most this many files per data set (0: all)."),
-    workers: int = typer.Option(0, help="Worker processes (0: all CPU cores)."),
-) -> None:
-    """Retarget every data set found in DATA_DIR to SMPL and report its size and retargeting error."""
+def _convert(data_dir: Path, json_out: Path | None, limit: int, workers: int, cache_dir: Path | None, write: bool) -> None:
     from vidforecast.datasets.check import run_check
 
     try:
-        reports = run_check(data_dir, limit=limit, workers=workers or None, console=console)
+        reports = run_check(data_dir, limit=limit, workers=workers or None, console=console, cache_dir=cache_dir, write=write)
     except InputError as err:
         _fail(str(err))
     if json_out:
         _write_json_atomic(json_out, {"datasets": [r.as_json() for r in reports]})
     if any(r.failed for r in reports):
         raise typer.Exit(1)
+
+
+DATA_DIR_ARG = typer.Argument(..., help="The shared data folder, or one data set's folder (e.g. .../h36m).")
+JSON_OPT = typer.Option(None, "--json", help="Also write the table as JSON here.")
+WORKERS_OPT = typer.Option(0, help="Worker processes (0: all CPU cores).")
+
+
+@data_app.command("check")
+def data_check(
+    data_dir: Path = DATA_DIR_ARG,
+    json_out: Optional[Path] = JSON_OPT,
+    limit: int = typer.Option(0, help="Use at most this many files per data set (0: all)."),
+    workers: int = WORKERS_OPT,
+) -> None:
+    """Retarget every data set found in DATA_DIR to SMPL and report its size and retargeting error."""
+    _convert(data_dir, json_out, limit, workers, None, write=False)
 
 
 @data_app.command("build")
 def data_build(
-    data_dir: Path = typer.Argument(..., help="The shared data folder, or one data set's folder."),
+    data_dir: Path = DATA_DIR_ARG,
     cache_dir: Optional[Path] = typer.Option(None, help="Where the cache goes (default $VIDFORECAST_CACHE or ~/.cache/vidforecast/retargeted)."),
-    json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the check table as JSON here."),
-    workers: int = typer.Option(0, help="Worker processes (0: all CPU cores)."),
+    json_out: Optional[Path] = JSON_OPT,
+    workers: int = WORKERS_OPT,
 ) -> None:
     """Convert every data set in DATA_DIR into the 25 fps SMPL training cache (one .npz per split)."""
-    from vidforecast.datasets.check import run_check
-
-    try:
-        reports = run_check(data_dir, workers=workers or None, console=console, cache_dir=cache_dir, write=True)
-    except InputError as err:
-        _fail(str(err))
-    if json_out:
-        _write_json_atomic(json_out, {"datasets": [r.as_json() for r in reports]})
-    if any(r.failed for r in reports):
-        raise typer.Exit(1)
+    _convert(data_dir, json_out, 0, workers, cache_dir, write=True)
 
 
 @data_app.command("show")

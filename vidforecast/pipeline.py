@@ -119,7 +119,7 @@ def _observed_joints(p: PersonForecasts, k: int, rows: list[int]) -> list[np.nda
 
 def render_video(video: Path, out: Path, info: VideoInfo, intr: Intrinsics, persons: list[PersonForecasts],
                  every: int, progress: Progress | None) -> None:
-    from vidforecast.render import OBSERVED_RGBA, Camera, SkeletonRenderer, composite, forecast_colours
+    from vidforecast.render import OBSERVED_RGBA, SkeletonRenderer, composite, forecast_colours
     from vidforecast.video import VideoWriter
 
     n_obs, n_fut = persons[0].observed_pose_aa.shape[1] if persons else 10, 25
@@ -127,9 +127,8 @@ def render_video(video: Path, out: Path, info: VideoInfo, intr: Intrinsics, pers
     obs_rows = list(range(n_obs - 1, -1, -every))[::-1]
     colours = forecast_colours(len(fut_rows))
     by_frame = [{int(f): k for k, f in enumerate(p.frames)} for p in persons]
-    camera = Camera(intr.fx, intr.fy, intr.cx, intr.cy, info.width, info.height)
     task = progress.add_task("render", total=info.n_frames) if progress else None
-    with SkeletonRenderer(camera, smpl.PARENTS) as renderer, VideoWriter(out, info.fps, info.width, info.height) as writer:
+    with SkeletonRenderer(intr, smpl.PARENTS) as renderer, VideoWriter(out, info.fps, info.width, info.height) as writer:
         for f, frame in enumerate(read_frames(video)):
             skeletons = []
             for p, index in zip(persons, by_frame):

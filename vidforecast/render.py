@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vidforecast.camera import Intrinsics
+
 # pyrender picks its OpenGL platform from this variable, and PyOpenGL reads it once, on its
 # first import: it must be set before anything imports OpenGL. A user's own choice (e.g. "egl"
 # on a machine with a GPU) is kept.
@@ -42,29 +44,7 @@ AMBIENT, DIFFUSE, SPECULAR = 0.45, 0.7, 0.25
 # OpenCV camera axes -> OpenGL camera axes (a rotation: triangle winding is kept)
 CV_TO_GL = np.array([1.0, -1.0, -1.0])
 Z_NEAR_M, Z_FAR_M = 0.05, 200.0
-
-
-@dataclass
-class Camera:
-    """Pinhole camera, OpenCV conventions: pixel (u, v) = (fx X/Z + cx, fy Y/Z + cy), pixel centres at integers."""
-
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    width: int
-    height: int
-
-    @classmethod
-    def from_horizontal_fov(cls, width: int, height: int, fov_deg: float = 60.0) -> "Camera":
-        """A centred camera with square pixels and the given horizontal field of view."""
-        f = (width / 2) / np.tan(np.radians(fov_deg) / 2)
-        return cls(fx=f, fy=f, cx=(width - 1) / 2, cy=(height - 1) / 2, width=int(width), height=int(height))
-
-    def project(self, points: np.ndarray) -> np.ndarray:
-        """(..., 3) camera-frame points (OpenCV axes) -> (..., 2) pixel coordinates."""
-        p = np.asarray(points, dtype=float)
-        return np.stack([self.fx * p[..., 0] / p[..., 2] + self.cx, self.fy * p[..., 1] / p[..., 2] + self.cy], axis=-1)
+Camera = Intrinsics  # the renderer draws with the same pinhole the translation stage uses
 
 
 @dataclass
@@ -279,7 +259,7 @@ class SkeletonRenderer:
     breaks every other live renderer.
     """
 
-    def __init__(self, camera: Camera, parents: np.ndarray, style: SkeletonStyle | None = None,
+    def __init__(self, camera: Intrinsics, parents: np.ndarray, style: SkeletonStyle | None = None,
                  *, fix_shader_cache: bool = True):
         pyrender = _import_pyrender()
         self._pyrender = pyrender

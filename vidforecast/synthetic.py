@@ -118,12 +118,6 @@ class SceneCamera:
     def f(self) -> float:
         return self.intrinsics.fx
 
-    def render_camera(self):
-        from vidforecast.render import Camera
-
-        k = self.intrinsics
-        return Camera(fx=k.fx, fy=k.fy, cx=k.cx, cy=k.cy, width=self.width, height=self.height)
-
     def world_to_camera(self, points: np.ndarray) -> np.ndarray:
         """(..., 3) world points -> camera frame: ``R_CW.T @ (p - position)``."""
         return (np.asarray(points, dtype=np.float64) - np.asarray(self.position_m)) @ R_CW  # row form of R^T p
@@ -570,7 +564,7 @@ class MannequinPainter:
         from vidforecast.render import SkeletonRenderer, SkeletonStyle
 
         self._renderers = {}
-        rc = cam.render_camera()
+        rc = cam.intrinsics
         for name, joints, parents, _, (rj, rb) in _PARTS:
             key = (tuple(parents), rj, rb)
             if key not in self._renderers:

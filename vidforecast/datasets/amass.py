@@ -8,13 +8,12 @@ rest joint ``J0`` and adds ``trans``, so the pelvis sits at ``trans + J0``.
 from __future__ import annotations
 
 import io
-import lzma
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from vidforecast.datasets.source import stem_without_xz
+from vidforecast.datasets.source import read_bytes, stem_without_xz
 from vidforecast.errors import InputError
 from vidforecast.motion import SmplMotion
 from vidforecast.rotations import aa_to_matrix, matrix_to_aa
@@ -80,12 +79,7 @@ def read_amass(path: str | Path) -> SmplMotion:
 def _load_npz(path: str | Path) -> dict[str, np.ndarray]:
     """All arrays of a plain or ``.xz``-compressed npz (object arrays are refused, not unpickled)."""
     path = Path(path)
-    try:
-        raw = lzma.open(path).read() if path.suffix == ".xz" else path.read_bytes()
-    except (lzma.LZMAError, EOFError) as err:
-        raise InputError(path, f"is not a readable .xz file ({err})") from err
-    except OSError as err:
-        raise InputError(path, f"cannot be read ({err.strerror or err})") from err
+    raw = read_bytes(path)
     try:
         with np.load(io.BytesIO(raw), allow_pickle=False) as npz:
             out = {}

@@ -79,15 +79,20 @@ def source_forward_kinematics(motion: SourceMotion) -> tuple[np.ndarray, np.ndar
     return pos, glob
 
 
-def open_text(path: str | Path) -> str:
-    """Read a text file, plain or ``.xz``-compressed, as UTF-8 (latin-1 fallback)."""
+def read_bytes(path: str | Path) -> bytes:
+    """A file's bytes, decompressed if it is ``.xz``; InputError if it cannot be read."""
     path = Path(path)
     try:
-        raw = lzma.open(path).read() if path.suffix == ".xz" else path.read_bytes()
+        return lzma.open(path).read() if path.suffix == ".xz" else path.read_bytes()
     except (lzma.LZMAError, EOFError) as err:
         raise InputError(path, f"is not a readable .xz file ({err})") from err
     except OSError as err:
         raise InputError(path, f"cannot be read ({err.strerror or err})") from err
+
+
+def open_text(path: str | Path) -> str:
+    """Read a text file, plain or ``.xz``-compressed, as UTF-8 (latin-1 fallback)."""
+    raw = read_bytes(path)
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError:
