@@ -10,7 +10,8 @@ from vidforecast.training.occlusion import (expand_mask, hold_fill, linear_fill,
 def test_time_consistent_mask_misses_exactly_the_ratio_in_intervals(ratio):
     m = time_consistent_mask(50, 10, ratio, np.random.default_rng(0))
     assert m.shape == (50, 10, 25)
-    assert np.all(m.sum(axis=(1, 2)) == round(ratio * 250))
+    assert np.all(m.sum(axis=(1, 2)) == round(ratio * 240))
+    assert not m[..., 24].any()  # the translation is never hidden
     # each group misses one contiguous interval
     runs = np.abs(np.diff(m.astype(int), axis=1, prepend=0, append=0)).sum(axis=1) // 2
     assert runs.max() <= 1

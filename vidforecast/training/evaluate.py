@@ -7,8 +7,9 @@ spread). At 80/160/320/400/560/1000 ms (future frames 2, 4, 8, 10, 14, 25):
   both relative to their own pelvis (mean-shape skeleton), millimetres;
 - root: distance between predicted and true pelvis translation, millimetres;
 - orient: angle of the rotation between predicted and true global orientation, degrees.
-Occlusion tables: time-consistent occlusions (fixed seed) of 40% and 80% of the prefix values,
-filled by the model's own reconstruction or by linear interpolation, then forecast by the model.
+Occlusion tables: time-consistent occlusions (fixed seed) of 40% and 80% of the prefix's joint
+values (the translation stays observed), filled by the model's own reconstruction or by linear
+interpolation, then forecast by the model.
 """
 
 from __future__ import annotations
