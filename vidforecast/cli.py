@@ -142,6 +142,7 @@ def bench(
     repeats: int = typer.Option(300, help="Timed forecasts per measurement."),
     pipeline: bool = typer.Option(True, help="Also time `run` on a generated 720p, 30 fps clip with two people."),
     weights: Optional[Path] = typer.Option(None, help="Weights for the pipeline timing (default: the shipped weights)."),
+    update_card: bool = typer.Option(False, help="Write the figures into the weights' model card."),
 ) -> None:
     """Latency (batch 1, one thread and all threads) and batch-256 throughput of every configuration,
     and the real-time factor of `run` with and without rendering."""
@@ -171,6 +172,11 @@ def bench(
         Console().print(table)
     if json_out:
         _write_json_atomic(json_out, result)
+    if update_card:
+        from vidforecast.training.report import store_in_card
+        from vidforecast.weights import DEFAULT_WEIGHTS
+
+        store_in_card(weights or DEFAULT_WEIGHTS, result, key="benchmark")
 
 
 @app.command()

@@ -28,8 +28,8 @@ def print_tables(result: dict, console: Console | None = None) -> None:
         console.print(table)
 
 
-def store_in_card(weights: Path, result: dict) -> None:
+def store_in_card(weights: Path, result: dict, key: str = "evaluation") -> None:
     path = card_path(weights)
     card = json.loads(path.read_text()) if path.exists() else {}
-    card["evaluation"] = result
+    card[key] = result
     write_text_atomic(path, json.dumps(card, indent=2) + "\n")
