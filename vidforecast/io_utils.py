@@ -38,6 +38,9 @@ def atomic_path(target: Path, suffix: str | None = None) -> Iterator[Path]:
     except OSError as err:
         raise InputError(folder, f"is not a writable folder ({err.strerror})") from err
     os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs are ordinary files
     tmp_path = Path(tmp)
     try:
         yield tmp_path

@@ -1,0 +1,40 @@
+"""The shipped model against zero-velocity on a slice of each held-out split (needs ../shared/data)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from vidforecast.datasets.catalog import dataset_by_name
+from vidforecast.datasets.convert import convert_file
+from vidforecast.forecast import predict
+from vidforecast.training.baselines import zero_velocity
+from vidforecast.training.evaluate import HORIZONS_MS, errors
+from vidforecast.weights import load_model
+
+
+def held_out_windows(data: Path, name: str, n_files: int, stride: int = 10) -> torch.Tensor:
+    spec = dataset_by_name(name)
+    files = [f for f in spec.files(data) if spec.split_of(f) == "test"]
+    files = [files[i] for i in np.linspace(0, len(files) - 1, n_files).astype(int)]
+    windows = []
+    for f in files:
+        m = convert_file(spec, f).motion
+        x = np.concatenate([m.pose_aa, m.translation_m], axis=1)
+        windows += [x[s : s + 35] for s in range(0, len(x) - 35 + 1, stride)]
+    return torch.from_numpy(np.stack(windows)).float()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name,n_files", [("h36m", 4), ("bandai_namco", 30), ("cmu_expmap", 3)])
+def test_mpjpe_at_400ms_is_a_quarter_below_zero_velocity(shared_data, name, n_files):
+    model = load_model()
+    w = held_out_windows(shared_data, name, n_files)
+    obs, fut = w[:, :10], w[:, 10:]
+    with torch.no_grad():
+        pred, _ = predict(model, obs)
+    i400 = HORIZONS_MS.index(400)
+    model_err = errors(pred, fut).mpjpe_mm[i400]
+    zero_err = errors(zero_velocity(obs, 25), fut).mpjpe_mm[i400]
+    assert model_err <= 0.75 * zero_err, (name, len(w), model_err, zero_err)

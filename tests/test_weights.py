@@ -1,0 +1,58 @@
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from vidforecast.errors import InputError
+from vidforecast.forecast import predict
+from vidforecast.model import CONFIGS, ModelConfig, TwoChannelTransformer
+from vidforecast.weights import DEFAULT_WEIGHTS, load_model, read_card, save_model
+
+
+def test_save_and_load_round_trip(tmp_path):
+    model = TwoChannelTransformer(CONFIGS["tiny"])
+    torch.nn.init.normal_(model.temporal_channel.decoder.weight)
+    path = tmp_path / "m.safetensors"
+    save_model(model, path, {"note": "test"})
+    back = load_model(path)
+    assert back.config == model.config
+    for a, b in zip(model.state_dict().values(), back.state_dict().values()):
+        assert torch.equal(a, b)
+    assert read_card(path) == {"note": "test"}
+
+
+def test_missing_corrupt_and_mismatched_weights_are_one_sentence(tmp_path):
+    with pytest.raises(InputError, match="is missing"):
+        load_model(tmp_path / "none.safetensors")
+    bad = tmp_path / "bad.safetensors"
+    bad.write_bytes(b"not a safetensors file")
+    with pytest.raises(InputError, match="not a readable safetensors"):
+        load_model(bad)
+    path = tmp_path / "h36m.safetensors"
+    save_model(TwoChannelTransformer(ModelConfig(n_params=99, d_model=16, n_heads=2, n_layers=1, d_ff=16)), path)
+    with pytest.raises(InputError, match="P=99.*not the expected P=75"):
+        load_model(path, expect=CONFIGS["small"])
+
+
+def test_pickle_checkpoints_are_not_weights(tmp_path):
+    path = tmp_path / "ckpt.safetensors"
+    torch.save({"x": torch.zeros(1)}, path)
+    with pytest.raises(InputError):
+        load_model(path)
+
+
+def test_shipped_weights_load_and_forecast_a_generated_window():
+    model = load_model()
+    card = read_card(DEFAULT_WEIGHTS)
+    assert card and "evaluation" in card and card["config"]["n_params"] == 75
+    t = torch.linspace(0, 0.36, 10)[:, None]
+    observed = torch.zeros(2, 10, 75)
+    observed[:, :, 72] = 1.3 * t[:, 0]  # walking along x at 1.3 m/s
+    observed[:, :, 73] = 0.95
+    observed[:, :, 3:72] = 0.1 * torch.sin(6 * t)
+    observed[:, :, :3] = torch.tensor([0.0, np.pi / 2, 0.0])  # facing +x, the way it walks
+    forecast, _ = predict(model, observed)
+    assert forecast.shape == (2, 25, 75) and torch.isfinite(forecast).all()
+    # it keeps walking forward, not backward
+    assert (forecast[:, -1, 72] > observed[:, -1, 72]).all()
