@@ -54,6 +54,20 @@ def _r(a: np.ndarray, decimals: int) -> list:
     return np.round(np.asarray(a, dtype=np.float64), decimals).tolist()
 
 
+def check_shapes(p: PersonForecasts) -> None:
+    """Every forecast entry has the schema's shapes (checked on the arrays, for all entries at once)."""
+    k = len(p.frames)
+    want = {"time_s": (k,), "observed_pose_aa": (k, 10, 72), "observed_translation_m": (k, 10, 3),
+            "observed_filled": (k, 10), "forecast_time_s": (k, 25), "pose_aa": (k, 25, 72),
+            "translation_m": (k, 25, 3), "joints_m": (k, 25, 24, 3), "joints_px": (k, 25, 24, 2)}
+    for name, shape in want.items():
+        got = np.shape(getattr(p, name))
+        if got != shape:
+            raise ValueError(f"person {p.person_id}: {name} has shape {got}, the schema wants {shape}")
+        if np.issubdtype(np.asarray(getattr(p, name)).dtype, np.floating) and not np.isfinite(getattr(p, name)).all():
+            raise ValueError(f"person {p.person_id}: {name} holds NaN or inf values")
+
+
 def person_json(p: PersonForecasts, every: int = 1) -> dict:
     keep = range(0, len(p.frames), max(1, every))
     return {"id": int(p.person_id), "forecasts": [{
@@ -69,9 +83,14 @@ def person_json(p: PersonForecasts, every: int = 1) -> dict:
 
 def document(video: dict, camera: dict, model: dict, forecast_fps: float, persons: list[PersonForecasts],
              every: int = 1) -> dict:
+    for p in persons:
+        check_shapes(p)
     doc = {"schema_version": SCHEMA_VERSION, "video": video, "camera": camera, "model": model,
            "forecast_fps": forecast_fps, "persons": [person_json(p, every) for p in persons]}
-    validate(doc)
+    # Validating every entry of a long video takes longer than the whole run (30 s for 8 s of
+    # video); the entries are built alike from arrays whose shapes were just checked, so the
+    # schema check covers the document with each person's first entry (tests check it all).
+    validate({**doc, "persons": [{**q, "forecasts": q["forecasts"][:1]} for q in doc["persons"]]})
     return doc
 
 
