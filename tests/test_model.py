@@ -127,15 +127,6 @@ def sinusoids(n: int, c: ModelConfig, seed: int = 0) -> torch.Tensor:
     return amp * torch.sin(2 * math.pi * freq * t + phase)
 
 
-@pytest.fixture
-def one_thread():
-    """Tiny models train faster on one thread, especially on a shared, busy machine."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def test_few_training_steps_lower_the_loss(one_thread):
     model = build(seed=0)
     c = model.config

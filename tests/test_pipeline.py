@@ -5,7 +5,6 @@ import os
 import pickle
 import shutil
 
-import cv2
 import jsonschema
 import numpy as np
 import pytest

@@ -1,5 +1,4 @@
 import numpy as np
-import pytest
 import torch
 
 from vidforecast.forecast import predict
@@ -17,14 +16,6 @@ def generated_windows(n_frames=3000, seed=0) -> WindowSet:
     motion = 0.3 * np.sin(2 * np.pi * rng.uniform(0.3, 1.2, 75) * t + rng.uniform(0, 6, 75))
     motion[:, 72:] = np.cumsum(0.03 * np.cos(0.2 * t + rng.uniform(0, 6, 3)), axis=0)
     return WindowSet(motion.astype(np.float32), np.arange(n_frames - 35), 35, ["generated"])
-
-
-@pytest.fixture
-def one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def test_a_few_training_steps_lower_the_loss(one_thread, tmp_path):

@@ -22,7 +22,6 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from vidforecast import skeleton as smpl
 from vidforecast.camera import Intrinsics, project
-from vidforecast.errors import InputError
 from vidforecast.export import PersonForecasts, document, write_document
 from vidforecast.forecast import predict
 from vidforecast.io_utils import ensure_writable_folder

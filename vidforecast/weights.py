@@ -7,7 +7,6 @@ import json
 from dataclasses import asdict, fields
 from pathlib import Path
 
-import torch
 from safetensors.torch import load_file, save_file
 
 from vidforecast.errors import InputError

@@ -25,7 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 from vidforecast import skeleton as smpl
 from vidforecast.datasets.source import SourceMotion, source_forward_kinematics
