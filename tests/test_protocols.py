@@ -387,3 +387,25 @@ def test_zero_velocity_on_s11_matches_the_literature_protocol():
     print("S11 zero-velocity, h36m-3d mean (mm):", np.round(mean, 1).tolist())
     assert np.all(np.isfinite(mean)) and np.all(np.diff(mean) > 0)
     assert xyz["missing"] == euler["missing"]
+
+
+def test_evaluate_command_on_a_tiny_subject_writes_valid_json(tiny_subject: Path, tmp_path: Path):
+    from typer.testing import CliRunner
+
+    from vidforecast.cli import app
+    from vidforecast.model import ModelConfig, TwoChannelTransformer
+    from vidforecast.weights import save_model
+
+    weights = tmp_path / "h36m.safetensors"
+    save_model(TwoChannelTransformer(ModelConfig(n_params=99, d_model=16, n_heads=2, n_layers=1, d_ff=16)), weights)
+    out = tmp_path / "euler.json"
+    r = CliRunner().invoke(app, ["evaluate", "--protocol", "h36m-euler", "--data", str(tiny_subject),
+                                 "--weights", str(weights), "--json", str(out)])
+    assert r.exit_code == 0, r.output
+    doc = json.loads(out.read_text())
+    assert {"protocol", "subject", "horizons_ms", "actions", "mean", "missing"} <= set(doc)
+    assert set(doc["mean"]) == {"2CH-TR", "zero-velocity"}
+    # an untrained model is zero-velocity: the two rows agree
+    assert np.allclose(doc["mean"]["2CH-TR"], doc["mean"]["zero-velocity"], atol=1e-4)
+    r = CliRunner().invoke(app, ["evaluate", "--protocol", "h36m-euler"])
+    assert r.exit_code == 1 and "--data" in r.output

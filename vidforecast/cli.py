@@ -19,6 +19,11 @@ app.add_typer(data_app, name="data")
 console = Console(stderr=True)
 
 
+def _tables() -> Console:
+    """Console for result tables: full width even when the output is a file or a pipe."""
+    return Console() if sys.stdout.isatty() else Console(width=160)
+
+
 def _fail(message: str) -> None:
     console.print(f"[red]error:[/red] {message}", highlight=False, soft_wrap=True)
     raise typer.Exit(1)
@@ -114,26 +119,51 @@ def train(
 
 @app.command()
 def evaluate(
-    weights: Optional[Path] = typer.Option(None, help="Weights file (default: the shipped weights)."),
+    weights: Optional[Path] = typer.Option(None, help="Weights file (default: the shipped weights of the protocol's model)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the tables as JSON here."),
-    cache_dir: Optional[Path] = typer.Option(None, help="The retargeted cache holding the held-out *_test.npz splits."),
+    cache_dir: Optional[Path] = typer.Option(None, help="The retargeted cache holding the held-out *_test.npz splits (smpl protocol)."),
     update_card: bool = typer.Option(False, help="Write the tables into the weights' model card."),
+    protocol: str = typer.Option("smpl", help="smpl (held-out SMPL + translation splits), h36m-euler or h36m-3d."),
+    data: Optional[Path] = typer.Option(None, help="Human3.6M subject folder for the h36m protocols (e.g. .../h36m/S11)."),
 ) -> None:
-    """Held-out errors of 2CH-TR against zero-velocity and damped constant velocity, clean and occluded."""
-    from vidforecast.training.evaluate import evaluate as run_eval
-    from vidforecast.training.report import print_tables, store_in_card
-    from vidforecast.weights import DEFAULT_WEIGHTS, load_model
+    """Held-out errors of 2CH-TR against zero-velocity (and damped constant velocity), clean and occluded;
+    or the Human3.6M benchmark protocols on one subject."""
+    from vidforecast.weights import DEFAULT_WEIGHTS, H36M_WEIGHTS, load_model
 
-    try:
-        model = load_model(weights)
-        result = run_eval(model, cache_dir)
-    except InputError as err:
-        _fail(str(err))
-    print_tables(result)
+    if protocol.startswith("h36m"):
+        from vidforecast.training import protocols as h36m
+
+        if protocol not in h36m.PROTOCOLS:
+            _fail(f"unknown protocol '{protocol}': use smpl, {', '.join(h36m.PROTOCOLS)}")
+        if data is None:
+            _fail(f"--protocol {protocol} needs --data SUBJECT_DIR (a folder of <action>_<1,2>.txt files)")
+        forecasters = {"zero-velocity": h36m.zero_velocity_forecaster}
+        path = weights or H36M_WEIGHTS
+        try:
+            if weights is not None or H36M_WEIGHTS.exists():
+                forecasters = {"2CH-TR": h36m.model_forecaster(load_model(path)), **forecasters}
+            else:
+                console.print(f"[yellow]note[/yellow] {H36M_WEIGHTS} is not there yet: zero-velocity only", soft_wrap=True)
+            result = h36m.evaluate_protocol(protocol, data, forecasters)
+        except InputError as err:
+            _fail(str(err))
+        h36m.print_table(result, _tables())
+    else:
+        from vidforecast.training.evaluate import evaluate as run_eval
+        from vidforecast.training.report import print_tables
+
+        path = weights or DEFAULT_WEIGHTS
+        try:
+            result = run_eval(load_model(path), cache_dir)
+        except InputError as err:
+            _fail(str(err))
+        print_tables(result, _tables())
     if json_out:
         _write_json_atomic(json_out, result)
     if update_card:
-        store_in_card(weights or DEFAULT_WEIGHTS, result)
+        from vidforecast.training.report import store_in_card
+
+        store_in_card(path, result, key="evaluation" if protocol == "smpl" else f"evaluation_{protocol}")
 
 
 @app.command()
@@ -156,7 +186,7 @@ def bench(
         l1, la = r["latency_ms"]["batch1_threads1"], r["latency_ms"]["batch1_all_threads"]
         label = name + (" (default)" if name == result["default"] else "")
         table.add_row(label, f"{r['params']:,}", f"{l1['median']:.3f}", f"{l1['p90']:.3f}", f"{la['median']:.3f}", f"{la['p90']:.3f}", f"{r['batch256_forecasts_per_s']:,.0f}")
-    Console().print(table)
+    _tables().print(table)
     if pipeline:
         try:
             result["pipeline"] = p = bench_pipeline(weights=weights)
@@ -169,7 +199,7 @@ def bench(
         for mode in ("with_video", "no_video"):
             r = p[mode]
             table.add_row(mode.replace("_", " "), f"{r['realtime_factor']:.2f}", *(f"{r['ms_per_frame'].get(k, 0):.2f}" for k in stages))
-        Console().print(table)
+        _tables().print(table)
     if json_out:
         _write_json_atomic(json_out, result)
     if update_card:
@@ -230,7 +260,7 @@ def batch(
         rows = run_batch(in_dir, out, jobs=jobs, json_out=json_out, force=force, weights=weights, quiet=quiet, console=console)
     except InputError as err:
         _fail(str(err))
-    print_batch_table(rows, Console())
+    print_batch_table(rows, _tables())
     if any(r.status == "failed" for r in rows):
         raise typer.Exit(1)
 

@@ -15,6 +15,7 @@ from vidforecast.model import ModelConfig, TwoChannelTransformer
 
 WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "weights"
 DEFAULT_WEIGHTS = WEIGHTS_DIR / "2chtr_smpl_trans.safetensors"
+H36M_WEIGHTS = WEIGHTS_DIR / "2chtr_h36m.safetensors"  # the P = 99 exp-map model of the benchmark
 FORMAT = "vidforecast-2chtr-v1"
 
 
