@@ -58,3 +58,18 @@ def test_mirroring_twice_is_the_identity():
     x = np.random.default_rng(0).normal(size=(4, 35, 75)).astype(np.float32)
     twice = (x[..., MIRROR_PERM] * MIRROR_SIGN)[..., MIRROR_PERM] * MIRROR_SIGN
     assert np.array_equal(twice, x)
+
+
+def test_h36m_expmap_task_trains_on_raw_99_values(one_thread):
+    from vidforecast.training.data import windows_from_clips
+
+    rng = np.random.default_rng(1)
+    t = np.arange(2000)[:, None] / 25.0
+    motion = 0.3 * np.sin(2 * np.pi * rng.uniform(0.3, 1.2, 99) * t + rng.uniform(0, 6, 99))
+    windows = windows_from_clips([("a", motion[:1000]), ("b", motion[1000:])], 35)
+    assert len(windows.starts) == 2 * (1000 - 35 + 1)  # no window crosses the clip boundary
+    cfg = TrainConfig(model="tiny", task="h36m-expmap", steps=60, batch=32, warmup=5, lr=3e-3, threads=1,
+                      mirror=False, occlusion_share=0.0)
+    model, state = train(windows, cfg)
+    assert model.config.n_params == 99
+    assert np.mean(state.losses[-5:]) < 0.7 * np.mean(state.losses[:5])

@@ -105,14 +105,16 @@ def train(
     checkpoint: Path = typer.Option(Path("runs/train_checkpoint.pt"), help="Periodic checkpoint for --resume."),
     resume: bool = typer.Option(False, help="Continue from --checkpoint."),
     quiet: bool = typer.Option(False, help="No progress bar."),
+    task: str = typer.Option("smpl", help="smpl (SMPL pose + translation, P = 75) or h36m-expmap (Human3.6M's raw 99 values)."),
+    h36m: Optional[Path] = typer.Option(None, help="Human3.6M folder (S1 ... S9) for --task h36m-expmap."),
 ) -> None:
-    """Train the translation-aware 2CH-TR on the retargeted cache (CUDA when present, else all CPU cores)."""
+    """Train the 2CH-TR on the retargeted cache or on Human3.6M exp-maps (CUDA when present, else all CPU cores)."""
     from vidforecast.training.run import run_training
 
     try:
         run_training(config=config, steps=steps, minutes=minutes, batch=batch, lr=lr, seed=seed, cache_dir=cache_dir,
                      datasets=[d for d in datasets.split(",") if d], out=out, checkpoint=checkpoint, resume=resume,
-                     console=console, quiet=quiet)
+                     console=console, quiet=quiet, task=task, h36m_dir=h36m)
     except InputError as err:
         _fail(str(err))
 

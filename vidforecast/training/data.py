@@ -9,6 +9,7 @@ import numpy as np
 
 from vidforecast import skeleton as smpl
 from vidforecast.datasets.convert import read_cache
+from vidforecast.errors import InputError
 
 # Mirror left <-> right: the joint permutation, and (x, y, z) -> (x, -y, -z) for axis-angle
 # (reflection across the y-z plane), x -> -x for the translation.
@@ -41,18 +42,43 @@ class WindowSet:
         return x
 
 
-def load_windows(cache_files: list[Path], window: int, stride: int = 1) -> WindowSet:
-    """Concatenate cached splits; a window never crosses a clip boundary."""
+def windows_from_clips(clips: list[tuple[str, np.ndarray]], window: int, stride: int = 1) -> WindowSet:
+    """Clips (name, (F, P) motion) back to back; a window never crosses a clip boundary."""
     motions, starts, names, offset = [], [], [], 0
+    for name, motion in clips:
+        n = len(motion)
+        if n >= window:
+            starts.append(offset + np.arange(0, n - window + 1, stride))
+            names.append(name)
+        motions.append(motion)
+        offset += n
+    if not motions:
+        raise ValueError("no clips to make windows from")
+    return WindowSet(np.concatenate(motions).astype(np.float32), np.concatenate(starts) if starts else np.zeros(0, int), window, names)
+
+
+def load_windows(cache_files: list[Path], window: int, stride: int = 1) -> WindowSet:
+    """Windows of (F, 75) SMPL motion from cached splits."""
+    clips = []
     for path in cache_files:
         split = read_cache(path)
-        for (pose, trans), name in zip(split.clips(), split.clip_name):
-            n = len(pose)
-            if n >= window:
-                starts.append(offset + np.arange(0, n - window + 1, stride))
-                names.append(str(name))
-            motions.append(np.concatenate([pose, trans], axis=1))
-            offset += n
-    if not motions:
-        raise ValueError("no clips in " + ", ".join(map(str, cache_files)))
-    return WindowSet(np.concatenate(motions).astype(np.float32), np.concatenate(starts) if starts else np.zeros(0, int), window, names)
+        clips += [(str(name), np.concatenate([pose, trans], axis=1)) for (pose, trans), name in zip(split.clips(), split.clip_name)]
+    return windows_from_clips(clips, window, stride)
+
+
+H36M_TRAIN_SUBJECTS = ("S1", "S6", "S7", "S8", "S9")
+
+
+def h36m_windows(h36m_dir: Path, window: int, subjects: tuple[str, ...] = H36M_TRAIN_SUBJECTS) -> WindowSet:
+    """Windows of Human3.6M's raw 99 exp-map values at 25 fps; both halves of the 50 fps frames
+    (even and odd) are used, doubling the data without changing the motion."""
+    from vidforecast.datasets.expmap import read_h36m_expmap_array
+
+    clips = []
+    for subject in subjects:
+        for path in sorted((Path(h36m_dir) / subject).glob("*.txt*")):
+            raw = read_h36m_expmap_array(path)
+            clips += [(f"{subject}/{path.name}@{k}", raw[k::2]) for k in (0, 1)]
+    if not clips:
+        raise InputError(h36m_dir, f"holds none of the subject folders {', '.join(subjects)} with exp-map files")
+    return windows_from_clips(clips, window)

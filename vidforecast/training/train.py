@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
@@ -16,9 +16,12 @@ from torch import Tensor
 from vidforecast import skeleton as smpl
 from vidforecast.canonical import to_canonical
 from vidforecast.forecast import prepare
-from vidforecast.model import CONFIGS, ModelConfig, TwoChannelTransformer
+from vidforecast.model import CONFIGS, ModelConfig, TwoChannelTransformer, pad_observation
 from vidforecast.training.data import WindowSet
 from vidforecast.training.occlusion import expand_mask, time_consistent_mask, whole_prefix_mask
+
+
+TASK_PARAMS = {"smpl": 75, "h36m-expmap": 99}
 
 
 @dataclass
@@ -26,6 +29,7 @@ class TrainConfig:
     """Recipe. ``steps`` of Adam with warm-up then cosine decay; occlusion on a share of batches."""
 
     model: str = "small"
+    task: str = "smpl"  # "smpl": SMPL pose + translation (75); "h36m-expmap": Human3.6M's raw 99 values
     steps: int = 20000
     batch: int = 256
     lr: float = 1e-3
@@ -41,7 +45,7 @@ class TrainConfig:
     threads: int = 0  # 0: all cores
 
     def model_config(self) -> ModelConfig:
-        return CONFIGS[self.model]
+        return replace(CONFIGS[self.model], n_params=TASK_PARAMS[self.task])
 
 
 def lr_at(step: int, cfg: TrainConfig) -> float:
@@ -73,12 +77,25 @@ def make_batch(windows: WindowSet, cfg: TrainConfig, mc: ModelConfig, rng: np.ra
     return prep.x, target
 
 
-def loss_fn(pred: Tensor, target: Tensor, cfg: TrainConfig, n_observed: int) -> Tensor:
-    """L1 on parameters (observed rows down-weighted) + mean joint distance on the forecast rows."""
+def make_expmap_batch(windows: WindowSet, cfg: TrainConfig, mc: ModelConfig, rng: np.random.Generator):
+    """Human3.6M exp-map windows as they are (the root channels are already per-frame increments)."""
+    x = torch.from_numpy(windows.sample(cfg.batch, rng, mirror=False))
+    return pad_observation(x[:, : mc.n_observed], mc.n_future), x
+
+
+def param_loss(pred: Tensor, target: Tensor, cfg: TrainConfig, n_observed: int) -> Tensor:
+    """L1 on the parameters, the observed rows (the reconstruction) down-weighted."""
     l1 = (pred - target).abs().mean(dim=(0, 2))
     weights = torch.ones_like(l1)
     weights[:n_observed] = cfg.recon_weight
-    param = (l1 * weights).sum() / weights.sum()
+    return (l1 * weights).sum() / weights.sum()
+
+
+def loss_fn(pred: Tensor, target: Tensor, cfg: TrainConfig, n_observed: int) -> Tensor:
+    """Parameter L1 + mean joint distance on the forecast rows (SMPL task)."""
+    if cfg.task == "h36m-expmap":
+        return param_loss(pred, target, cfg, n_observed)
+    param = param_loss(pred, target, cfg, n_observed)
     fut_p, fut_t = pred[:, n_observed:], target[:, n_observed:]
     joints = (joints_of(fut_p) - joints_of(fut_t)).norm(dim=-1).mean()
     return param + cfg.joint_loss_weight * joints
@@ -126,7 +143,7 @@ def train(
     while state.step < cfg.steps:
         for group in opt.param_groups:
             group["lr"] = lr_at(state.step, cfg)
-        x, target = make_batch(windows, cfg, mc, rng)
+        x, target = (make_expmap_batch if cfg.task == "h36m-expmap" else make_batch)(windows, cfg, mc, rng)
         loss = loss_fn(model(x.to(device)), target.to(device), cfg, mc.n_observed)
         opt.zero_grad(set_to_none=True)
         loss.backward()
