@@ -44,3 +44,22 @@ def test_mpjpe_at_400ms_is_a_quarter_below_zero_velocity(shared_data, name, n_fi
     model_err = errors(pred, fut).mpjpe_mm[i400]
     zero_err = errors(zero_velocity(obs, 25), fut).mpjpe_mm[i400]
     assert model_err <= 0.75 * zero_err, (name, len(w), model_err, zero_err)
+
+
+def test_shipped_h36m_weights_load_as_the_99_value_model():
+    from vidforecast.weights import H36M_WEIGHTS
+
+    model = load_model(H36M_WEIGHTS)
+    assert model.config.n_params == 99
+    out = model(torch.zeros(1, 35, 99))
+    assert torch.isfinite(out).all()
+
+
+@pytest.mark.slow
+def test_h36m_model_beats_zero_velocity_on_average_on_s11(shared_data):
+    from vidforecast.training import protocols as h36m
+    from vidforecast.weights import H36M_WEIGHTS
+
+    forecasters = {"2CH-TR": h36m.model_forecaster(load_model(H36M_WEIGHTS)), "zero-velocity": h36m.zero_velocity_forecaster}
+    result = h36m.evaluate_protocol("h36m-euler", shared_data / "h36m" / "S11", forecasters)
+    assert all(m < z for m, z in zip(result["mean"]["2CH-TR"], result["mean"]["zero-velocity"])), result["mean"]
