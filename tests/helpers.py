@@ -44,3 +44,15 @@ def smpl_like_source(n_frames: int = 60, seed: int = 0, scale: float = 1.1, fps:
     motion = SourceMotion(skel, src_local @ np.eye(3), root @ to_yup, fps, to_yup, "generated")
     keep = [n for n in smpl.JOINT_NAMES if n not in ("spine1", "spine2", "left_hand", "right_hand")]
     return motion, JointMap("smpl-like", {n: f"src_{n}" for n in keep}), pose
+
+
+def write_text(path, text: str):
+    """Write ``text`` to ``path``, xz-compressed when the name ends in ``.xz`` (readers take both)."""
+    import lzma
+
+    if path.suffix == ".xz":
+        with lzma.open(path, "wt") as f:
+            f.write(text)
+    else:
+        path.write_text(text)
+    return path

@@ -1,9 +1,9 @@
-import lzma
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from helpers import write_text
 from vidforecast.datasets.bvh import read_bvh
 from vidforecast.datasets.source import source_forward_kinematics
 from vidforecast.errors import InputError
@@ -55,12 +55,7 @@ FRAMES = [
 def write_bvh(path: Path, hierarchy: str = HIERARCHY, frames=FRAMES, n_frames=None, frame_time="0.0333333"):
     n = len(frames) if n_frames is None else n_frames
     text = hierarchy + f"MOTION\nFrames: {n}\nFrame Time: {frame_time}\n" + "\n".join(frames) + "\n"
-    if path.suffix == ".xz":
-        with lzma.open(path, "wt") as f:
-            f.write(text)
-    else:
-        path.write_text(text)
-    return path
+    return write_text(path, text)
 
 
 @pytest.mark.parametrize("name", ["clip.bvh", "clip.bvh.xz"])

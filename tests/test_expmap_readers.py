@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers import write_text
 from vidforecast.datasets.expmap import (
     CMU_SKELETON,
     CMU_UNIT_M,
@@ -148,12 +149,7 @@ def _ref_some_variables_cmu():
 
 def _write(path: Path, values: np.ndarray) -> Path:
     text = "".join(",".join(f"{v:.7f}" for v in row) + "\n" for row in values)
-    if path.suffix == ".xz":
-        with lzma.open(path, "wt") as f:
-            f.write(text)
-    else:
-        path.write_text(text)
-    return path
+    return write_text(path, text)
 
 
 def _random_h36m(n_frames: int, seed: int = 0) -> np.ndarray:

@@ -9,7 +9,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from vidforecast.datasets.catalog import DATASETS
-from vidforecast.datasets.convert import DatasetReport, convert_dataset, write_cache
+from vidforecast.datasets.convert import DatasetReport, convert_dataset, default_cache_dir, write_cache
 from vidforecast.errors import InputError
 
 
@@ -46,8 +46,6 @@ def run_check(
             task = progress.add_task(f"{spec.name:>13}", total=len(files))
             results, report = convert_dataset(spec, files, workers, lambda n: progress.advance(task, n))
             if (cache_dir is not None or write) and spec.in_cache and results:
-                from vidforecast.datasets.convert import default_cache_dir
-
                 for path in write_cache(spec.name, results, cache_dir or default_cache_dir()):
                     console.print(f"cached {path}", soft_wrap=True)
             reports.append(report)

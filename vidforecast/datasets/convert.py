@@ -17,7 +17,7 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from vidforecast.datasets.catalog import DATASETS, DatasetSpec
+from vidforecast.datasets.catalog import DatasetSpec, dataset_by_name
 from vidforecast.datasets.retarget import retarget
 from vidforecast.errors import InputError
 from vidforecast.motion import FPS, SmplMotion
@@ -79,7 +79,7 @@ def _convert_job(args: tuple[str, str]) -> ClipResult | tuple[str, str]:
 
     torch.set_num_threads(1)
     name, path = args
-    spec = next(s for s in DATASETS if s.name == name)
+    spec = dataset_by_name(name)
     try:
         return convert_file(spec, Path(path))
     except InputError as err:
