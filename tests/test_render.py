@@ -153,3 +153,32 @@ def test_skeleton_geometry_counts():
     assert faces.max() < len(pos)
     assert np.allclose(np.linalg.norm(nrm, axis=1), 1.0, atol=1e-5)
     assert set(owner.tolist()) == {0, 1}
+
+
+@needs_gl
+def test_the_scissor_box_cuts_nothing_off(renderer):
+    """render_crop draws and reads only the skeletons' projected box: the same pixels as the full frame."""
+    skeletons = [(t_pose(x=-0.6, z=3.5), GREEN), (t_pose(x=0.5, y=0.3, z=2.5), RED)]
+    crop = renderer.render_crop(skeletons)
+    assert 0 < crop.rgba.shape[0] < 240 or 0 < crop.rgba.shape[1] < 320
+    whole_box = render.SkeletonRenderer(CAMERA, PARENTS)
+    whole_box._pixel_box = lambda joints: (0, 0, 320, 240)
+    try:
+        full = whole_box.render_crop(skeletons)
+    finally:
+        whole_box.close()
+    assert (full.x0, full.y0, full.rgba.shape[:2]) == (0, 0, (240, 320))
+    assert (full.rgba[..., 3] > 0).sum() > 500
+    assert np.array_equal(crop.full(320, 240), full.rgba)
+
+
+def test_composite_of_a_crop_equals_composite_of_the_whole_overlay():
+    rng = np.random.default_rng(3)
+    frame = rng.integers(0, 256, (40, 60, 3), dtype=np.uint8)
+    for alphas in ((0, 255), (0, 90, 255)):  # opaque (masked copy) and partly transparent (blend)
+        rgba = rng.integers(0, 256, (12, 20, 4), dtype=np.uint8)
+        rgba[..., 3] = rng.choice(alphas, size=(12, 20))
+        crop = render.OverlayCrop(30, 21, rgba)
+        assert np.array_equal(render.composite(frame, crop), render.composite(frame, crop.full(60, 40)))
+    with pytest.raises(ValueError):
+        render.composite(frame, render.OverlayCrop(50, 30, rgba))  # sticks out of the frame

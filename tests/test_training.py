@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 import torch
 
 from vidforecast.forecast import predict
@@ -73,3 +74,44 @@ def test_h36m_expmap_task_trains_on_raw_99_values(one_thread):
     model, state = train(windows, cfg)
     assert model.config.n_params == 99
     assert np.mean(state.losses[-5:]) < 0.7 * np.mean(state.losses[:5])
+
+
+def test_batch_shares_follow_the_request():
+    from vidforecast.training.data import windows_from_clips
+
+    motion = np.zeros((3000, 75), np.float32)
+    motion[:, 0] = np.repeat([0.0, 1.0, 2.0], [2000, 900, 100])  # which source a window is from
+    clips = [("big", motion[:2000]), ("mid", motion[2000:2900]), ("small", motion[2900:])]
+    ws = windows_from_clips(clips, 35, clip_source=[0, 1, 2], source_names=("big", "mid", "small"))
+    shared = ws.with_shares({"small": 0.3})
+    expect = shared.source_shares()
+    assert abs(expect["small"] - 0.3) < 1e-9
+    assert abs(expect["big"] / expect["mid"] - (2000 - 34) / (900 - 34)) < 1e-6  # the rest by size
+    x = shared.sample(20000, np.random.default_rng(0), mirror=False)
+    got = np.bincount(x[:, 0, 0].astype(int), minlength=3) / len(x)
+    assert np.allclose(got, [expect["big"], expect["mid"], expect["small"]], atol=0.015)
+    with pytest.raises(ValueError, match="no data set named"):
+        ws.with_shares({"cmu": 0.1})
+    with pytest.raises(ValueError, match="sum to at most 1"):
+        ws.with_shares({"small": 0.7, "mid": 0.5})
+
+
+def test_model_recovery_keeps_seen_values_and_fills_missing_ones():
+    from vidforecast.forecast import recover
+
+    torch.manual_seed(0)
+    model = TwoChannelTransformer(CONFIGS["tiny"]).eval()
+    obs = torch.from_numpy(generated_windows().gather(np.array([0, 50, 100])))[:, :10]
+    missing = torch.zeros_like(obs, dtype=torch.bool)
+    missing[:, 2:6, 3:9] = True
+    out = recover(model, obs, missing)
+    assert torch.equal(out[~missing], obs[~missing])
+    assert torch.isfinite(out).all() and not torch.equal(out[missing], obs[missing])
+
+
+def test_training_with_recovered_occlusions_runs_and_learns(one_thread):
+    cfg = TrainConfig(model="tiny", steps=40, batch=32, warmup=5, lr=3e-3, threads=1,
+                      occlusion_share=1.0, recovered_share=0.5)
+    model, state = train(generated_windows(), cfg)
+    assert np.isfinite(state.losses).all()
+    assert np.mean(state.losses[-5:]) < np.mean(state.losses[:5])

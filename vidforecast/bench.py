@@ -56,26 +56,38 @@ def bench_all(repeats: int = 300) -> dict:
             "configs": {name: bench_model(name, repeats) for name in CONFIGS}}
 
 
-def bench_pipeline(seconds: float = 4.0, weights=None) -> dict:
+def bench_pipeline(seconds: float = 4.0, weights=None, repeats: int = 3) -> dict:
     """Real-time factor of ``run`` on a generated 1280x720, 30 fps clip with two people, with and
-    without rendering, and each stage's milliseconds per video frame."""
+    without rendering, and each stage's milliseconds per video frame: medians of ``repeats``
+    runs of each mode, interleaved (shared machines drift by tens of percent within minutes)."""
     import tempfile
     from pathlib import Path
 
     from vidforecast.pipeline import RunOptions, run_clip
     from vidforecast.synthetic import generated_walk, make_clip
+    from vidforecast.weights import DEFAULT_WEIGHTS, load_model
 
     n = int(seconds * 30)
+    model = load_model(weights or DEFAULT_WEIGHTS)
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         people = [generated_walk(n, 30.0, start_xz=(-2.0, -5.0)),
                   generated_walk(n, 30.0, speed_m_s=1.0, start_xz=(2.0, -6.5), heading_rad=-np.pi / 2)]
         make_clip(root / "bench.mp4", root / "bench" / "mocap", people, fps=30.0, size=(1280, 720), seed=1,
                   ground_truth=None, label=None)
-        out: dict = {"clip": {"width": 1280, "height": 720, "fps": 30.0, "frames": n, "persons": 2}}
-        for label, opts in (("with_video", RunOptions(out_video=root / "out.mp4", weights=weights, quiet=True)),
-                            ("no_video", RunOptions(weights=weights, quiet=True))):
-            s = run_clip(root / "bench.mp4", opts)
-            out[label] = {"realtime_factor": round(s.realtime_factor, 2), "wall_s": round(s.wall_s, 2),
-                          "ms_per_frame": {k: round(v * 1000 / n, 2) for k, v in s.stage_s.items()}}
+        modes = {"with_video": RunOptions(out_video=root / "out.mp4", weights=weights, quiet=True),
+                 "no_video": RunOptions(weights=weights, quiet=True)}
+        run_clip(root / "bench.mp4", modes["with_video"], model=model)  # warm-up: shader compilation, caches
+        runs: dict[str, list] = {label: [] for label in modes}
+        for _ in range(max(1, repeats)):
+            for label, opts in modes.items():
+                runs[label].append(run_clip(root / "bench.mp4", opts, model=model))
+    out: dict = {"clip": {"width": 1280, "height": 720, "fps": 30.0, "frames": n, "persons": 2}, "repeats": max(1, repeats)}
+    for label, summaries in runs.items():
+        med = lambda xs: float(np.median(xs))  # noqa: E731
+        out[label] = {"realtime_factor": round(med([s.realtime_factor for s in summaries]), 2),
+                      "realtime_factor_runs": [round(s.realtime_factor, 2) for s in summaries],
+                      "wall_s": round(med([s.wall_s for s in summaries]), 2),
+                      "ms_per_frame": {k: round(med([s.stage_s[k] for s in summaries]) * 1000 / n, 2)
+                                       for k in summaries[0].stage_s}}
     return out

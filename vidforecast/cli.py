@@ -107,14 +107,22 @@ def train(
     quiet: bool = typer.Option(False, help="No progress bar."),
     task: str = typer.Option("smpl", help="smpl (SMPL pose + translation, P = 75) or h36m-expmap (Human3.6M's raw 99 values)."),
     h36m: Optional[Path] = typer.Option(None, help="Human3.6M folder (S1 ... S9) for --task h36m-expmap."),
+    share: list[str] = typer.Option([], help="NAME=FRACTION: draw this share of each batch from one data set (repeatable); the rest in proportion to size."),
 ) -> None:
     """Train the 2CH-TR on the retargeted cache or on Human3.6M exp-maps (CUDA when present, else all CPU cores)."""
     from vidforecast.training.run import run_training
 
+    shares = {}
+    for item in share:
+        name, _, value = item.partition("=")
+        try:
+            shares[name] = float(value)
+        except ValueError:
+            _fail(f"--share '{item}' is not NAME=FRACTION (e.g. cmu_expmap=0.15)")
     try:
         run_training(config=config, steps=steps, minutes=minutes, batch=batch, lr=lr, seed=seed, cache_dir=cache_dir,
                      datasets=[d for d in datasets.split(",") if d], out=out, checkpoint=checkpoint, resume=resume,
-                     console=console, quiet=quiet, task=task, h36m_dir=h36m)
+                     console=console, quiet=quiet, task=task, h36m_dir=h36m, shares=shares)
     except InputError as err:
         _fail(str(err))
 
@@ -194,13 +202,15 @@ def bench(
             result["pipeline"] = p = bench_pipeline(weights=weights)
         except InputError as err:
             _fail(str(err))
-        table = Table(title="vidforecast run on a generated 1280x720, 30 fps clip, 2 people (ms per video frame)")
+        table = Table(title=f"vidforecast run on a generated 1280x720, 30 fps clip, 2 people: ms per video frame, "
+                            f"medians of {p['repeats']} interleaved runs ('render' = decode + draw + composite + encode)")
         stages = list(p["with_video"]["ms_per_frame"])
-        for col in ("mode", "real-time factor", *stages):
+        for col in ("mode", "real-time factor", "runs", *stages):
             table.add_column(col, justify="right")
         for mode in ("with_video", "no_video"):
             r = p[mode]
-            table.add_row(mode.replace("_", " "), f"{r['realtime_factor']:.2f}", *(f"{r['ms_per_frame'].get(k, 0):.2f}" for k in stages))
+            table.add_row(mode.replace("_", " "), f"{r['realtime_factor']:.2f}", " ".join(f"{x:.2f}" for x in r["realtime_factor_runs"]),
+                          *(f"{r['ms_per_frame'].get(k, 0):.2f}" for k in stages))
         _tables().print(table)
     if json_out:
         _write_json_atomic(json_out, result)

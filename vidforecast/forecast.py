@@ -28,11 +28,21 @@ class Prepared:
 
 
 def prepare(observed: Tensor, n_future: int, missing: Tensor | None = None) -> Prepared:
-    """Hold-fill missing values (B, N, 75 bool), canonicalise at the last frame, pad to T frames."""
+    """Fill missing values (B, N, 75 bool) by linear interpolation in time, canonicalise at the
+    last frame, pad to T frames."""
     if missing is not None:
-        observed = hold_fill(observed, missing)
+        observed = linear_fill(observed, missing)
     frame = frame_at(observed, observed.shape[1] - 1)
     return Prepared(pad_observation(to_canonical(observed, frame), n_future), frame)
+
+
+@torch.no_grad()
+def recover(model: TwoChannelTransformer, observed: Tensor, missing: Tensor) -> Tensor:
+    """The observation (B, N, 75) with its missing values replaced by the model's reconstruction
+    of the prefix, from a first pass on the interpolated input (training uses the same path)."""
+    first = prepare(observed, model.config.n_future, missing)
+    recon = from_canonical(model(first.x)[:, : observed.shape[1]], first.frame)
+    return torch.where(missing, recon, observed)
 
 
 @torch.no_grad()
@@ -45,17 +55,14 @@ def predict(
     """Forecast (B, T', 75) and the recovered observation (B, N, 75), both in the world frame.
 
     ``recovery`` fills missing observed values: "model" with the model's own reconstruction
-    of the prefix (a first pass on the hold-filled input), "linear" by interpolation in
-    time, "hold" with the last value seen.
+    of the prefix (``recover``), "linear" by interpolation in time, "hold" with the last value seen.
     """
     n_future = model.config.n_future
     if missing is not None and missing.any():
         if recovery == "linear":
             observed = linear_fill(observed, missing)
         elif recovery == "model":
-            first = prepare(observed, n_future, missing)
-            recon = from_canonical(model(first.x)[:, : observed.shape[1]], first.frame)
-            observed = torch.where(missing, recon, hold_fill(observed, missing))
+            observed = recover(model, observed, missing)
         else:
             observed = hold_fill(observed, missing)
     prep = prepare(observed, n_future)

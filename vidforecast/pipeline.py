@@ -112,12 +112,17 @@ def forecast_track(model: TwoChannelTransformer, tr: Track, info: VideoInfo, int
     )
 
 
-def _observed_joints(p: PersonForecasts, k: int, rows: list[int]) -> list[np.ndarray]:
-    return [smpl.forward_kinematics_np(p.observed_pose_aa[k, r], p.observed_translation_m[k, r]) for r in rows]
+def _observed_joints(p: PersonForecasts, rows: list[int]) -> np.ndarray:
+    """(frames, len(rows), 24, 3) camera-frame joints of the observed frames drawn, all at once."""
+    n = len(p.frames)
+    pose = p.observed_pose_aa[:, rows].reshape(-1, 72)
+    trans = p.observed_translation_m[:, rows].reshape(-1, 3)
+    return smpl.forward_kinematics_np(pose, trans).reshape(n, len(rows), 24, 3)
 
 
 def render_video(video: Path, out: Path, info: VideoInfo, intr: Intrinsics, persons: list[PersonForecasts],
                  every: int, progress: Progress | None) -> None:
+    from vidforecast.overlap import WriteBehind, read_ahead
     from vidforecast.render import OBSERVED_RGBA, SkeletonRenderer, composite, forecast_colours
     from vidforecast.video import VideoWriter
 
@@ -126,19 +131,26 @@ def render_video(video: Path, out: Path, info: VideoInfo, intr: Intrinsics, pers
     obs_rows = list(range(n_obs - 1, -1, -every))[::-1]
     colours = forecast_colours(len(fut_rows))
     by_frame = [{int(f): k for k, f in enumerate(p.frames)} for p in persons]
+    observed = [_observed_joints(p, obs_rows) for p in persons]
     task = progress.add_task("render", total=info.n_frames) if progress else None
     with SkeletonRenderer(intr, smpl.PARENTS) as renderer, VideoWriter(out, info.fps, info.width, info.height) as writer:
-        for f, frame in enumerate(read_frames(video)):
-            skeletons = []
-            for p, index in zip(persons, by_frame):
-                k = index.get(f)
-                if k is None:
-                    continue
-                skeletons += [(j, OBSERVED_RGBA) for j in _observed_joints(p, k, obs_rows)]
-                skeletons += [(p.joints_m[k, r], col) for r, col in zip(fut_rows, colours)]
-            writer.write(composite(frame, renderer.render(skeletons)) if skeletons else frame)
-            if task is not None:
-                progress.advance(task)
+        last_key, overlay = None, None
+        with WriteBehind(writer.write) as write:
+            for f, frame in enumerate(read_ahead(read_frames(video))):
+                shown = [(i, index[f]) for i, index in enumerate(by_frame) if f in index]
+                # Video frames between two 25 fps forecast times show the same forecasts: the
+                # same drawing (1 frame in 6 at 30 fps, every other one at 50 or 60 fps).
+                key = tuple((i, float(persons[i].forecast_time_s[k, 0])) for i, k in shown)
+                if key != last_key:
+                    skeletons = []
+                    for i, k in shown:
+                        skeletons += [(j, OBSERVED_RGBA) for j in observed[i][k]]
+                        skeletons += [(persons[i].joints_m[k, r], col) for r, col in zip(fut_rows, colours)]
+                    overlay = renderer.render_crop(skeletons) if skeletons else None
+                    last_key = key
+                write.put(composite(frame, overlay) if overlay is not None else frame)
+                if task is not None:
+                    progress.advance(task)
 
 
 def run_clip(video: Path, opts: RunOptions, console: Console | None = None,

@@ -22,6 +22,7 @@ import os
 import re
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from vidforecast.camera import Intrinsics
@@ -51,7 +52,9 @@ Camera = Intrinsics  # the renderer draws with the same pinhole the translation 
 class SkeletonStyle:
     joint_radius_m: float = 0.025
     bone_radius_m: float = 0.012
-    sphere_subdivisions: int = 2  # icosphere: 162 vertices per joint
+    # icosphere: 42 vertices per joint; at 720p a joint is ~15 px across, and 2 (162
+    # vertices) looks the same while costing ~1.7x the frame time under software OpenGL
+    sphere_subdivisions: int = 1
     cylinder_sections: int = 12
 
 
@@ -69,25 +72,49 @@ def forecast_colours(n_future_shown: int) -> list[RGBA]:
     return [tuple(float(x) for x in row) for row in (1 - t) * light + t * dark]
 
 
-def composite(frame_bgr: np.ndarray, overlay_rgba: np.ndarray) -> np.ndarray:
-    """Alpha-composite an RGBA uint8 overlay onto a BGR uint8 frame; returns a new BGR uint8 frame."""
+@dataclass
+class OverlayCrop:
+    """The part of an RGBA overlay that can hold drawing: ``rgba`` (h, w, 4) uint8 whose top-left
+    pixel is at column ``x0``, row ``y0`` of the frame. Everything outside it is transparent."""
+
+    x0: int
+    y0: int
+    rgba: np.ndarray
+
+    def full(self, width: int, height: int) -> np.ndarray:
+        """The whole overlay, (height, width, 4) uint8."""
+        out = np.zeros((height, width, 4), np.uint8)
+        h, w = self.rgba.shape[:2]
+        out[self.y0 : self.y0 + h, self.x0 : self.x0 + w] = self.rgba
+        return out
+
+
+def composite(frame_bgr: np.ndarray, overlay: np.ndarray | OverlayCrop) -> np.ndarray:
+    """Alpha-composite an RGBA uint8 overlay (the frame's size, or an :class:`OverlayCrop` inside
+    it) onto a BGR uint8 frame; returns a new BGR uint8 frame."""
     frame = np.asarray(frame_bgr)
-    over = np.asarray(overlay_rgba)
-    if frame.ndim != 3 or frame.shape[2] != 3 or over.shape != frame.shape[:2] + (4,):
+    crop = overlay if isinstance(overlay, OverlayCrop) else OverlayCrop(0, 0, np.asarray(overlay))
+    over = crop.rgba
+    fits = (over.ndim == 3 and over.shape[2] == 4 and crop.x0 >= 0 and crop.y0 >= 0
+            and crop.y0 + over.shape[0] <= frame.shape[0] and crop.x0 + over.shape[1] <= frame.shape[1])
+    if frame.ndim != 3 or frame.shape[2] != 3 or not fits or (
+            not isinstance(overlay, OverlayCrop) and over.shape[:2] != frame.shape[:2]):
         raise ValueError(f"frame (H, W, 3) and overlay (H, W, 4) must match, got {frame.shape} and {over.shape}")
     if frame.dtype != np.uint8 or over.dtype != np.uint8:
         raise ValueError(f"frame and overlay must be uint8, got {frame.dtype} and {over.dtype}")
     out = frame.copy()
-    alpha = over[..., 3]
-    rows = np.flatnonzero(alpha.any(axis=1))
-    if rows.size == 0:
+    alpha = np.ascontiguousarray(over[..., 3])
+    bx, by, bw, bh = cv2.boundingRect(alpha)  # of the pixels drawn on
+    if bw == 0 or bh == 0:
         return out
-    cols = np.flatnonzero(alpha.any(axis=0))
-    box = np.s_[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]  # only the part that was drawn on
-    a = alpha[box][..., None].astype(np.uint16)
-    fg = over[box][..., 2::-1].astype(np.uint16)  # RGB -> BGR
-    bg = frame[box].astype(np.uint16)
-    out[box] = ((fg * a + bg * (255 - a) + 127) // 255).astype(np.uint8)
+    a = alpha[by : by + bh, bx : bx + bw]
+    fg = cv2.cvtColor(np.ascontiguousarray(over[by : by + bh, bx : bx + bw]), cv2.COLOR_RGBA2BGR)
+    box = np.s_[crop.y0 + by : crop.y0 + by + bh, crop.x0 + bx : crop.x0 + bx + bw]
+    if cv2.countNonZero(cv2.inRange(a, 1, 254)) == 0:  # opaque skeletons (the usual case): a masked copy
+        out[box] = cv2.copyTo(fg, a, out[box])
+        return out
+    a16 = a[..., None].astype(np.uint16)
+    out[box] = ((fg.astype(np.uint16) * a16 + frame[box].astype(np.uint16) * (255 - a16) + 127) // 255).astype(np.uint8)
     return out
 
 
@@ -161,8 +188,9 @@ def skeleton_geometry(
     rot = np.stack([e1, e2, u], axis=2)  # (B, 3, 3): columns are the tube's x, y, z axes
     r = style.bone_radius_m
     scale = np.stack([np.full_like(length, r), np.full_like(length, r), length], axis=1)
-    cyl_pos = (a[:, None, :] + np.einsum("bij,bvj->bvi", rot, cv[None] * scale[:, None, :])).reshape(-1, 3)
-    cyl_nrm = np.einsum("bij,vj->bvi", rot, cn).reshape(-1, 3)
+    rot_t = rot.transpose(0, 2, 1)  # row vectors: v @ R^T (matmul is ~5x faster than einsum here)
+    cyl_pos = (a[:, None, :] + (cv[None] * scale[:, None, :]) @ rot_t).reshape(-1, 3)
+    cyl_nrm = (cn[None] @ rot_t).reshape(-1, 3)
     cyl_faces = (cf[None] + (len(sph_pos) + np.arange(len(a)) * len(cv))[:, None, None]).reshape(-1, 3)
 
     positions = np.concatenate([sph_pos, cyl_pos]).astype(np.float32)
@@ -178,13 +206,16 @@ def shade(normals: np.ndarray, positions: np.ndarray, rgb: np.ndarray) -> np.nda
     shader interpolates the vertex colours): under software OpenGL pyrender's per-pixel PBR
     shader costs ~3x more per frame, and skeletons need no more than this.
     """
-    n = normals
-    view = -positions / np.maximum(np.linalg.norm(positions, axis=1, keepdims=True), 1e-9)  # towards the camera
-    ndl = np.clip(n @ LIGHT_DIR_CV, 0.0, 1.0)
-    half = LIGHT_DIR_CV[None] + view
-    half /= np.maximum(np.linalg.norm(half, axis=1, keepdims=True), 1e-9)
+    # float32 throughout, and squared norms by einsum: 3x faster than float64 with np.linalg.norm
+    n = np.asarray(normals, np.float32)
+    pos = np.asarray(positions, np.float32)
+    light = LIGHT_DIR_CV.astype(np.float32)
+    view = -pos / np.maximum(np.sqrt(np.einsum("vi,vi->v", pos, pos)), 1e-9)[:, None]  # towards the camera
+    ndl = np.clip(n @ light, 0.0, 1.0)
+    half = light[None] + view
+    half /= np.maximum(np.sqrt(np.einsum("vi,vi->v", half, half)), 1e-9)[:, None]
     spec = np.clip(np.einsum("vi,vi->v", n, half), 0.0, 1.0) ** 24
-    out = rgb * (AMBIENT + DIFFUSE * ndl)[:, None] + (SPECULAR * spec)[:, None]
+    out = np.asarray(rgb, np.float32) * (AMBIENT + DIFFUSE * ndl)[:, None] + (SPECULAR * spec)[:, None]
     return np.clip(out, 0.0, 1.0)
 
 
@@ -286,14 +317,20 @@ class SkeletonRenderer:
         Returns RGBA uint8 (H, W, 4), alpha 0 where nothing was drawn. Nearer skeletons hide
         farther ones (a colour's alpha is its opacity in the overlay, not blending between skeletons).
         """
+        return self.render_crop(skeletons).full(int(self.camera.width), int(self.camera.height))
+
+    def render_crop(self, skeletons: list[tuple[np.ndarray, RGBA]]) -> OverlayCrop:
+        """As :meth:`render`, but only the rectangle the skeletons can cover is cleared, drawn
+        and read back (a scissor box from their projected joints): at 720p two people fill a
+        fraction of the frame, and clearing and reading back the rest cost as much as drawing."""
         if self._r is None:
             raise RuntimeError("SkeletonRenderer.render() after close()")
-        h, w = int(self.camera.height), int(self.camera.width)
+        empty = OverlayCrop(0, 0, np.zeros((0, 0, 4), np.uint8))
         if self._mesh_node is not None:
             self._scene.remove_node(self._mesh_node)
             self._mesh_node = None
         if len(skeletons) == 0:
-            return np.zeros((h, w, 4), np.uint8)
+            return empty
         joints = np.empty((len(skeletons), len(self.parents), 3))
         colours = np.empty((len(skeletons), 4))
         for i, (j, rgba) in enumerate(skeletons):
@@ -307,32 +344,54 @@ class SkeletonRenderer:
         # nothing behind or too close to the camera: it would be clipped or blow up
         joints[joints[..., 2] < Z_NEAR_M] = np.nan
         pos, nrm, faces, owner = skeleton_geometry(joints, self.parents, self.style)
-        if len(faces) == 0:
-            return np.zeros((h, w, 4), np.uint8)
+        box = self._pixel_box(joints)
+        if len(faces) == 0 or box is None:
+            return empty
         vcol = np.empty((len(pos), 4), np.float32)
         vcol[:, :3] = shade(nrm, pos, colours[owner, :3])
         vcol[:, 3] = colours[owner, 3]
         prim = self._pyrender.Primitive(positions=pos * CV_TO_GL.astype(np.float32), color_0=vcol,
                                         indices=faces, material=self._material)
         self._mesh_node = self._scene.add(self._pyrender.Mesh([prim]))
-        return self._draw()
+        return self._draw(*box)
 
-    def _draw(self) -> np.ndarray:
+    def _pixel_box(self, joints: np.ndarray) -> tuple[int, int, int, int] | None:
+        """(x0, y0, x1, y1), exclusive ends, of the pixels that (S, J, 3) camera-frame joints'
+        spheres can touch, clipped to the image; None if none is in view. Bones lie between
+        joints, so the joints' spheres bound them too."""
+        c = self.camera
+        p = joints.reshape(-1, 3)
+        p = p[np.isfinite(p).all(axis=1)]
+        if not len(p):
+            return None
+        z = p[:, 2]
+        u, v = c.fx * p[:, 0] / z + c.cx, c.fy * p[:, 1] / z + c.cy
+        margin = max(c.fx, c.fy) * max(self.style.joint_radius_m, self.style.bone_radius_m) / z + 2.0
+        x0, x1 = int(np.floor(max(0.0, (u - margin).min()))), int(np.ceil(min(c.width, (u + margin).max())))
+        y0, y1 = int(np.floor(max(0.0, (v - margin).min()))), int(np.ceil(min(c.height, (v + margin).max())))
+        return (x0, y0, x1, y1) if x1 > x0 and y1 > y0 else None
+
+    def _draw(self, x0: int, y0: int, x1: int, y1: int) -> OverlayCrop:
         flags = self._pyrender.RenderFlags.RGBA | self._pyrender.RenderFlags.FLAT
         r = self._r
+        h, w = int(self.camera.height), int(self.camera.width)
         if r._platform.supports_framebuffers():  # EGL / pyglet: pyrender reads RGBA itself
             color, _ = r.render(self._scene, flags=flags)
-            return np.ascontiguousarray(color)
+            return OverlayCrop(x0, y0, np.ascontiguousarray(color[y0:y1, x0:x1]))
         # OSMesa has no framebuffer objects, and OffscreenRenderer.render then reads back RGB
         # only (plus a depth buffer we do not need): draw through its Renderer and read RGBA.
         from OpenGL import GL
 
         r._platform.make_current()
-        r._renderer.render(self._scene, flags)
-        h, w = int(self.camera.height), int(self.camera.width)
+        GL.glEnable(GL.GL_SCISSOR_TEST)  # clears and draws only inside the box (OpenGL rows: bottom-up)
+        GL.glScissor(x0, h - y1, x1 - x0, y1 - y0)
+        try:
+            r._renderer.render(self._scene, flags)
+        finally:
+            GL.glDisable(GL.GL_SCISSOR_TEST)
         GL.glReadBuffer(GL.GL_FRONT)
-        buf = GL.glReadPixels(0, 0, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
-        return np.frombuffer(buf, dtype=np.uint8).reshape(h, w, 4)[::-1].copy()
+        buf = GL.glReadPixels(x0, h - y1, x1 - x0, y1 - y0, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
+        return OverlayCrop(x0, y0, np.frombuffer(buf, dtype=np.uint8).reshape(y1 - y0, x1 - x0, 4)[::-1].copy())
 
     def close(self) -> None:
         if self._r is not None:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,47 +23,90 @@ MIRROR_SIGN = np.concatenate([np.tile([1.0, -1.0, -1.0], 24), [-1.0, 1.0, 1.0]])
 
 @dataclass
 class WindowSet:
-    """All clips of some splits back to back: ``motion`` (F, 75) float32; ``starts`` valid window starts."""
+    """All clips of some splits back to back: ``motion`` (F, 75) float32; ``starts`` valid window starts.
+
+    ``source`` (one int per start) says which of ``source_names`` a window comes from;
+    ``cumulative`` (set by ``with_shares``) is the sampling distribution over starts, uniform if None.
+    """
 
     motion: np.ndarray
     starts: np.ndarray
     window: int
     names: list[str]
+    source: np.ndarray | None = None
+    source_names: tuple[str, ...] = ()
+    cumulative: np.ndarray | None = None
 
     def gather(self, starts: np.ndarray) -> np.ndarray:
         """(B, window, 75) windows beginning at the given global frame indices."""
         return self.motion[starts[:, None] + np.arange(self.window)]
 
+    def with_shares(self, shares: dict[str, float]) -> "WindowSet":
+        """Sample ``shares[name]`` of each batch from that source (uniformly within it); the
+        sources not named share the rest in proportion to their window counts. Small data sets
+        of motion the others lack (CMU's sports) would otherwise be a percent of every batch."""
+        unknown = set(shares) - set(self.source_names)
+        if unknown:
+            raise ValueError(f"no data set named {', '.join(sorted(unknown))} among {', '.join(self.source_names)}")
+        if sum(shares.values()) > 1 or min(shares.values(), default=0) < 0:
+            raise ValueError("data set shares must be >= 0 and sum to at most 1")
+        counts = np.bincount(self.source, minlength=len(self.source_names)).astype(float)
+        named = np.array([n in shares for n in self.source_names])
+        rest = 1.0 - sum(shares.values())
+        share = np.where(named, [shares.get(n, 0.0) for n in self.source_names],
+                         rest * counts / max(counts[~named].sum(), 1.0))
+        per_window = share[self.source] / np.maximum(counts[self.source], 1.0)
+        cumulative = np.cumsum(per_window)
+        return replace(self, cumulative=cumulative / cumulative[-1])
+
+    def source_shares(self) -> dict[str, float]:
+        """The expected share of each source in a batch."""
+        p = np.diff(self.cumulative, prepend=0.0) if self.cumulative is not None else np.full(len(self.starts), 1 / len(self.starts))
+        return {n: float(p[self.source == i].sum()) for i, n in enumerate(self.source_names)}
+
     def sample(self, batch: int, rng: np.random.Generator, mirror: bool = True) -> np.ndarray:
-        x = self.gather(self.starts[rng.integers(len(self.starts), size=batch)])
+        if self.cumulative is None:
+            pick = rng.integers(len(self.starts), size=batch)
+        else:
+            pick = np.minimum(np.searchsorted(self.cumulative, rng.random(batch), side="right"), len(self.starts) - 1)
+        x = self.gather(self.starts[pick])
         if mirror:
             flip = rng.random(batch) < 0.5
             x[flip] = x[flip][..., MIRROR_PERM] * MIRROR_SIGN
         return x
 
 
-def windows_from_clips(clips: list[tuple[str, np.ndarray]], window: int, stride: int = 1) -> WindowSet:
-    """Clips (name, (F, P) motion) back to back; a window never crosses a clip boundary."""
-    motions, starts, names, offset = [], [], [], 0
-    for name, motion in clips:
+def windows_from_clips(clips: list[tuple[str, np.ndarray]], window: int, stride: int = 1,
+                       clip_source: list[int] | None = None, source_names: tuple[str, ...] = ()) -> WindowSet:
+    """Clips (name, (F, P) motion) back to back; a window never crosses a clip boundary.
+    ``clip_source`` gives each clip's index into ``source_names`` (all 0 if None)."""
+    motions, starts, names, source, offset = [], [], [], [], 0
+    for k, (name, motion) in enumerate(clips):
         n = len(motion)
         if n >= window:
             starts.append(offset + np.arange(0, n - window + 1, stride))
+            source.append(np.full(len(starts[-1]), clip_source[k] if clip_source else 0))
             names.append(name)
         motions.append(motion)
         offset += n
     if not motions:
         raise ValueError("no clips to make windows from")
-    return WindowSet(np.concatenate(motions).astype(np.float32), np.concatenate(starts) if starts else np.zeros(0, int), window, names)
+    cat = lambda parts: np.concatenate(parts) if parts else np.zeros(0, int)  # noqa: E731
+    return WindowSet(np.concatenate(motions).astype(np.float32), cat(starts), window, names,
+                     cat(source), source_names or ("all",))
 
 
 def load_windows(cache_files: list[Path], window: int, stride: int = 1) -> WindowSet:
-    """Windows of (F, 75) SMPL motion from cached splits."""
-    clips = []
-    for path in cache_files:
+    """Windows of (F, 75) SMPL motion from cached splits; each file is one source, named by
+    its data set (``<set>_<split>.npz``)."""
+    clips, clip_source = [], []
+    for i, path in enumerate(cache_files):
         split = read_cache(path)
-        clips += [(str(name), np.concatenate([pose, trans], axis=1)) for (pose, trans), name in zip(split.clips(), split.clip_name)]
-    return windows_from_clips(clips, window, stride)
+        for (pose, trans), name in zip(split.clips(), split.clip_name):
+            clips.append((str(name), np.concatenate([pose, trans], axis=1)))
+            clip_source.append(i)
+    names = tuple(Path(p).name.split(".")[0].rsplit("_", 1)[0] for p in cache_files)
+    return windows_from_clips(clips, window, stride, clip_source, names)
 
 
 H36M_TRAIN_SUBJECTS = ("S1", "S6", "S7", "S8", "S9")

@@ -22,7 +22,8 @@ from vidforecast.weights import save_model
 
 def run_training(*, config: str, steps: int, minutes: float | None, batch: int, lr: float, seed: int,
                  cache_dir: Path | None, datasets: list[str], out: Path, checkpoint: Path, resume: bool,
-                 console: Console, quiet: bool = False, task: str = "smpl", h36m_dir: Path | None = None) -> dict:
+                 console: Console, quiet: bool = False, task: str = "smpl", h36m_dir: Path | None = None,
+                 shares: dict[str, float] | None = None) -> dict:
     if task == "h36m-expmap":
         cfg = TrainConfig(model=config, task=task, steps=steps, batch=batch, lr=lr, seed=seed, mirror=False, occlusion_share=0.0)
         if h36m_dir is None:
@@ -35,8 +36,14 @@ def run_training(*, config: str, steps: int, minutes: float | None, batch: int, 
         missing = [str(f) for f in files if not f.exists()]
         if missing:
             raise InputError(missing[0], "does not exist; build the cache first with `vidforecast data build DATA_DIR`")
-        cfg = TrainConfig(model=config, steps=steps, batch=batch, lr=lr, seed=seed)
+        cfg = TrainConfig(model=config, steps=steps, batch=batch, lr=lr, seed=seed, shares=dict(shares or {}))
         windows = load_windows(files, cfg.model_config().n_frames)
+        if cfg.shares:
+            try:
+                windows = windows.with_shares(cfg.shares)
+            except ValueError as err:
+                raise InputError(None, str(err)) from None
+        console.print("batch shares: " + ", ".join(f"{n} {v:.1%}" for n, v in windows.source_shares().items()))
     console.print(f"training '{config}' on {len(windows.starts):,} windows from {len(windows.names):,} clips "
                   f"({', '.join(datasets)}), {os.cpu_count()} CPU threads" + (", CUDA" if torch.cuda.is_available() else ""))
     start = time.time()

@@ -15,7 +15,7 @@ from torch import Tensor
 
 from vidforecast import skeleton as smpl
 from vidforecast.canonical import to_canonical
-from vidforecast.forecast import prepare
+from vidforecast.forecast import prepare, recover
 from vidforecast.model import CONFIGS, ModelConfig, TwoChannelTransformer, pad_observation
 from vidforecast.training.data import WindowSet
 from vidforecast.training.occlusion import expand_mask, time_consistent_mask, whole_prefix_mask
@@ -38,6 +38,11 @@ class TrainConfig:
     seed: int = 0
     occlusion_share: float = 0.5  # of samples; half time-consistent, half whole-prefix
     occlusion_ratio: tuple[float, float] = (0.2, 0.8)
+    # of the occluded samples, those fed the model's own recovery (``forecast.recover``, no
+    # gradient) instead of the interpolated prefix: the second pass of inference-time recovery
+    recovered_share: float = 0.5
+    missing_weight: float = 1.0  # extra L1 on the reconstruction of the missing values
+    shares: dict[str, float] = field(default_factory=dict)  # data set -> share of each batch
     mirror: bool = True
     joint_loss_weight: float = 1.0  # metres of joint error vs radians/metres of parameter error
     recon_weight: float = 0.5  # the observed rows: the reconstruction used for occlusion recovery
@@ -60,8 +65,10 @@ def joints_of(x: Tensor) -> Tensor:
     return smpl.forward_kinematics(x[..., :72], x[..., 72:75]).joints_m
 
 
-def make_batch(windows: WindowSet, cfg: TrainConfig, mc: ModelConfig, rng: np.random.Generator):
-    """Model input (B, T, 75) and target (B, T, 75), both canonical; prefix occluded on a share of samples."""
+def make_batch(windows: WindowSet, cfg: TrainConfig, mc: ModelConfig, rng: np.random.Generator,
+               model: TwoChannelTransformer | None = None):
+    """Model input (B, T, 75), target (B, T, 75), both canonical, and the prefix's missing values
+    (B, N, 75); the prefix occluded on a share of samples, some of them recovered by ``model``."""
     world = torch.from_numpy(windows.sample(cfg.batch, rng, cfg.mirror))
     observed = world[:, : mc.n_observed]
     n_occ = int(round(cfg.batch * cfg.occlusion_share))
@@ -72,15 +79,24 @@ def make_batch(windows: WindowSet, cfg: TrainConfig, mc: ModelConfig, rng: np.ra
         m = np.concatenate([time_consistent_mask(half, mc.n_observed, ratio[:half], rng),
                             whole_prefix_mask(n_occ - half, mc.n_observed, ratio[half:], rng)])
         missing[-n_occ:] = expand_mask(torch.from_numpy(m))
+        n_rec = int(round(n_occ * cfg.recovered_share)) if model is not None else 0
+        if n_rec:
+            was_training = model.training
+            model.eval()
+            observed = observed.clone()
+            dev = next(model.parameters()).device
+            observed[-n_rec:] = recover(model, observed[-n_rec:].to(dev), missing[-n_rec:].to(dev)).cpu()
+            missing[-n_rec:] = False  # the second pass sees a complete (recovered) prefix
+            model.train(was_training)
     prep = prepare(observed, mc.n_future, missing)
     target = to_canonical(world, prep.frame)
-    return prep.x, target
+    return prep.x, target, missing
 
 
 def make_expmap_batch(windows: WindowSet, cfg: TrainConfig, mc: ModelConfig, rng: np.random.Generator):
     """Human3.6M exp-map windows as they are (the root channels are already per-frame increments)."""
     x = torch.from_numpy(windows.sample(cfg.batch, rng, mirror=False))
-    return pad_observation(x[:, : mc.n_observed], mc.n_future), x
+    return pad_observation(x[:, : mc.n_observed], mc.n_future), x, None
 
 
 def param_loss(pred: Tensor, target: Tensor, cfg: TrainConfig, n_observed: int) -> Tensor:
@@ -91,14 +107,18 @@ def param_loss(pred: Tensor, target: Tensor, cfg: TrainConfig, n_observed: int) 
     return (l1 * weights).sum() / weights.sum()
 
 
-def loss_fn(pred: Tensor, target: Tensor, cfg: TrainConfig, n_observed: int) -> Tensor:
-    """Parameter L1 + mean joint distance on the forecast rows (SMPL task)."""
+def loss_fn(pred: Tensor, target: Tensor, cfg: TrainConfig, n_observed: int, missing: Tensor | None = None) -> Tensor:
+    """Parameter L1 (+ L1 on the reconstruction of missing values) + mean joint distance on the
+    forecast rows (SMPL task)."""
+    loss = param_loss(pred, target, cfg, n_observed)
+    if missing is not None and missing.any():
+        err = (pred[:, :n_observed] - target[:, :n_observed]).abs()
+        loss = loss + cfg.missing_weight * err[missing].mean()
     if cfg.task == "h36m-expmap":
-        return param_loss(pred, target, cfg, n_observed)
-    param = param_loss(pred, target, cfg, n_observed)
+        return loss
     fut_p, fut_t = pred[:, n_observed:], target[:, n_observed:]
     joints = (joints_of(fut_p) - joints_of(fut_t)).norm(dim=-1).mean()
-    return param + cfg.joint_loss_weight * joints
+    return loss + cfg.joint_loss_weight * joints
 
 
 @dataclass
@@ -143,8 +163,12 @@ def train(
     while state.step < cfg.steps:
         for group in opt.param_groups:
             group["lr"] = lr_at(state.step, cfg)
-        x, target = (make_expmap_batch if cfg.task == "h36m-expmap" else make_batch)(windows, cfg, mc, rng)
-        loss = loss_fn(model(x.to(device)), target.to(device), cfg, mc.n_observed)
+        if cfg.task == "h36m-expmap":
+            x, target, missing = make_expmap_batch(windows, cfg, mc, rng)
+        else:
+            x, target, missing = make_batch(windows, cfg, mc, rng, model)
+        loss = loss_fn(model(x.to(device)), target.to(device), cfg, mc.n_observed,
+                       None if missing is None else missing.to(device))
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)

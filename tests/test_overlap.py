@@ -1,0 +1,56 @@
+import threading
+
+import pytest
+
+from vidforecast.overlap import WriteBehind, read_ahead
+
+
+def test_read_ahead_keeps_order_and_runs_in_another_thread():
+    producers = []
+
+    def items():
+        for i in range(50):
+            producers.append(threading.current_thread().name)
+            yield i
+
+    assert list(read_ahead(items(), depth=3)) == list(range(50))
+    assert set(producers) == {"read-ahead"}
+
+
+def test_read_ahead_raises_the_producers_error():
+    def items():
+        yield 1
+        raise OSError("disk gone")
+
+    got = []
+    with pytest.raises(OSError, match="disk gone"):
+        for x in read_ahead(items()):
+            got.append(x)
+    assert got == [1]
+
+
+def test_read_ahead_stops_its_thread_when_the_consumer_stops_early():
+    before = threading.active_count()
+    for x in read_ahead(iter(range(10_000)), depth=2):
+        if x == 3:
+            break
+    assert threading.active_count() <= before
+
+
+def test_write_behind_writes_everything_in_order():
+    written = []
+    with WriteBehind(written.append, depth=2) as w:
+        for i in range(100):
+            w.put(i)
+    assert written == list(range(100))
+
+
+def test_write_behind_raises_a_write_error_when_the_block_ends():
+    def write(item):
+        if item == 5:
+            raise OSError("encoder stopped")
+
+    with pytest.raises(OSError, match="encoder stopped"):
+        with WriteBehind(write) as w:
+            for i in range(8):
+                w.put(i)

@@ -1,0 +1,91 @@
+"""Overlap video I/O with rendering: read frames ahead and write them behind, in threads.
+
+Decoding (OpenCV) and writing to the encoder's pipe release the GIL, so on a 2-core machine
+they run beside the main thread's drawing instead of after it (at 720p they are ~6 ms of a
+~35 ms frame). Queues are bounded, so memory stays at a few frames; an error in a thread is
+raised again in the caller, at its next call or when the block ends.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+from typing import Callable, Generic, Iterable, Iterator, TypeVar
+
+T = TypeVar("T")
+_DONE = object()
+
+
+def read_ahead(items: Iterable[T], depth: int = 4) -> Iterator[T]:
+    """Yield ``items`` in order while a thread produces up to ``depth`` of them in advance."""
+    q: queue.Queue = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+
+    def produce() -> None:
+        try:
+            for item in items:
+                while not stop.is_set():
+                    try:
+                        q.put((item, None), timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            q.put((_DONE, None))
+        except BaseException as err:  # handed to the consumer
+            q.put((_DONE, err))
+
+    thread = threading.Thread(target=produce, name="read-ahead", daemon=True)
+    thread.start()
+    try:
+        while True:
+            item, err = q.get()
+            if err is not None:
+                raise err
+            if item is _DONE:
+                return
+            yield item
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+
+
+class WriteBehind(Generic[T]):
+    """``put(item)`` returns at once; a thread calls ``write(item)`` on each, in order.
+
+    Use as a context manager: leaving the block waits for every write to finish, and raises the
+    first error a write raised (an error also surfaces at the next ``put``).
+    """
+
+    def __init__(self, write: Callable[[T], None], depth: int = 4):
+        self._write = write
+        self._q: queue.Queue = queue.Queue(maxsize=depth)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="write-behind", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            item = self._q.get()
+            if item is _DONE:
+                return
+            if self._error is None:
+                try:
+                    self._write(item)
+                except BaseException as err:
+                    self._error = err
+
+    def put(self, item: T) -> None:
+        if self._error is not None:
+            raise self._error
+        self._q.put(item)
+
+    def __enter__(self) -> "WriteBehind[T]":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self._q.put(_DONE)
+        self._thread.join()
+        if exc_type is None and self._error is not None:
+            raise self._error
