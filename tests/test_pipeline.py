@@ -127,3 +127,19 @@ def test_a_person_with_too_little_history_is_skipped_and_said(tmp_path):
     r = _run(tmp_path / "short.mp4", "--mocap", tmp_path / "short" / "mocap", "--no-video", "--weights", tmp_path / "tiny.safetensors")
     assert r.exit_code == 0, r.output
     assert "person 0 skipped" in r.output and "0 persons tracked" in r.output
+
+
+@needs_render
+def test_track_ids_are_written_above_the_head_unless_turned_off(clip, tmp_path):
+    with_ids, without = tmp_path / "ids.mp4", tmp_path / "plain.mp4"
+    for out, flag in ((with_ids, "--ids"), (without, "--no-ids")):
+        result = _run(clip / "walk.mp4", "--out", out, "--weights", clip / "tiny.safetensors", flag)
+        assert result.exit_code == 0, result.output
+    a = np.stack(list(read_frames(with_ids))).astype(int)
+    b = np.stack(list(read_frames(without))).astype(int)
+    changed = (np.abs(a - b).max(axis=-1) > 60).any(axis=0)  # (H, W): where a label was drawn at some frame
+    assert changed.sum() > 30
+    rows, cols = np.flatnonzero(changed.any(axis=1)), np.flatnonzero(changed.any(axis=0))
+    assert rows[-1] - rows[0] < 0.5 * a.shape[1] and rows[0] < a.shape[1] // 2  # a label band, in the upper part
+    white = (a.min(axis=-1) > 200) & (b.min(axis=-1) < 200)
+    assert white.any()

@@ -233,6 +233,7 @@ def run(
     person: Optional[list[int]] = typer.Option(None, "--person", help="Only these track ids (repeatable)."),
     every: int = typer.Option(5, help="Draw every k-th observed and forecast frame."),
     json_every: int = typer.Option(1, help="Keep every k-th forecast in the JSON."),
+    ids: bool = typer.Option(True, "--ids/--no-ids", help="Write each person's track id above their head."),
     quiet: bool = typer.Option(False, help="No progress bars."),
 ) -> None:
     """Forecast the next second of every person in VIDEO from its FrankMocap outputs."""
@@ -242,7 +243,7 @@ def run(
         out = video.with_name(video.stem + "_forecast.mp4")
     opts = RunOptions(out_video=None if no_video else out, json_out=json_out, mocap_dir=mocap, focal_px=focal,
                       weights=weights, persons=tuple(person) if person else None, every=every,
-                      json_every=json_every, quiet=quiet)
+                      json_every=json_every, quiet=quiet, show_ids=ids)
     try:
         s = run_clip(video, opts, console)
     except InputError as err:

@@ -33,6 +33,7 @@ from vidforecast.trajectory import camera_to_world, resample_to, trajectory_of, 
 from vidforecast.video import VideoInfo, probe, read_frames
 
 BATCH = 256
+HEAD_JOINT = smpl.JOINT_NAMES.index("head")
 
 
 @dataclass
@@ -48,6 +49,7 @@ class RunOptions:
     persons: tuple[int, ...] | None = None
     every: int = 5
     json_every: int = 1
+    show_ids: bool = True
     quiet: bool = False
 
 
@@ -121,9 +123,9 @@ def _observed_joints(p: PersonForecasts, rows: list[int]) -> np.ndarray:
 
 
 def render_video(video: Path, out: Path, info: VideoInfo, intr: Intrinsics, persons: list[PersonForecasts],
-                 every: int, progress: Progress | None) -> None:
+                 every: int, progress: Progress | None, show_ids: bool = True) -> None:
     from vidforecast.overlap import WriteBehind, read_ahead
-    from vidforecast.render import OBSERVED_RGBA, SkeletonRenderer, composite, forecast_colours
+    from vidforecast.render import OBSERVED_RGBA, SkeletonRenderer, composite, draw_label, forecast_colours
     from vidforecast.video import VideoWriter
 
     n_obs, n_fut = persons[0].observed_pose_aa.shape[1] if persons else 10, 25
@@ -148,7 +150,12 @@ def render_video(video: Path, out: Path, info: VideoInfo, intr: Intrinsics, pers
                         skeletons += [(persons[i].joints_m[k, r], col) for r, col in zip(fut_rows, colours)]
                     overlay = renderer.render_crop(skeletons) if skeletons else None
                     last_key = key
-                write.put(composite(frame, overlay) if overlay is not None else frame)
+                out_frame = composite(frame, overlay) if overlay is not None else frame
+                if show_ids:
+                    for i, k in shown:  # above the head of the last observed skeleton
+                        head = observed[i][k][-1][HEAD_JOINT] + [0.0, -0.25, 0.0]
+                        draw_label(out_frame, f"id {persons[i].person_id}", tuple(project(head, intr)))
+                write.put(out_frame)
                 if task is not None:
                     progress.advance(task)
 
@@ -194,7 +201,7 @@ def run_clip(video: Path, opts: RunOptions, console: Console | None = None,
                   console=console, transient=True, disable=opts.quiet) as progress:
         if opts.out_video is not None:
             t0 = time.perf_counter()
-            render_video(Path(video), Path(opts.out_video), info, intr, persons, opts.every, progress)
+            render_video(Path(video), Path(opts.out_video), info, intr, persons, opts.every, progress, opts.show_ids)
             stage("render", t0)
     if opts.json_out is not None:
         t0 = time.perf_counter()

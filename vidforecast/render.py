@@ -118,6 +118,21 @@ def composite(frame_bgr: np.ndarray, overlay: np.ndarray | OverlayCrop) -> np.nd
     return out
 
 
+def draw_label(frame_bgr: np.ndarray, text: str, centre_px: tuple[float, float]) -> None:
+    """Write ``text`` in white with a dark outline, centred on a pixel, in place; kept inside the
+    frame, skipped if the pixel is not finite."""
+    if not np.all(np.isfinite(centre_px)):
+        return
+    h, w = frame_bgr.shape[:2]
+    font, scale = cv2.FONT_HERSHEY_SIMPLEX, max(0.4, h / 1200)
+    thick = max(1, int(round(scale * 2)))
+    (tw, th), _ = cv2.getTextSize(text, font, scale, thick)
+    x = int(np.clip(centre_px[0] - tw / 2, 2, max(2, w - tw - 2)))
+    y = int(np.clip(centre_px[1] + th / 2, th + 2, h - 3))
+    cv2.putText(frame_bgr, text, (x, y), font, scale, (20, 20, 20), thick + 2, cv2.LINE_AA)
+    cv2.putText(frame_bgr, text, (x, y), font, scale, (255, 255, 255), thick, cv2.LINE_AA)
+
+
 # ---------------------------------------------------------------------------------------------
 # geometry: unit templates, instanced with numpy
 
