@@ -115,3 +115,11 @@ def test_training_with_recovered_occlusions_runs_and_learns(one_thread):
     model, state = train(generated_windows(), cfg)
     assert np.isfinite(state.losses).all()
     assert np.mean(state.losses[-5:]) < np.mean(state.losses[:5])
+
+
+def test_resume_can_extend_a_finished_run(one_thread, tmp_path):
+    cfg = TrainConfig(model="tiny", steps=20, batch=16, warmup=2, threads=1, occlusion_share=0.0, checkpoint_every=10)
+    train(generated_windows(), cfg, checkpoint=tmp_path / "ckpt.pt")
+    again = TrainConfig(model="tiny", steps=20, batch=16, warmup=2, threads=1, occlusion_share=0.0, checkpoint_every=10)
+    _, state = train(generated_windows(), again, checkpoint=tmp_path / "ckpt.pt", resume=True, extend_to=35)
+    assert state.step == 35 and len(state.losses) == 35 and again.steps == 35

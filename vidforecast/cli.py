@@ -104,6 +104,7 @@ def train(
     out: Path = typer.Option(Path("runs/2chtr_smpl_trans.safetensors"), help="Where the trained weights go."),
     checkpoint: Path = typer.Option(Path("runs/train_checkpoint.pt"), help="Periodic checkpoint for --resume."),
     resume: bool = typer.Option(False, help="Continue from --checkpoint."),
+    extend_to: Optional[int] = typer.Option(None, help="With --resume: go on to this many steps in all (the schedule re-spans them; a warm restart if the run had finished)."),
     quiet: bool = typer.Option(False, help="No progress bar."),
     task: str = typer.Option("smpl", help="smpl (SMPL pose + translation, P = 75) or h36m-expmap (Human3.6M's raw 99 values)."),
     h36m: Optional[Path] = typer.Option(None, help="Human3.6M folder (S1 ... S9) for --task h36m-expmap."),
@@ -122,7 +123,8 @@ def train(
     try:
         run_training(config=config, steps=steps, minutes=minutes, batch=batch, lr=lr, seed=seed, cache_dir=cache_dir,
                      datasets=[d for d in datasets.split(",") if d], out=out, checkpoint=checkpoint, resume=resume,
-                     console=console, quiet=quiet, task=task, h36m_dir=h36m, shares=shares)
+                     console=console, quiet=quiet, task=task, h36m_dir=h36m, shares=shares,
+                     extend_to=extend_to)
     except InputError as err:
         _fail(str(err))
 

@@ -23,7 +23,7 @@ from vidforecast.weights import save_model
 def run_training(*, config: str, steps: int, minutes: float | None, batch: int, lr: float, seed: int,
                  cache_dir: Path | None, datasets: list[str], out: Path, checkpoint: Path, resume: bool,
                  console: Console, quiet: bool = False, task: str = "smpl", h36m_dir: Path | None = None,
-                 shares: dict[str, float] | None = None) -> dict:
+                 shares: dict[str, float] | None = None, extend_to: int | None = None) -> dict:
     if task == "h36m-expmap":
         cfg = TrainConfig(model=config, task=task, steps=steps, batch=batch, lr=lr, seed=seed, mirror=False, occlusion_share=0.0)
         if h36m_dir is None:
@@ -46,6 +46,9 @@ def run_training(*, config: str, steps: int, minutes: float | None, batch: int, 
         console.print("batch shares: " + ", ".join(f"{n} {v:.1%}" for n, v in windows.source_shares().items()))
     console.print(f"training '{config}' on {len(windows.starts):,} windows from {len(windows.names):,} clips "
                   f"({', '.join(datasets)}), {os.cpu_count()} CPU threads" + (", CUDA" if torch.cuda.is_available() else ""))
+    resumed_at = None
+    if resume and checkpoint.exists():
+        resumed_at = int(torch.load(checkpoint, map_location="cpu", weights_only=False)["state"]["step"])  # our own file
     start = time.time()
     with Progress(TextColumn("train"), BarColumn(), MofNCompleteColumn(), TextColumn("loss {task.fields[loss]:.4f}"),
                   TimeElapsedColumn(), TimeRemainingColumn(), console=console, disable=quiet) as progress:
@@ -55,7 +58,7 @@ def run_training(*, config: str, steps: int, minutes: float | None, batch: int, 
             progress.update(task, completed=step, total=cfg.steps, loss=loss)
 
         model, state = train(windows, cfg, checkpoint=checkpoint, resume=resume, on_step=on_step,
-                             budget_s=minutes * 60 if minutes else None)
+                             budget_s=minutes * 60 if minutes else None, extend_to=extend_to)
     card = {
         "model": "2CH-TR (translation-aware: 72 SMPL axis-angle + 3 pelvis translation)" if task == "smpl"
                  else "2CH-TR (Human3.6M exp-map, 99 values: root increments + 32 joints)",
@@ -69,6 +72,7 @@ def run_training(*, config: str, steps: int, minutes: float | None, batch: int, 
                         + (", CUDA" if torch.cuda.is_available() else ""),
             "final_loss_mean_last_100": round(sum(state.losses[-100:]) / max(1, len(state.losses[-100:])), 5),
             "torch": torch.__version__,
+            **({"resumed_at_step": resumed_at} if resumed_at is not None else {}),
         },
         "data": {name: {"split": "train", "licence": dataset_by_name(name).licence} for name in datasets},
         "splits": "held out: Human3.6M S11; Bandai-Namco clips whose name's sha1 first byte is 0 mod 10; CMU exp-map test/ folder"

@@ -136,11 +136,15 @@ def train(
     on_step: Callable[[int, float], None] | None = None,
     device: str | None = None,
     budget_s: float | None = None,
+    extend_to: int | None = None,
 ) -> tuple[TwoChannelTransformer, TrainState]:
     """Train; checkpoints (torch state, our own file) every ``checkpoint_every`` steps for ``--resume``.
 
     With ``budget_s`` the step count is fitted to the time budget after the first 50 steps
-    (the learning-rate schedule then spans exactly the steps that fit).
+    (the learning-rate schedule then spans exactly the steps that fit). ``extend_to`` (with
+    ``resume``) continues a run to that many steps in all: the cosine schedule is re-spanned
+    over the new total, a warm restart when the old run had finished, so training can go on
+    across sessions.
     """
     device = device or ("cuda" if torch.cuda.is_available() else "cpu")
     torch.set_num_threads(cfg.threads or os.cpu_count() or 1)
@@ -156,7 +160,7 @@ def train(
         opt.load_state_dict(saved["optimizer"])
         state = TrainState(**saved["state"])
         rng.bit_generator.state = saved["rng"]
-        cfg.steps = saved["config"]["steps"]
+        cfg.steps = max(saved["config"]["steps"], extend_to or 0)
         budget_s = None
     model.train()
     start = time.perf_counter() - state.seconds
