@@ -147,3 +147,17 @@ def test_bad_writer_arguments():
         video.VideoWriter("x.mp4", fps=float("nan"), width=32, height=32)
     with pytest.raises(ValueError):
         video.VideoWriter("x.mp4", fps=30, width=0, height=32)
+
+
+def test_colours_survive_the_yuv420p_pipe(tmp_path):
+    """write() converts to yuv420p itself: primaries and greys come back as written."""
+    colours = [(0, 0, 255), (0, 255, 0), (255, 0, 0), (128, 128, 128), (30, 200, 90)]  # BGR
+    out = tmp_path / "colours.mp4"
+    with video.VideoWriter(out, fps=25, width=64, height=48) as w:
+        for c in colours:
+            for _ in range(3):
+                w.write(np.full((48, 64, 3), c, np.uint8))
+    back = list(video.read_frames(out))
+    for i, c in enumerate(colours):
+        mean = back[3 * i + 1][8:-8, 8:-8].reshape(-1, 3).mean(axis=0)
+        assert np.abs(mean - c).max() < 8, (c, mean)

@@ -34,12 +34,17 @@ log = logging.getLogger(__name__)
 ENCODER_X264 = "libx264 (imageio-ffmpeg)"
 ENCODER_MP4V = "mp4v (OpenCV)"
 MIN_FPS, MAX_FPS = 1.0, 240.0
-# libx264 settings. Encoding shares the CPU with software rendering: on the 2-core reference
-# machine, 720p costs ~24 ms of CPU a frame at "veryfast", ~18 at "superfast" and ~10 at
-# "ultrafast" (files 1.0 : 1.4 : 2.1 in size); "superfast" is what lets `run` keep up with 30 fps.
-# CRF 20 is visually clean for thin skeleton overlays.
-X264_PRESET = "superfast"
-X264_CRF = 20
+# libx264 settings. Encoding shares the CPU with software rendering, and on a 2-core machine
+# it decides whether `run` keeps up with 30 fps at 720p. Measured side by side on this
+# project's machine (`run` on the bench clip, real-time factor / file size): superfast CRF 20
+# 0.94-0.98 / 4.6 MB; the same with yuv420p piping 1.01-1.04 / 4.8 MB; ultrafast CRF 23 with
+# yuv420p piping 1.07-1.20 / 5.7 MB. CRF 23 keeps ultrafast's files near superfast's, and thin
+# skeletons over a video need no more.
+X264_PRESET = "ultrafast"
+X264_CRF = 23
+# What write() sends ffmpeg: "yuv420p" converted by OpenCV (BT.601, limited range: what
+# ffmpeg's own bgr24 -> yuv420p conversion gives), or "bgr24" as decoded
+PIPE_PIX_FMT = "yuv420p"
 
 
 @dataclass
@@ -188,7 +193,9 @@ class VideoWriter:
     def _start_ffmpeg(self, exe: str) -> None:
         cmd = [
             exe, "-y", "-hide_banner", "-loglevel", "error",
-            "-f", "rawvideo", "-pix_fmt", "bgr24", "-s", f"{self.out_width}x{self.out_height}",
+            # frames arrive already in yuv420p (see write()): half the bytes of bgr24 through the
+            # pipe, and OpenCV's SIMD conversion instead of ffmpeg's swscale
+            "-f", "rawvideo", "-pix_fmt", PIPE_PIX_FMT, "-s", f"{self.out_width}x{self.out_height}",
             "-r", str(Fraction(self.fps).limit_denominator(100_000)),  # 29.97 -> 2997/100, exact NTSC stays 30000/1001
             "-i", "-", "-an",
             "-c:v", "libx264", "-preset", X264_PRESET, "-crf", str(X264_CRF), "-pix_fmt", "yuv420p",
@@ -236,7 +243,8 @@ class VideoWriter:
             )
         if self._proc is not None:
             try:
-                self._proc.stdin.write(np.ascontiguousarray(frame).data)
+                data = cv2.cvtColor(frame, cv2.COLOR_BGR2YUV_I420) if PIPE_PIX_FMT == "yuv420p" else frame
+                self._proc.stdin.write(np.ascontiguousarray(data).data)
             except (BrokenPipeError, OSError) as err:
                 self._proc.wait()
                 raise OSError(f"{self.path}: ffmpeg stopped while encoding ({self._ffmpeg_error() or err})") from err
