@@ -124,7 +124,7 @@ def draw_label(frame_bgr: np.ndarray, text: str, centre_px: tuple[float, float])
     if not np.all(np.isfinite(centre_px)):
         return
     h, w = frame_bgr.shape[:2]
-    font, scale = cv2.FONT_HERSHEY_SIMPLEX, max(0.4, h / 1200)
+    font, scale = cv2.FONT_HERSHEY_SIMPLEX, max(0.45, h / 900)
     thick = max(1, int(round(scale * 2)))
     (tw, th), _ = cv2.getTextSize(text, font, scale, thick)
     x = int(np.clip(centre_px[0] - tw / 2, 2, max(2, w - tw - 2)))
