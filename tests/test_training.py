@@ -123,3 +123,4 @@ def test_resume_can_extend_a_finished_run(one_thread, tmp_path):
     again = TrainConfig(model="tiny", steps=20, batch=16, warmup=2, threads=1, occlusion_share=0.0, checkpoint_every=10)
     _, state = train(generated_windows(), again, checkpoint=tmp_path / "ckpt.pt", resume=True, extend_to=35)
     assert state.step == 35 and len(state.losses) == 35 and again.steps == 35
+    assert state.resumed_at_step == 20

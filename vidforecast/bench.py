@@ -83,8 +83,10 @@ def bench_pipeline(seconds: float = 4.0, weights=None, repeats: int = 3) -> dict
             for label, opts in modes.items():
                 runs[label].append(run_clip(root / "bench.mp4", opts, model=model))
     out: dict = {"clip": {"width": 1280, "height": 720, "fps": 30.0, "frames": n, "persons": 2}, "repeats": max(1, repeats)}
+    def med(xs) -> float:
+        return float(np.median(xs))
+
     for label, summaries in runs.items():
-        med = lambda xs: float(np.median(xs))  # noqa: E731
         out[label] = {"realtime_factor": round(med([s.realtime_factor for s in summaries]), 2),
                       "realtime_factor_runs": [round(s.realtime_factor, 2) for s in summaries],
                       "wall_s": round(med([s.wall_s for s in summaries]), 2),

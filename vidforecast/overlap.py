@@ -21,20 +21,24 @@ def read_ahead(items: Iterable[T], depth: int = 4) -> Iterator[T]:
     q: queue.Queue = queue.Queue(maxsize=depth)
     stop = threading.Event()
 
+    def offer(entry) -> bool:
+        """Put unless the consumer has stopped (then a full queue would block forever)."""
+        while not stop.is_set():
+            try:
+                q.put(entry, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
     def produce() -> None:
         try:
             for item in items:
-                while not stop.is_set():
-                    try:
-                        q.put((item, None), timeout=0.1)
-                        break
-                    except queue.Full:
-                        continue
-                if stop.is_set():
+                if not offer((item, None)):
                     return
-            q.put((_DONE, None))
+            offer((_DONE, None))
         except BaseException as err:  # handed to the consumer
-            q.put((_DONE, err))
+            offer((_DONE, err))
 
     thread = threading.Thread(target=produce, name="read-ahead", daemon=True)
     thread.start()

@@ -95,11 +95,12 @@ def composite(frame_bgr: np.ndarray, overlay: np.ndarray | OverlayCrop) -> np.nd
     frame = np.asarray(frame_bgr)
     crop = overlay if isinstance(overlay, OverlayCrop) else OverlayCrop(0, 0, np.asarray(overlay))
     over = crop.rgba
-    fits = (over.ndim == 3 and over.shape[2] == 4 and crop.x0 >= 0 and crop.y0 >= 0
-            and crop.y0 + over.shape[0] <= frame.shape[0] and crop.x0 + over.shape[1] <= frame.shape[1])
-    if frame.ndim != 3 or frame.shape[2] != 3 or not fits or (
-            not isinstance(overlay, OverlayCrop) and over.shape[:2] != frame.shape[:2]):
-        raise ValueError(f"frame (H, W, 3) and overlay (H, W, 4) must match, got {frame.shape} and {over.shape}")
+    if frame.ndim != 3 or frame.shape[2] != 3 or over.ndim != 3 or over.shape[2] != 4:
+        raise ValueError(f"frame must be (H, W, 3) and overlay (h, w, 4), got {frame.shape} and {over.shape}")
+    if not isinstance(overlay, OverlayCrop) and over.shape[:2] != frame.shape[:2]:
+        raise ValueError(f"a full overlay must have the frame's size, got {frame.shape} and {over.shape}")
+    if crop.x0 < 0 or crop.y0 < 0 or crop.y0 + over.shape[0] > frame.shape[0] or crop.x0 + over.shape[1] > frame.shape[1]:
+        raise ValueError(f"overlay crop {over.shape[1]}x{over.shape[0]} at ({crop.x0}, {crop.y0}) does not fit a frame of {frame.shape[1]}x{frame.shape[0]}")
     if frame.dtype != np.uint8 or over.dtype != np.uint8:
         raise ValueError(f"frame and overlay must be uint8, got {frame.dtype} and {over.dtype}")
     out = frame.copy()

@@ -42,9 +42,6 @@ MIN_FPS, MAX_FPS = 1.0, 240.0
 # skeletons over a video need no more.
 X264_PRESET = "ultrafast"
 X264_CRF = 23
-# What write() sends ffmpeg: "yuv420p" converted by OpenCV (BT.601, limited range: what
-# ffmpeg's own bgr24 -> yuv420p conversion gives), or "bgr24" as decoded
-PIPE_PIX_FMT = "yuv420p"
 
 
 @dataclass
@@ -194,8 +191,9 @@ class VideoWriter:
         cmd = [
             exe, "-y", "-hide_banner", "-loglevel", "error",
             # frames arrive already in yuv420p (see write()): half the bytes of bgr24 through the
-            # pipe, and OpenCV's SIMD conversion instead of ffmpeg's swscale
-            "-f", "rawvideo", "-pix_fmt", PIPE_PIX_FMT, "-s", f"{self.out_width}x{self.out_height}",
+            # pipe, and OpenCV's SIMD conversion (BT.601, limited range, as ffmpeg's own
+            # bgr24 -> yuv420p gives) instead of ffmpeg's swscale
+            "-f", "rawvideo", "-pix_fmt", "yuv420p", "-s", f"{self.out_width}x{self.out_height}",
             "-r", str(Fraction(self.fps).limit_denominator(100_000)),  # 29.97 -> 2997/100, exact NTSC stays 30000/1001
             "-i", "-", "-an",
             "-c:v", "libx264", "-preset", X264_PRESET, "-crf", str(X264_CRF), "-pix_fmt", "yuv420p",
@@ -243,8 +241,7 @@ class VideoWriter:
             )
         if self._proc is not None:
             try:
-                data = cv2.cvtColor(frame, cv2.COLOR_BGR2YUV_I420) if PIPE_PIX_FMT == "yuv420p" else frame
-                self._proc.stdin.write(np.ascontiguousarray(data).data)
+                self._proc.stdin.write(cv2.cvtColor(frame, cv2.COLOR_BGR2YUV_I420).data)
             except (BrokenPipeError, OSError) as err:
                 self._proc.wait()
                 raise OSError(f"{self.path}: ffmpeg stopped while encoding ({self._ffmpeg_error() or err})") from err

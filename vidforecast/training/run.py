@@ -46,9 +46,6 @@ def run_training(*, config: str, steps: int, minutes: float | None, batch: int, 
         console.print("batch shares: " + ", ".join(f"{n} {v:.1%}" for n, v in windows.source_shares().items()))
     console.print(f"training '{config}' on {len(windows.starts):,} windows from {len(windows.names):,} clips "
                   f"({', '.join(datasets)}), {os.cpu_count()} CPU threads" + (", CUDA" if torch.cuda.is_available() else ""))
-    resumed_at = None
-    if resume and checkpoint.exists():
-        resumed_at = int(torch.load(checkpoint, map_location="cpu", weights_only=False)["state"]["step"])  # our own file
     start = time.time()
     with Progress(TextColumn("train"), BarColumn(), MofNCompleteColumn(), TextColumn("loss {task.fields[loss]:.4f}"),
                   TimeElapsedColumn(), TimeRemainingColumn(), console=console, disable=quiet) as progress:
@@ -72,7 +69,7 @@ def run_training(*, config: str, steps: int, minutes: float | None, batch: int, 
                         + (", CUDA" if torch.cuda.is_available() else ""),
             "final_loss_mean_last_100": round(sum(state.losses[-100:]) / max(1, len(state.losses[-100:])), 5),
             "torch": torch.__version__,
-            **({"resumed_at_step": resumed_at} if resumed_at is not None else {}),
+            **({"resumed_at_step": state.resumed_at_step} if state.resumed_at_step is not None else {}),
         },
         "data": {name: {"split": "train", "licence": dataset_by_name(name).licence} for name in datasets},
         "splits": "held out: Human3.6M S11; Bandai-Namco clips whose name's sha1 first byte is 0 mod 10; CMU exp-map test/ folder"

@@ -126,6 +126,7 @@ class TrainState:
     step: int = 0
     losses: list[float] = field(default_factory=list)
     seconds: float = 0.0
+    resumed_at_step: int | None = None  # the step the latest --resume started from
 
 
 def train(
@@ -158,7 +159,7 @@ def train(
         saved = torch.load(checkpoint, map_location=device, weights_only=False)  # our own file
         model.load_state_dict(saved["model"])
         opt.load_state_dict(saved["optimizer"])
-        state = TrainState(**saved["state"])
+        state = replace(TrainState(**saved["state"]), resumed_at_step=saved["state"]["step"])
         rng.bit_generator.state = saved["rng"]
         cfg.steps = max(saved["config"]["steps"], extend_to or 0)
         budget_s = None
