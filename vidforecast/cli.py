@@ -109,6 +109,7 @@ def train(
     task: str = typer.Option("smpl", help="smpl (SMPL pose + translation, P = 75) or h36m-expmap (Human3.6M's raw 99 values)."),
     h36m: Optional[Path] = typer.Option(None, help="Human3.6M folder (S1 ... S9) for --task h36m-expmap."),
     share: list[str] = typer.Option([], help="NAME=FRACTION: draw this share of each batch from one data set (repeatable); the rest in proportion to size."),
+    mirror: bool = typer.Option(True, help="Mirror half of the training windows left <-> right."),
 ) -> None:
     """Train the 2CH-TR on the retargeted cache or on Human3.6M exp-maps (CUDA when present, else all CPU cores)."""
     from vidforecast.training.run import run_training
@@ -124,7 +125,7 @@ def train(
         run_training(config=config, steps=steps, minutes=minutes, batch=batch, lr=lr, seed=seed, cache_dir=cache_dir,
                      datasets=[d for d in datasets.split(",") if d], out=out, checkpoint=checkpoint, resume=resume,
                      console=console, quiet=quiet, task=task, h36m_dir=h36m, shares=shares,
-                     extend_to=extend_to)
+                     extend_to=extend_to, mirror=mirror)
     except InputError as err:
         _fail(str(err))
 

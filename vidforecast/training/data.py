@@ -11,14 +11,48 @@ from vidforecast import skeleton as smpl
 from vidforecast.datasets.convert import read_cache
 from vidforecast.errors import InputError
 
-# Mirror left <-> right: the joint permutation, and (x, y, z) -> (x, -y, -z) for axis-angle
-# (reflection across the y-z plane), x -> -x for the translation.
-MIRROR_JOINTS = np.array([
-    smpl.JOINT_NAMES.index(n.replace("left_", "TMP_").replace("right_", "left_").replace("TMP_", "right_"))
-    for n in smpl.JOINT_NAMES
-])
+@dataclass(frozen=True)
+class Mirror:
+    """Left <-> right reflection of a frame's values: ``x[..., perm] * sign``."""
+
+    perm: np.ndarray
+    sign: np.ndarray
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        return x[..., self.perm] * self.sign
+
+
+def swap_sides(names: tuple[str, ...] | list[str], pairs: tuple[tuple[str, str], ...]) -> np.ndarray:
+    """For each joint, the index of its other-side twin (itself for the middle joints)."""
+    def other(name: str) -> str:
+        for a, b in pairs:
+            if name.startswith(a):
+                return b + name[len(a):]
+            if name.startswith(b):
+                return a + name[len(b):]
+        return name
+    return np.array([list(names).index(other(n)) for n in names])
+
+
+# SMPL (x, y, z) -> (x, -y, -z) for axis-angle (reflection across the y-z plane), x -> -x
+# for the translation.
+MIRROR_JOINTS = swap_sides(smpl.JOINT_NAMES, (("left_", "right_"),))
 MIRROR_PERM = np.concatenate([(3 * MIRROR_JOINTS[:, None] + np.arange(3)).ravel(), [72, 73, 74]])
 MIRROR_SIGN = np.concatenate([np.tile([1.0, -1.0, -1.0], 24), [-1.0, 1.0, 1.0]]).astype(np.float32)
+SMPL_MIRROR = Mirror(MIRROR_PERM, MIRROR_SIGN)
+
+
+def _h36m_mirror() -> Mirror:
+    """Human3.6M's 99 values: the skeleton's lateral axis is x in every joint's rest frame (the
+    hips sit at x = -133 and +133 mm), so each exp-map, the root's rotation increment included,
+    becomes (x, -y, -z) at its twin joint, and the root displacement increment (in the previous
+    root's axes) (-x, y, z)."""
+    from vidforecast.datasets.expmap import H36M_SKELETON
+
+    twin = swap_sides(H36M_SKELETON.joint_names, (("Left", "Right"), ("L_", "R_")))
+    perm = np.concatenate([[0, 1, 2], (3 + 3 * twin[:, None] + np.arange(3)).ravel()])
+    sign = np.concatenate([[-1.0, 1.0, 1.0], np.tile([1.0, -1.0, -1.0], len(twin))]).astype(np.float32)
+    return Mirror(perm, sign)
 
 
 @dataclass
@@ -27,6 +61,7 @@ class WindowSet:
 
     ``source`` (one int per start) says which of ``source_names`` a window comes from;
     ``cumulative`` (set by ``with_shares``) is the sampling distribution over starts, uniform if None.
+    ``reflection`` is the left <-> right mirror of the values (SMPL's unless set).
     """
 
     motion: np.ndarray
@@ -36,6 +71,7 @@ class WindowSet:
     source: np.ndarray | None = None
     source_names: tuple[str, ...] = ()
     cumulative: np.ndarray | None = None
+    reflection: Mirror = SMPL_MIRROR  # what ``sample(mirror=True)`` applies to half the windows
 
     def gather(self, starts: np.ndarray) -> np.ndarray:
         """(B, window, 75) windows beginning at the given global frame indices."""
@@ -72,7 +108,7 @@ class WindowSet:
         x = self.gather(self.starts[pick])
         if mirror:
             flip = rng.random(batch) < 0.5
-            x[flip] = x[flip][..., MIRROR_PERM] * MIRROR_SIGN
+            x[flip] = self.reflection(x[flip])
         return x
 
 
@@ -124,4 +160,4 @@ def h36m_windows(h36m_dir: Path, window: int, subjects: tuple[str, ...] = H36M_T
             clips += [(f"{subject}/{path.name}@{k}", raw[k::2]) for k in (0, 1)]
     if not clips:
         raise InputError(h36m_dir, f"holds none of the subject folders {', '.join(subjects)} with exp-map files")
-    return windows_from_clips(clips, window)
+    return replace(windows_from_clips(clips, window), reflection=_h36m_mirror())

@@ -23,9 +23,10 @@ from vidforecast.weights import save_model
 def run_training(*, config: str, steps: int, minutes: float | None, batch: int, lr: float, seed: int,
                  cache_dir: Path | None, datasets: list[str], out: Path, checkpoint: Path, resume: bool,
                  console: Console, quiet: bool = False, task: str = "smpl", h36m_dir: Path | None = None,
-                 shares: dict[str, float] | None = None, extend_to: int | None = None) -> dict:
+                 shares: dict[str, float] | None = None, extend_to: int | None = None,
+                 mirror: bool = True) -> dict:
     if task == "h36m-expmap":
-        cfg = TrainConfig(model=config, task=task, steps=steps, batch=batch, lr=lr, seed=seed, mirror=False, occlusion_share=0.0)
+        cfg = TrainConfig(model=config, task=task, steps=steps, batch=batch, lr=lr, seed=seed, mirror=mirror, occlusion_share=0.0)
         if h36m_dir is None:
             raise InputError(None, "--task h36m-expmap needs --h36m DIR (the folder holding S1, S6, S7, S8, S9)")
         windows = h36m_windows(h36m_dir, cfg.model_config().n_frames)
@@ -36,7 +37,7 @@ def run_training(*, config: str, steps: int, minutes: float | None, batch: int, 
         missing = [str(f) for f in files if not f.exists()]
         if missing:
             raise InputError(missing[0], "does not exist; build the cache first with `vidforecast data build DATA_DIR`")
-        cfg = TrainConfig(model=config, steps=steps, batch=batch, lr=lr, seed=seed, shares=dict(shares or {}))
+        cfg = TrainConfig(model=config, steps=steps, batch=batch, lr=lr, seed=seed, mirror=mirror, shares=dict(shares or {}))
         windows = load_windows(files, cfg.model_config().n_frames)
         if cfg.shares:
             try:

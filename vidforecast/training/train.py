@@ -94,8 +94,9 @@ def make_batch(windows: WindowSet, cfg: TrainConfig, mc: ModelConfig, rng: np.ra
 
 
 def make_expmap_batch(windows: WindowSet, cfg: TrainConfig, mc: ModelConfig, rng: np.random.Generator):
-    """Human3.6M exp-map windows as they are (the root channels are already per-frame increments)."""
-    x = torch.from_numpy(windows.sample(cfg.batch, rng, mirror=False))
+    """Human3.6M exp-map windows as they are (the root channels are already per-frame increments),
+    half of them mirrored with ``cfg.mirror``."""
+    x = torch.from_numpy(windows.sample(cfg.batch, rng, cfg.mirror))
     return pad_observation(x[:, : mc.n_observed], mc.n_future), x, None
 
 
