@@ -30,9 +30,9 @@ def held_out_windows(data: Path, name: str, n_files: int, stride: int = 10) -> t
 @pytest.mark.parametrize("name,n_files", [
     ("h36m", 4),
     ("bandai_namco", 30),
-    # Known shortfall of the shipped weights (README): 11% below zero-velocity on CMU's test
+    # Known shortfall of the shipped weights (README): 15% below zero-velocity on CMU's test
     # folder, not 25%. Strict, so the day it passes the marker must go.
-    pytest.param("cmu_expmap", 3, marks=pytest.mark.xfail(strict=True, reason="shipped weights: 11% below zero-velocity on CMU at 400 ms, goal 25%")),
+    pytest.param("cmu_expmap", 3, marks=pytest.mark.xfail(strict=True, reason="shipped weights: 15% below zero-velocity on CMU at 400 ms, goal 25%")),
 ])
 def test_mpjpe_at_400ms_is_a_quarter_below_zero_velocity(shared_data, name, n_files):
     model = load_model()
