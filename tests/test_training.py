@@ -131,12 +131,12 @@ def test_h36m_mirror_reflects_the_skeleton_and_its_root_path(tmp_path):
     is the x-reflection of the original's, each joint at its twin's place."""
     from vidforecast.datasets.expmap import H36M_SKELETON, read_h36m_expmap
     from vidforecast.datasets.source import source_forward_kinematics
-    from vidforecast.training.data import _h36m_mirror, swap_sides
+    from vidforecast.training.data import H36M_MIRROR, H36M_TWINS
 
     rng = np.random.default_rng(3)
     raw = rng.normal(scale=0.4, size=(12, 99))
     raw[:, :3] = rng.normal(scale=20.0, size=(12, 3))  # mm per frame
-    mirror = _h36m_mirror()
+    mirror = H36M_MIRROR
     positions = []
     for name, values in (("a.txt", raw), ("b.txt", mirror(raw))):
         (tmp_path / name).write_text("\n".join(",".join(f"{v:.9f}" for v in row) for row in values))
@@ -144,7 +144,7 @@ def test_h36m_mirror_reflects_the_skeleton_and_its_root_path(tmp_path):
         motion.to_yup = np.eye(3)  # the fitted floor tilt is a property of the clip, not of the mirror
         positions.append(source_forward_kinematics(motion)[0])
     original, mirrored = positions
-    twin = swap_sides(H36M_SKELETON.joint_names, (("Left", "Right"), ("L_", "R_")))
+    twin = H36M_TWINS
     # the wrist-end bones are 100 mm on the left, 137.5 mm on the right in this skeleton
     symmetric = [j for j, n in enumerate(H36M_SKELETON.joint_names) if "Wrist_End" not in n]
     expected = original[:, twin] * np.array([-1.0, 1.0, 1.0])

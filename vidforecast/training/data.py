@@ -9,7 +9,9 @@ import numpy as np
 
 from vidforecast import skeleton as smpl
 from vidforecast.datasets.convert import read_cache
+from vidforecast.datasets.expmap import H36M_SKELETON, read_h36m_expmap_array
 from vidforecast.errors import InputError
+
 
 @dataclass(frozen=True)
 class Mirror:
@@ -42,17 +44,15 @@ MIRROR_SIGN = np.concatenate([np.tile([1.0, -1.0, -1.0], 24), [-1.0, 1.0, 1.0]])
 SMPL_MIRROR = Mirror(MIRROR_PERM, MIRROR_SIGN)
 
 
-def _h36m_mirror() -> Mirror:
-    """Human3.6M's 99 values: the skeleton's lateral axis is x in every joint's rest frame (the
-    hips sit at x = -133 and +133 mm), so each exp-map, the root's rotation increment included,
-    becomes (x, -y, -z) at its twin joint, and the root displacement increment (in the previous
-    root's axes) (-x, y, z)."""
-    from vidforecast.datasets.expmap import H36M_SKELETON
-
-    twin = swap_sides(H36M_SKELETON.joint_names, (("Left", "Right"), ("L_", "R_")))
-    perm = np.concatenate([[0, 1, 2], (3 + 3 * twin[:, None] + np.arange(3)).ravel()])
-    sign = np.concatenate([[-1.0, 1.0, 1.0], np.tile([1.0, -1.0, -1.0], len(twin))]).astype(np.float32)
-    return Mirror(perm, sign)
+# Human3.6M's 99 values: the skeleton's lateral axis is x in every joint's rest frame (the hips
+# sit at x = -133 and +133 mm), so each exp-map, the root's rotation increment included, becomes
+# (x, -y, -z) at its twin joint, and the root displacement increment (in the previous root's
+# axes) (-x, y, z).
+H36M_TWINS = swap_sides(H36M_SKELETON.joint_names, (("Left", "Right"), ("L_", "R_")))
+H36M_MIRROR = Mirror(
+    np.concatenate([[0, 1, 2], (3 + 3 * H36M_TWINS[:, None] + np.arange(3)).ravel()]),
+    np.concatenate([[-1.0, 1.0, 1.0], np.tile([1.0, -1.0, -1.0], len(H36M_TWINS))]).astype(np.float32),
+)
 
 
 @dataclass
@@ -151,8 +151,6 @@ H36M_TRAIN_SUBJECTS = ("S1", "S6", "S7", "S8", "S9")
 def h36m_windows(h36m_dir: Path, window: int, subjects: tuple[str, ...] = H36M_TRAIN_SUBJECTS) -> WindowSet:
     """Windows of Human3.6M's raw 99 exp-map values at 25 fps; both halves of the 50 fps frames
     (even and odd) are used, doubling the data without changing the motion."""
-    from vidforecast.datasets.expmap import read_h36m_expmap_array
-
     clips = []
     for subject in subjects:
         for path in sorted((Path(h36m_dir) / subject).glob("*.txt*")):
@@ -160,4 +158,4 @@ def h36m_windows(h36m_dir: Path, window: int, subjects: tuple[str, ...] = H36M_T
             clips += [(f"{subject}/{path.name}@{k}", raw[k::2]) for k in (0, 1)]
     if not clips:
         raise InputError(h36m_dir, f"holds none of the subject folders {', '.join(subjects)} with exp-map files")
-    return replace(windows_from_clips(clips, window), reflection=_h36m_mirror())
+    return replace(windows_from_clips(clips, window), reflection=H36M_MIRROR)
