@@ -5,7 +5,7 @@ import torch
 from vidforecast.forecast import predict
 from vidforecast.model import CONFIGS, TwoChannelTransformer
 from vidforecast.training.baselines import damped_constant_velocity, zero_velocity
-from vidforecast.training.data import MIRROR_PERM, MIRROR_SIGN, WindowSet
+from vidforecast.training.data import SMPL_MIRROR, WindowSet
 from vidforecast.training.evaluate import errors
 from vidforecast.training.train import TrainConfig, train
 
@@ -57,7 +57,7 @@ def test_baselines_and_errors():
 
 def test_mirroring_twice_is_the_identity():
     x = np.random.default_rng(0).normal(size=(4, 35, 75)).astype(np.float32)
-    twice = (x[..., MIRROR_PERM] * MIRROR_SIGN)[..., MIRROR_PERM] * MIRROR_SIGN
+    twice = SMPL_MIRROR(SMPL_MIRROR(x))
     assert np.array_equal(twice, x)
 
 
@@ -136,18 +136,16 @@ def test_h36m_mirror_reflects_the_skeleton_and_its_root_path(tmp_path):
     rng = np.random.default_rng(3)
     raw = rng.normal(scale=0.4, size=(12, 99))
     raw[:, :3] = rng.normal(scale=20.0, size=(12, 3))  # mm per frame
-    mirror = H36M_MIRROR
     positions = []
-    for name, values in (("a.txt", raw), ("b.txt", mirror(raw))):
+    for name, values in (("a.txt", raw), ("b.txt", H36M_MIRROR(raw))):
         (tmp_path / name).write_text("\n".join(",".join(f"{v:.9f}" for v in row) for row in values))
         motion = read_h36m_expmap(tmp_path / name)
         motion.to_yup = np.eye(3)  # the fitted floor tilt is a property of the clip, not of the mirror
         positions.append(source_forward_kinematics(motion)[0])
     original, mirrored = positions
-    twin = H36M_TWINS
     # the wrist-end bones are 100 mm on the left, 137.5 mm on the right in this skeleton
     symmetric = [j for j, n in enumerate(H36M_SKELETON.joint_names) if "Wrist_End" not in n]
-    expected = original[:, twin] * np.array([-1.0, 1.0, 1.0])
+    expected = original[:, H36M_TWINS] * np.array([-1.0, 1.0, 1.0])
     assert np.abs(original[:, 0] - original[0, 0]).max() > 0.1  # the root really travels
     np.testing.assert_allclose(mirrored[:, symmetric], expected[:, symmetric], atol=1e-4)
-    assert np.array_equal(mirror(mirror(raw)), raw)
+    assert np.array_equal(H36M_MIRROR(H36M_MIRROR(raw)), raw)

@@ -38,10 +38,11 @@ def swap_sides(names: tuple[str, ...] | list[str], pairs: tuple[tuple[str, str],
 
 # SMPL (x, y, z) -> (x, -y, -z) for axis-angle (reflection across the y-z plane), x -> -x
 # for the translation.
-MIRROR_JOINTS = swap_sides(smpl.JOINT_NAMES, (("left_", "right_"),))
-MIRROR_PERM = np.concatenate([(3 * MIRROR_JOINTS[:, None] + np.arange(3)).ravel(), [72, 73, 74]])
-MIRROR_SIGN = np.concatenate([np.tile([1.0, -1.0, -1.0], 24), [-1.0, 1.0, 1.0]]).astype(np.float32)
-SMPL_MIRROR = Mirror(MIRROR_PERM, MIRROR_SIGN)
+SMPL_TWINS = swap_sides(smpl.JOINT_NAMES, (("left_", "right_"),))
+SMPL_MIRROR = Mirror(
+    np.concatenate([(3 * SMPL_TWINS[:, None] + np.arange(3)).ravel(), [72, 73, 74]]),
+    np.concatenate([np.tile([1.0, -1.0, -1.0], len(SMPL_TWINS)), [-1.0, 1.0, 1.0]]).astype(np.float32),
+)
 
 
 # Human3.6M's 99 values: the skeleton's lateral axis is x in every joint's rest frame (the hips
