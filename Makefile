@@ -5,7 +5,10 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-$(shell cat pyproject.toml | sha1sum | cut -c1-12)
 DATA ?= ../shared/data
 
-.PHONY: install system-libs test test-fast demo bench data-check data-build clean
+.PHONY: help install system-libs lint format test test-fast demo bench docs data-check data-build clean
+
+help: ## List the targets
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
 
 $(STAMP): pyproject.toml
 	@command -v python3 >/dev/null || { echo "python3 is required"; exit 1; }
@@ -21,35 +24,43 @@ $(STAMP): pyproject.toml
 	@rm -f $(VENV)/.installed-*
 	@touch $(STAMP)
 
-install: $(STAMP)
+install: $(STAMP) ## Create .venv and install the package, PyTorch (CPU) and OSMesa
 
 # Offscreen rendering needs the system's OpenGL and OSMesa libraries (Debian/Ubuntu names).
-system-libs:
+system-libs: ## Install the OpenGL/OSMesa system libraries (root, Debian/Ubuntu)
 	@if ldconfig -p 2>/dev/null | grep -q libOSMesa; then echo "OSMesa: present"; \
 	elif command -v apt-get >/dev/null && [ "$$(id -u)" = 0 ]; then \
 	  apt-get install -y -qq libgl1 libosmesa6 >/dev/null 2>&1 || (apt-get update -qq && apt-get install -y -qq libgl1 libosmesa6); \
 	else echo "OSMesa is missing: install it yourself (Debian/Ubuntu: sudo apt-get install libgl1 libosmesa6); rendering is skipped until then"; fi
 
-test: $(STAMP)
+lint: $(STAMP) ## ruff: lint and format check (CI runs it)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+format: $(STAMP) ## ruff: fix what it can and format the tree
+	$(VENV)/bin/ruff check --fix .
+	$(VENV)/bin/ruff format .
+
+test: $(STAMP) ## Run the whole test suite (slow tests skip without ../shared/data)
 	$(PY) -m pytest -q
 
-test-fast: $(STAMP)
+test-fast: $(STAMP) ## Run the tests not marked slow
 	$(PY) -m pytest -q -m "not slow"
 
-data-check: $(STAMP)
+data-check: $(STAMP) ## Retarget every data set in DATA and report the error
 	$(VENV)/bin/vidforecast data check $(DATA) --json data_check.json
 
-data-build: $(STAMP)
+data-build: $(STAMP) ## Build the training cache from DATA
 	$(VENV)/bin/vidforecast data build $(DATA)
 
-demo: $(STAMP)
+demo: $(STAMP) ## Run the main job on the bundled sample (out/)
 	@mkdir -p out
 	$(VENV)/bin/vidforecast run samples/walk_turn.mp4 --out out/walk_turn_forecast.mp4 --json out/walk_turn_forecast.json
 	@echo "demo output: out/walk_turn_forecast.mp4 (annotated video) and out/walk_turn_forecast.json (forecasts)"
 
-bench: $(STAMP)
+bench: $(STAMP) ## Forecast latency and run's real-time factor (out/bench.json)
 	@mkdir -p out
 	$(VENV)/bin/vidforecast bench --json out/bench.json
 
-clean:
-	rm -rf $(VENV) .pytest_cache
+clean: ## Remove .venv, out/ and caches
+	rm -rf $(VENV) out .pytest_cache .ruff_cache

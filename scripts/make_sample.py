@@ -39,10 +39,10 @@ from pathlib import Path
 
 import numpy as np
 
-from vidforecast import synthetic as syn
 from vidforecast.datasets.catalog import spec_for_file
 from vidforecast.datasets.retarget import retarget
 from vidforecast.motion import SmplMotion
+from vidforecast.synthetic import clip as syn
 
 FPS = 30.0
 SIZE = (960, 540)
@@ -77,24 +77,30 @@ def person_1(data: Path) -> tuple[SmplMotion, str]:
     off = i1 - j1  # turn frame k is a_turn frame k + off
     # leave the turn clip once turned (9.8 s on) and before it crouches for its next jump (10.3 s)
     whole, i2, j2 = syn.splice(a_turn, walk_b, BLEND, (off + 69, off + len(turn) - BLEND + 1), (0, 40))
-    steps = (f"walking_2[0:{i1 + BLEND}] -> 01_01[{7.5 + j1 / FPS:.2f}:{7.5 + (i2 - off + BLEND) / FPS:.2f} s] "
-             f"-> walking_3[{j2}:{len(walk_b)}] (30 fps frames)")
+    steps = (
+        f"walking_2[0:{i1 + BLEND}] -> 01_01[{7.5 + j1 / FPS:.2f}:{7.5 + (i2 - off + BLEND) / FPS:.2f} s] "
+        f"-> walking_3[{j2}:{len(walk_b)}] (30 fps frames)"
+    )
     # the first walk heads right and a little away from the camera
-    motion = syn.place_motion(whole.to_motion(name="person 1: " + steps), (-1.5, -5.0), np.pi / 2 + 0.22,
-                              over_frames=i1)
+    motion = syn.place_motion(
+        whole.to_motion(name="person 1: " + steps), (-1.5, -5.0), np.pi / 2 + 0.22, over_frames=i1
+    )
     return motion, steps
 
 
 def person_2(data: Path) -> tuple[SmplMotion, str]:
-    parts = [load(data, f"expmap/{split}/walking/walking_{k}.txt.xz")
-             for split, k in (("train", 4), ("train", 5), ("train", 1), ("test", 1))]
+    parts = [
+        load(data, f"expmap/{split}/walking/walking_{k}.txt.xz")
+        for split, k in (("train", 4), ("train", 5), ("train", 1), ("test", 1))
+    ]
     whole = parts[0]
     cuts = []
     for nxt in parts[1:]:
         whole, i, j = syn.splice(whole, nxt, BLEND, (len(whole) - 40, len(whole) - BLEND + 1), (0, 40))
         cuts.append((i, j))
-    steps = ("train walking_4 -> walking_5 -> walking_1 -> test walking_1, spliced at (i, j) = "
-             + ", ".join(f"({i}, {j})" for i, j in cuts))
+    steps = "train walking_4 -> walking_5 -> walking_1 -> test walking_1, spliced at (i, j) = " + ", ".join(
+        f"({i}, {j})" for i, j in cuts
+    )
     motion = syn.place_motion(whole.to_motion(name="person 2: " + steps), (3.6, -7.3), -np.pi / 2 - 0.04)
     return motion, steps
 
@@ -112,8 +118,10 @@ def layout(motions: list[SmplMotion]) -> None:
                 continue
             box = syn.joints_box(tr.joints_cam[i], cam)
             w = motions[p].translation_m[i]
-            row.append(f"p{p}: world ({w[0]:5.2f}, {w[2]:5.2f}) z={tr.pelvis_cam[i, 2]:4.1f} "
-                       f"box x {box[0]:5.0f}..{box[2]:5.0f} y {box[1]:4.0f}..{box[3]:4.0f}")
+            row.append(
+                f"p{p}: world ({w[0]:5.2f}, {w[2]:5.2f}) z={tr.pelvis_cam[i, 2]:4.1f} "
+                f"box x {box[0]:5.0f}..{box[2]:5.0f} y {box[1]:4.0f}..{box[3]:4.0f}"
+            )
         print("  ".join(row))
 
 
@@ -141,15 +149,27 @@ def main() -> None:
         if i % 30 == 0 or i == n - 1:
             print(f"  frame {i + 1}/{n}  {time.monotonic() - t0:.0f} s", flush=True)
 
-    res = syn.make_clip(args.out / "walk_turn.mp4", mocap, [p1, p2], FPS, SIZE, SEED, n_frames=n_frames,
-                        no_detection_frames=NO_DETECTION_FRAMES, none_entry_frames=NONE_ENTRY_FRAMES,
-                        progress=progress)
+    res = syn.make_clip(
+        args.out / "walk_turn.mp4",
+        mocap,
+        [p1, p2],
+        FPS,
+        SIZE,
+        SEED,
+        n_frames=n_frames,
+        no_detection_frames=NO_DETECTION_FRAMES,
+        none_entry_frames=NONE_ENTRY_FRAMES,
+        progress=progress,
+    )
+
     def size_mb(path: Path) -> float:
         return path.stat().st_size / 1e6
 
     mocap_mb = sum(size_mb(p) for p in mocap.iterdir())
-    print(f"wrote {res.video} ({size_mb(res.video):.2f} MB), {res.n_files} prediction files in {mocap} "
-          f"({mocap_mb:.2f} MB, {res.n_detections} entries), {res.ground_truth} ({size_mb(res.ground_truth):.2f} MB)")
+    print(
+        f"wrote {res.video} ({size_mb(res.video):.2f} MB), {res.n_files} prediction files in {mocap} "
+        f"({mocap_mb:.2f} MB, {res.n_detections} entries), {res.ground_truth} ({size_mb(res.ground_truth):.2f} MB)"
+    )
     print(f"people not detected (person-frames, by reason): {res.reasons}")
     print(f"done in {time.monotonic() - t0:.0f} s")
 

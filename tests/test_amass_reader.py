@@ -22,12 +22,18 @@ def amass_arrays(n_frames: int = 5, n_pose: int = 156, seed: int = 0, rate_key: 
     poses = rng.normal(scale=0.3, size=(n_frames, n_pose))
     poses[:, :3] = [np.pi / 2, 0.0, 0.0]  # Rx(+90): how AMASS stands a y-up body model up along +z
     trans = np.stack([np.arange(n_frames) * 0.1, np.full(n_frames, 2.0), np.full(n_frames, 0.9)], axis=1)
-    return {"poses": poses, "trans": trans, rate_key: np.array(120.0), "betas": np.zeros(16),
-            "gender": np.array("male")}
+    return {
+        "poses": poses,
+        "trans": trans,
+        rate_key: np.array(120.0),
+        "betas": np.zeros(16),
+        "gender": np.array("male"),
+    }
 
 
-@pytest.mark.parametrize("name,rate_key", [("clip_poses.npz", "mocap_framerate"),
-                                           ("clip_poses.npz.xz", "mocap_frame_rate")])
+@pytest.mark.parametrize(
+    "name,rate_key", [("clip_poses.npz", "mocap_framerate"), ("clip_poses.npz.xz", "mocap_frame_rate")]
+)
 def test_reads_smplh_and_converts_z_up_to_y_up(tmp_path, name, rate_key):
     arrays = amass_arrays(rate_key=rate_key)
     motion = read_amass(write_npz(tmp_path / name, **arrays))
@@ -61,14 +67,17 @@ def test_smpl_72_keeps_its_hands(tmp_path):
     assert np.allclose(motion.pose_aa[:, 66:], arrays["poses"][:, 66:], atol=1e-6)
 
 
-@pytest.mark.parametrize("change,message", [
-    (lambda a: a.pop("poses"), "no 'poses'"),
-    (lambda a: a.pop("trans"), "no 'trans'"),
-    (lambda a: a.pop("mocap_framerate"), "no frame rate"),
-    (lambda a: a.update(poses=a["poses"][:, :60]), "'poses' has shape"),
-    (lambda a: a.update(trans=a["trans"][:3]), "'trans' has shape"),
-    (lambda a: a["poses"].__setitem__((2, 7), np.nan), "NaN"),
-])
+@pytest.mark.parametrize(
+    "change,message",
+    [
+        (lambda a: a.pop("poses"), "no 'poses'"),
+        (lambda a: a.pop("trans"), "no 'trans'"),
+        (lambda a: a.pop("mocap_framerate"), "no frame rate"),
+        (lambda a: a.update(poses=a["poses"][:, :60]), "'poses' has shape"),
+        (lambda a: a.update(trans=a["trans"][:3]), "'trans' has shape"),
+        (lambda a: a["poses"].__setitem__((2, 7), np.nan), "NaN"),
+    ],
+)
 def test_bad_input_is_an_input_error(tmp_path, change, message):
     arrays = amass_arrays()
     change(arrays)

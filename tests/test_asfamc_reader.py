@@ -122,6 +122,7 @@ def write(path: Path, text: str) -> Path:
 def amcparser_positions(asf: AsfSkeleton, frame: dict[str, list[float]]) -> dict[str, np.ndarray]:
     """Independent, AMCParser-style: bone end = parent end + length * R_global @ direction,
     R_global = R_parent @ C @ M @ C^-1, with C and M rotations about x, then y, then z."""
+
     def euler(angles):
         return Rotation.from_euler("xyz", angles, degrees=True).as_matrix()
 
@@ -167,8 +168,18 @@ def test_asf_structure_and_units(tmp_path, suffix):
     assert asf.bones["lhumerus"].limits[0] == (-np.inf, np.inf)
     assert asf.bones["hipbone"].dof == ()
     skel = asf.source_skeleton()
-    assert skel.joint_names == ("root", "spine", "lclav", "lhumerus", "lhumerus_end", "rclav", "rclav_end",
-                                "lfemur", "hipbone", "hipbone_end")
+    assert skel.joint_names == (
+        "root",
+        "spine",
+        "lclav",
+        "lhumerus",
+        "lhumerus_end",
+        "rclav",
+        "rclav_end",
+        "lfemur",
+        "hipbone",
+        "hipbone_end",
+    )
     # lclav starts where spine ends: its offset is the spine bone, 4 units up.
     assert np.allclose(skel.offsets_m[skel.index("lclav")], [0, 4 * asf.unit_m, 0])
 
@@ -185,8 +196,9 @@ def test_forward_kinematics_matches_an_independent_amc_computation(tmp_path, suf
 
 def test_zero_frame_gives_the_rest_pose(tmp_path):
     asf = read_asf(write(tmp_path / "t.asf", ASF))
-    frame = {b: [0.0] * k for b, k in {"root": 6, "spine": 3, "lclav": 2, "lhumerus": 3, "rclav": 1,
-                                        "lfemur": 1}.items()}
+    frame = {
+        b: [0.0] * k for b, k in {"root": 6, "spine": 3, "lclav": 2, "lhumerus": 3, "rclav": 1, "lfemur": 1}.items()
+    }
     motion = read_amc(write(tmp_path / "t.amc", amc_text([frame])), asf)
     pos, glob = source_forward_kinematics(motion)
     assert np.allclose(glob, np.eye(3))  # C @ I @ C^-1 = I: every local frame is world-aligned at rest
@@ -237,8 +249,12 @@ def test_real_cmu_01_01_and_agreement_with_its_bvh(shared_data):
     bvh = read_bvh(folder / "01_01.bvh.xz")
     bpos, _ = source_forward_kinematics(bvh)
     bpos, bn = bpos[1:], bvh.skeleton.joint_names
-    pairs = [("lfemur", "ltibia", "LeftUpLeg", "LeftLeg"), ("rtibia", "rfoot", "RightLeg", "RightFoot"),
-             ("lhumerus", "lradius", "LeftArm", "LeftForeArm"), ("rradius", "rwrist", "RightForeArm", "RightHand")]
+    pairs = [
+        ("lfemur", "ltibia", "LeftUpLeg", "LeftLeg"),
+        ("rtibia", "rfoot", "RightLeg", "RightFoot"),
+        ("lhumerus", "lradius", "LeftArm", "LeftForeArm"),
+        ("rradius", "rwrist", "RightForeArm", "RightHand"),
+    ]
     for a0, a1, b0, b1 in pairs:
         da = pos[:, names.index(a1)] - pos[:, names.index(a0)]
         db = bpos[:, bn.index(b1)] - bpos[:, bn.index(b0)]
@@ -252,7 +268,8 @@ def test_real_cmu_11_01_matches_the_independent_computation(shared_data):
     folder = shared_data / "cmu/asfamc"
     asf = read_asf(folder / "11.asf.xz")
     motion = read_amc(folder / "11_01.amc.xz", asf)
-    text = lzma.open(folder / "11_01.amc.xz", "rt").read().splitlines()
+    with lzma.open(folder / "11_01.amc.xz", "rt") as f:
+        text = f.read().splitlines()
     frames, ids = [], {0, 300, motion.n_frames - 1}
     for line in text:
         parts = line.split()

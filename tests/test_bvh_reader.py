@@ -2,8 +2,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from helpers import write_text
+
 from vidforecast.datasets.bvh import read_bvh
 from vidforecast.datasets.source import source_forward_kinematics
 from vidforecast.errors import InputError
@@ -137,8 +137,14 @@ def test_unbalanced_braces_and_unknown_channels_are_input_errors(tmp_path):
     with pytest.raises(InputError, match="unbalanced braces"):
         read_bvh(write_bvh(tmp_path / "extra.bvh", HIERARCHY + "}\n"))
     with pytest.raises(InputError, match="unknown channel name 'Wrotation'"):
-        read_bvh(write_bvh(tmp_path / "chan.bvh", HIERARCHY.replace("Xrotation Zrotation Yrotation\n      End",
-                                                                     "Wrotation Zrotation Yrotation\n      End")))
+        read_bvh(
+            write_bvh(
+                tmp_path / "chan.bvh",
+                HIERARCHY.replace(
+                    "Xrotation Zrotation Yrotation\n      End", "Wrotation Zrotation Yrotation\n      End"
+                ),
+            )
+        )
     with pytest.raises(InputError, match="no MOTION"):
         (tmp_path / "none.bvh").write_text(HIERARCHY)
         read_bvh(tmp_path / "none.bvh")

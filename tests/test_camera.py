@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from vidforecast import camera as cm
-from vidforecast.frankmocap import Detection, load_mocap
-from vidforecast.frankmocap_writer import crop_of_bbox, person_from_params, write_frame
+from vidforecast.inputs.frankmocap import Detection, load_mocap
+from vidforecast.inputs.frankmocap_writer import crop_of_bbox, person_from_params, write_frame
 from vidforecast.rotations import aa_to_matrix, matrix_to_aa
 from vidforecast.skeleton import forward_kinematics_np
 
@@ -39,8 +39,9 @@ def upright_pose(yaw: float = 0.0, rng: np.random.Generator | None = None, noise
     return pose
 
 
-def synth_detection(pose_cam: np.ndarray, pelvis_cam: np.ndarray, intr: cm.Intrinsics = INTR,
-                    pad: float = 0.1) -> tuple[Detection, dict]:
+def synth_detection(
+    pose_cam: np.ndarray, pelvis_cam: np.ndarray, intr: cm.Intrinsics = INTR, pad: float = 0.1
+) -> tuple[Detection, dict]:
     """A Detection as FrankMocap would write it for this person, and the ground truth.
 
     Returns (det, info) with info: joints_cam (24,3) true camera-frame joints, uv (24,2) their
@@ -95,9 +96,16 @@ def recover(det: Detection, intr: cm.Intrinsics = INTR) -> tuple[np.ndarray, np.
 
 
 SCENE = [  # (pelvis camera frame m, yaw rad)
-    ((0.0, 0.0, 3.0), 0.0), ((0.0, 0.0, 3.0), 1.2), ((1.0, 0.3, 3.5), 0.0), ((1.0, 0.3, 3.5), -1.2),
-    ((-1.5, 0.4, 4.0), 0.5), ((-1.5, 0.4, 4.0), 2.5), ((2.5, -0.2, 6.0), 0.0), ((2.5, -0.2, 6.0), 1.2),
-    ((-0.8, 0.5, 3.0), 3.0), ((0.6, 0.2, 5.0), 1.2),
+    ((0.0, 0.0, 3.0), 0.0),
+    ((0.0, 0.0, 3.0), 1.2),
+    ((1.0, 0.3, 3.5), 0.0),
+    ((1.0, 0.3, 3.5), -1.2),
+    ((-1.5, 0.4, 4.0), 0.5),
+    ((-1.5, 0.4, 4.0), 2.5),
+    ((2.5, -0.2, 6.0), 0.0),
+    ((2.5, -0.2, 6.0), 1.2),
+    ((-0.8, 0.5, 3.0), 3.0),
+    ((0.6, 0.2, 5.0), 1.2),
 ]
 
 
@@ -107,14 +115,16 @@ def scene_errors() -> list[dict]:
     for pelvis, yaw in SCENE:
         det, info = synth_detection(upright_pose(yaw, rng), np.array(pelvis))
         rec, joints = recover(det)
-        out.append({
-            "depth_rel": (rec[2] - pelvis[2]) / pelvis[2],
-            "lateral_m": float(np.linalg.norm(rec[:2] - np.array(pelvis[:2]))),
-            "reproj_px": cm.reprojection_error_px(joints, det.joints_img, INTR),
-            "reproj_true_px": cm.reprojection_error_px(info["joints_cam"], det.joints_img, INTR),
-            "crop_side": cm.crop_geometry(det)[1],
-            "joints_err_m": float(np.linalg.norm(joints - info["joints_cam"], axis=1).mean()),
-        })
+        out.append(
+            {
+                "depth_rel": (rec[2] - pelvis[2]) / pelvis[2],
+                "lateral_m": float(np.linalg.norm(rec[:2] - np.array(pelvis[:2]))),
+                "reproj_px": cm.reprojection_error_px(joints, det.joints_img, INTR),
+                "reproj_true_px": cm.reprojection_error_px(info["joints_cam"], det.joints_img, INTR),
+                "crop_side": cm.crop_geometry(det)[1],
+                "joints_err_m": float(np.linalg.norm(joints - info["joints_cam"], axis=1).mean()),
+            }
+        )
     return out
 
 
@@ -146,8 +156,9 @@ def test_weak_to_perspective_matches_format_doc():
 
 def test_project_and_crop_geometry():
     intr = cm.Intrinsics.default(640, 480, focal_px=500.0)
-    np.testing.assert_allclose(cm.project(np.array([[0.0, 0.0, 2.0], [1.0, -0.5, 2.0]]), intr),
-                               [[320, 240], [570, 115]])
+    np.testing.assert_allclose(
+        cm.project(np.array([[0.0, 0.0, 2.0], [1.0, -0.5, 2.0]]), intr), [[320, 240], [570, 115]]
+    )
     det, _ = synth_detection(upright_pose(), np.array([0.2, 0.1, 4.0]))
     c, b = cm.crop_geometry(det)
     assert b == pytest.approx(224 / det.bbox_scale_ratio)

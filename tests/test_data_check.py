@@ -26,8 +26,20 @@ def test_folder_with_a_bad_file_converts_the_good_ones_and_lists_the_bad(tmp_pat
     _h36m_file(data / "h36m" / "S11" / "walking_1.txt", seed=1)
     bad = data / "h36m" / "S1" / "eating_1.txt"
     bad.write_text("1,2,3\n4,5,6\n")
-    result = CliRunner().invoke(app, ["data", "build", str(data), "--cache-dir", str(tmp_path / "cache"),
-                                      "--json", str(tmp_path / "check.json"), "--workers", "1"])
+    result = CliRunner().invoke(
+        app,
+        [
+            "data",
+            "build",
+            str(data),
+            "--cache-dir",
+            str(tmp_path / "cache"),
+            "--json",
+            str(tmp_path / "check.json"),
+            "--workers",
+            "1",
+        ],
+    )
     assert result.exit_code == 1
     assert "eating_1.txt" in result.output and "columns" in result.output
     report = json.loads((tmp_path / "check.json").read_text())["datasets"]

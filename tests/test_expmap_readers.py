@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from helpers import write_text
+
 from vidforecast.datasets.expmap import (
     CMU_SKELETON,
     CMU_UNIT_M,
@@ -98,7 +98,7 @@ def _ref_revert_coordinate_space(channels, R0, T0):
 
 def _ref_fkl(angles, parent, offset, expmapInd):
     njoints = len(parent)
-    xyzStruct = [dict() for _ in range(njoints)]
+    xyzStruct = [{} for _ in range(njoints)]
     for i in np.arange(njoints):
         thisPosition = np.array(angles[0:3]) if i == 0 else np.zeros(3)
         r = angles[expmapInd[i]]
@@ -107,37 +107,321 @@ def _ref_fkl(angles, parent, offset, expmapInd):
             xyzStruct[i]["rotation"] = thisRotation
             xyzStruct[i]["xyz"] = np.reshape(offset[i, :], (1, 3)) + thisPosition
         else:
-            xyzStruct[i]["xyz"] = (offset[i, :] + thisPosition).dot(
-                xyzStruct[parent[i]]["rotation"]
-            ) + xyzStruct[parent[i]]["xyz"]
+            xyzStruct[i]["xyz"] = (offset[i, :] + thisPosition).dot(xyzStruct[parent[i]]["rotation"]) + xyzStruct[
+                parent[i]
+            ]["xyz"]
             xyzStruct[i]["rotation"] = thisRotation.dot(xyzStruct[parent[i]]["rotation"])
     return np.array([xyzStruct[i]["xyz"] for i in range(njoints)]).squeeze()
 
 
 def _ref_some_variables():
-    parent = np.array([0, 1, 2, 3, 4, 5, 1, 7, 8, 9, 10, 1, 12, 13, 14, 15, 13,
-                       17, 18, 19, 20, 21, 20, 23, 13, 25, 26, 27, 28, 29, 28, 31]) - 1
-    offset = np.array([0.000000, 0.000000, 0.000000, -132.948591, 0.000000, 0.000000, 0.000000, -442.894612, 0.000000, 0.000000, -454.206447, 0.000000, 0.000000, 0.000000, 162.767078, 0.000000, 0.000000, 74.999437, 132.948826, 0.000000, 0.000000, 0.000000, -442.894413, 0.000000, 0.000000, -454.206590, 0.000000, 0.000000, 0.000000, 162.767426, 0.000000, 0.000000, 74.999948, 0.000000, 0.100000, 0.000000, 0.000000, 233.383263, 0.000000, 0.000000, 257.077681, 0.000000, 0.000000, 121.134938, 0.000000, 0.000000, 115.002227, 0.000000, 0.000000, 257.077681, 0.000000, 0.000000, 151.034226, 0.000000, 0.000000, 278.882773, 0.000000, 0.000000, 251.733451, 0.000000, 0.000000, 0.000000, 0.000000, 0.000000, 0.000000, 99.999627, 0.000000, 100.000188, 0.000000, 0.000000, 0.000000, 0.000000, 0.000000, 257.077681, 0.000000, 0.000000, 151.031437, 0.000000, 0.000000, 278.892924, 0.000000, 0.000000, 251.728680, 0.000000, 0.000000, 0.000000, 0.000000, 0.000000, 0.000000, 99.999888, 0.000000, 137.499922, 0.000000, 0.000000, 0.000000, 0.000000])  # noqa: E501
+    parent = (
+        np.array(
+            [
+                0,
+                1,
+                2,
+                3,
+                4,
+                5,
+                1,
+                7,
+                8,
+                9,
+                10,
+                1,
+                12,
+                13,
+                14,
+                15,
+                13,
+                17,
+                18,
+                19,
+                20,
+                21,
+                20,
+                23,
+                13,
+                25,
+                26,
+                27,
+                28,
+                29,
+                28,
+                31,
+            ]
+        )
+        - 1
+    )
+    offset = np.array(
+        [
+            0.000000,
+            0.000000,
+            0.000000,
+            -132.948591,
+            0.000000,
+            0.000000,
+            0.000000,
+            -442.894612,
+            0.000000,
+            0.000000,
+            -454.206447,
+            0.000000,
+            0.000000,
+            0.000000,
+            162.767078,
+            0.000000,
+            0.000000,
+            74.999437,
+            132.948826,
+            0.000000,
+            0.000000,
+            0.000000,
+            -442.894413,
+            0.000000,
+            0.000000,
+            -454.206590,
+            0.000000,
+            0.000000,
+            0.000000,
+            162.767426,
+            0.000000,
+            0.000000,
+            74.999948,
+            0.000000,
+            0.100000,
+            0.000000,
+            0.000000,
+            233.383263,
+            0.000000,
+            0.000000,
+            257.077681,
+            0.000000,
+            0.000000,
+            121.134938,
+            0.000000,
+            0.000000,
+            115.002227,
+            0.000000,
+            0.000000,
+            257.077681,
+            0.000000,
+            0.000000,
+            151.034226,
+            0.000000,
+            0.000000,
+            278.882773,
+            0.000000,
+            0.000000,
+            251.733451,
+            0.000000,
+            0.000000,
+            0.000000,
+            0.000000,
+            0.000000,
+            0.000000,
+            99.999627,
+            0.000000,
+            100.000188,
+            0.000000,
+            0.000000,
+            0.000000,
+            0.000000,
+            0.000000,
+            257.077681,
+            0.000000,
+            0.000000,
+            151.031437,
+            0.000000,
+            0.000000,
+            278.892924,
+            0.000000,
+            0.000000,
+            251.728680,
+            0.000000,
+            0.000000,
+            0.000000,
+            0.000000,
+            0.000000,
+            0.000000,
+            99.999888,
+            0.000000,
+            137.499922,
+            0.000000,
+            0.000000,
+            0.000000,
+            0.000000,
+        ]
+    )  # noqa: E501
     expmapInd = np.split(np.arange(4, 100) - 1, 32)
     return parent, offset.reshape(-1, 3), expmapInd
 
 
 def _ref_some_variables_cmu():
-    parent = np.array([0, 1, 2, 3, 4, 5, 6, 1, 8, 9, 10, 11, 12, 1, 14, 15, 16, 17, 18, 19, 16,
-                       21, 22, 23, 24, 25, 26, 24, 28, 16, 30, 31, 32, 33, 34, 35, 33, 37]) - 1
+    parent = (
+        np.array(
+            [
+                0,
+                1,
+                2,
+                3,
+                4,
+                5,
+                6,
+                1,
+                8,
+                9,
+                10,
+                11,
+                12,
+                1,
+                14,
+                15,
+                16,
+                17,
+                18,
+                19,
+                16,
+                21,
+                22,
+                23,
+                24,
+                25,
+                26,
+                24,
+                28,
+                16,
+                30,
+                31,
+                32,
+                33,
+                34,
+                35,
+                33,
+                37,
+            ]
+        )
+        - 1
+    )
     offset = 70 * np.array(
-        [0, 0, 0, 0, 0, 0, 1.65674000000000, -1.80282000000000, 0.624770000000000, 2.59720000000000, -7.13576000000000,
-         0, 2.49236000000000, -6.84770000000000, 0, 0.197040000000000, -0.541360000000000, 2.14581000000000, 0, 0,
-         1.11249000000000, 0, 0, 0, -1.61070000000000, -1.80282000000000, 0.624760000000000, -2.59502000000000,
-         -7.12977000000000, 0, -2.46780000000000, -6.78024000000000, 0, -0.230240000000000, -0.632580000000000,
-         2.13368000000000, 0, 0, 1.11569000000000, 0, 0, 0, 0.0196100000000000, 2.05450000000000, -0.141120000000000,
-         0.0102100000000000, 2.06436000000000, -0.0592100000000000, 0, 0, 0, 0.00713000000000000, 1.56711000000000,
-         0.149680000000000, 0.0342900000000000, 1.56041000000000, -0.100060000000000, 0.0130500000000000,
-         1.62560000000000, -0.0526500000000000, 0, 0, 0, 3.54205000000000, 0.904360000000000, -0.173640000000000,
-         4.86513000000000, 0, 0, 3.35554000000000, 0, 0, 0, 0, 0, 0.661170000000000, 0, 0, 0.533060000000000, 0, 0, 0,
-         0, 0, 0.541200000000000, 0, 0.541200000000000, 0, 0, 0, -3.49802000000000, 0.759940000000000,
-         -0.326160000000000, -5.02649000000000, 0, 0, -3.36431000000000, 0, 0, 0, 0, 0, -0.730410000000000, 0, 0,
-         -0.588870000000000, 0, 0, 0, 0, 0, -0.597860000000000, 0, 0.597860000000000])  # noqa: E501
+        [
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+            1.65674000000000,
+            -1.80282000000000,
+            0.624770000000000,
+            2.59720000000000,
+            -7.13576000000000,
+            0,
+            2.49236000000000,
+            -6.84770000000000,
+            0,
+            0.197040000000000,
+            -0.541360000000000,
+            2.14581000000000,
+            0,
+            0,
+            1.11249000000000,
+            0,
+            0,
+            0,
+            -1.61070000000000,
+            -1.80282000000000,
+            0.624760000000000,
+            -2.59502000000000,
+            -7.12977000000000,
+            0,
+            -2.46780000000000,
+            -6.78024000000000,
+            0,
+            -0.230240000000000,
+            -0.632580000000000,
+            2.13368000000000,
+            0,
+            0,
+            1.11569000000000,
+            0,
+            0,
+            0,
+            0.0196100000000000,
+            2.05450000000000,
+            -0.141120000000000,
+            0.0102100000000000,
+            2.06436000000000,
+            -0.0592100000000000,
+            0,
+            0,
+            0,
+            0.00713000000000000,
+            1.56711000000000,
+            0.149680000000000,
+            0.0342900000000000,
+            1.56041000000000,
+            -0.100060000000000,
+            0.0130500000000000,
+            1.62560000000000,
+            -0.0526500000000000,
+            0,
+            0,
+            0,
+            3.54205000000000,
+            0.904360000000000,
+            -0.173640000000000,
+            4.86513000000000,
+            0,
+            0,
+            3.35554000000000,
+            0,
+            0,
+            0,
+            0,
+            0,
+            0.661170000000000,
+            0,
+            0,
+            0.533060000000000,
+            0,
+            0,
+            0,
+            0,
+            0,
+            0.541200000000000,
+            0,
+            0.541200000000000,
+            0,
+            0,
+            0,
+            -3.49802000000000,
+            0.759940000000000,
+            -0.326160000000000,
+            -5.02649000000000,
+            0,
+            0,
+            -3.36431000000000,
+            0,
+            0,
+            0,
+            0,
+            0,
+            -0.730410000000000,
+            0,
+            0,
+            -0.588870000000000,
+            0,
+            0,
+            0,
+            0,
+            0,
+            -0.597860000000000,
+            0,
+            0.597860000000000,
+        ]
+    )  # noqa: E501
     expmapInd = np.split(np.arange(4, 118) - 1, 38)
     return parent, offset.reshape(-1, 3), expmapInd
 
@@ -219,7 +503,9 @@ def test_h36m_bone_lengths(tmp_path):
     motion = read_h36m_expmap(_write(tmp_path / "a.txt", _random_h36m(5)))
     positions, _ = source_forward_kinematics(motion)
     expected = np.linalg.norm(H36M_SKELETON.offsets_m[1:], axis=-1)
-    np.testing.assert_allclose(_bone_lengths(positions, H36M_SKELETON.parents), np.broadcast_to(expected, (5, 31)), atol=1e-12)
+    np.testing.assert_allclose(
+        _bone_lengths(positions, H36M_SKELETON.parents), np.broadcast_to(expected, (5, 31)), atol=1e-12
+    )
 
 
 def test_h36m_matches_reference_fkl(tmp_path):
@@ -257,7 +543,9 @@ def test_cmu_reader_shapes_and_bones(tmp_path, suffix):
     np.testing.assert_allclose(motion.root_position_m, values[:, :3] * CMU_UNIT_M, atol=1e-8)
     positions, _ = source_forward_kinematics(motion)
     expected = np.linalg.norm(CMU_SKELETON.offsets_m[1:], axis=-1)
-    np.testing.assert_allclose(_bone_lengths(positions, CMU_SKELETON.parents), np.broadcast_to(expected, (6, 37)), atol=1e-12)
+    np.testing.assert_allclose(
+        _bone_lengths(positions, CMU_SKELETON.parents), np.broadcast_to(expected, (6, 37)), atol=1e-12
+    )
 
 
 def test_cmu_matches_reference_fkl(tmp_path):
@@ -309,7 +597,8 @@ def test_floor_alignment_levels_a_tilted_floor():
 def test_wrong_column_count(tmp_path, reader, n_columns):
     rows = np.zeros((3, n_columns))
     path = _write(tmp_path / "bad.txt.xz", rows)
-    text = lzma.open(path, "rt").read().splitlines()
+    with lzma.open(path, "rt") as f:
+        text = f.read().splitlines()
     text[1] = text[1] + ",0.5"
     with lzma.open(path, "wt") as f:
         f.write("\n".join(text) + "\n")
@@ -321,7 +610,9 @@ def test_wrong_column_count(tmp_path, reader, n_columns):
 
 
 @pytest.mark.parametrize("reader, n_columns", [(read_h36m_expmap, 99), (read_cmu_expmap, 117)])
-@pytest.mark.parametrize("bad, words", [("abc", "non-numeric value 'abc'"), ("nan", "NaN or infinite"), ("inf", "NaN or infinite")])
+@pytest.mark.parametrize(
+    "bad, words", [("abc", "non-numeric value 'abc'"), ("nan", "NaN or infinite"), ("inf", "NaN or infinite")]
+)
 def test_bad_values(tmp_path, reader, n_columns, bad, words):
     lines = [",".join(["0.1"] * n_columns)] * 3
     lines[2] = ",".join(["0.1"] * (n_columns - 1) + [bad])
@@ -388,8 +679,9 @@ def _check_walk(motion: SourceMotion, head: str, ankles: tuple[str, str], feet: 
 def test_h36m_s11_walking():
     motion = read_h36m_expmap(_real("h36m/S11/walking_1.txt.xz"))
     assert motion.n_frames == 1637
-    stats = _check_walk(motion, "HeadSite", ("LeftFoot", "RightFoot"),
-                        ["RightFoot", "RightToeBase", "LeftFoot", "LeftToeBase"])
+    stats = _check_walk(
+        motion, "HeadSite", ("LeftFoot", "RightFoot"), ["RightFoot", "RightToeBase", "LeftFoot", "LeftToeBase"]
+    )
     # S11 walks laps of the capture volume at 0.93 m/s (S1-S9: 0.6-1.0 m/s), so the bound is 0.8.
     assert 0.8 < stats["speed"] < 2.0, stats
     assert 1.3 < stats["height"] < 1.9, stats  # HeadSite above the feet: 1.51 m

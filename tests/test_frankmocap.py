@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from vidforecast.errors import InputError
-from vidforecast.frankmocap import (
+from vidforecast.inputs.frankmocap import (
     Detection,
     MocapFrames,
     find_mocap_dir,
@@ -22,9 +22,9 @@ from vidforecast.frankmocap import (
     mocap_dir_candidates,
     read_frame_file,
 )
-from vidforecast.frankmocap_writer import crop_of_bbox, person_from_params, write_frame
+from vidforecast.inputs.frankmocap_writer import crop_of_bbox, person_from_params, write_frame
+from vidforecast.inputs.safe_pickle import UnloadedTorchTensor, load_pickle, loads_pickle
 from vidforecast.rotations import aa_to_matrix
-from vidforecast.safe_pickle import UnloadedTorchTensor, load_pickle, loads_pickle
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -33,13 +33,13 @@ REPO = Path(__file__).resolve().parents[1]
 def make_person(seed: int = 0, bbox=(100, 50, 80, 200)) -> tuple[dict, dict]:
     """A person dict for the writer and the parameters it was made from."""
     rng = np.random.default_rng(seed)
-    params = dict(
-        pose_aa=rng.normal(0, 0.3, 72).astype(np.float32),
-        betas=rng.normal(0, 1, 10).astype(np.float32),
-        camera_wp=np.array([0.9 + 0.1 * rng.random(), 0.05, -0.1], dtype=np.float32),
-        bbox_xywh=np.array(bbox, dtype=np.float64),
-        joints_img=rng.uniform(0, 500, (49, 3)).astype(np.float32),
-    )
+    params = {
+        "pose_aa": rng.normal(0, 0.3, 72).astype(np.float32),
+        "betas": rng.normal(0, 1, 10).astype(np.float32),
+        "camera_wp": np.array([0.9 + 0.1 * rng.random(), 0.05, -0.1], dtype=np.float32),
+        "bbox_xywh": np.array(bbox, dtype=np.float64),
+        "joints_img": rng.uniform(0, 500, (49, 3)).astype(np.float32),
+    }
     return person_from_params(**params), params
 
 
@@ -209,8 +209,7 @@ def test_refused_names(tmp_path, module, name, shown):
     with pytest.raises(InputError) as err:
         load_pickle(path)
     assert str(err.value) == (
-        f"{path}: tries to load {shown}, which a FrankMocap output never contains; "
-        "refusing to run code from a pickle."
+        f"{path}: tries to load {shown}, which a FrankMocap output never contains; refusing to run code from a pickle."
     )
 
 
@@ -259,15 +258,14 @@ def test_missing_file_and_folder(tmp_path):
 
 def test_torch_tensors_become_inert_stand_ins(tmp_path):
     torch = pytest.importorskip("torch")
-    data = OrderedDict(a=np.ones(3), img_cropped_norm=torch.zeros(1, 3, 4, 4),
-                       param=torch.nn.Parameter(torch.ones(2)))
+    data = OrderedDict(a=np.ones(3), img_cropped_norm=torch.zeros(1, 3, 4, 4), param=torch.nn.Parameter(torch.ones(2)))
     path = dump(tmp_path / "t.pkl", data)
     got = load_pickle(path)
     np.testing.assert_array_equal(got["a"], np.ones(3))
     assert isinstance(got["img_cropped_norm"], UnloadedTorchTensor)
     # and the loader never imports torch to do it
     code = (
-        "import sys; from vidforecast.safe_pickle import load_pickle, UnloadedTorchTensor; "
+        "import sys; from vidforecast.inputs.safe_pickle import load_pickle, UnloadedTorchTensor; "
         f"d = load_pickle({str(path)!r}); "
         "assert isinstance(d['img_cropped_norm'], UnloadedTorchTensor); "
         "assert 'torch' not in sys.modules, 'torch was imported'"
@@ -283,8 +281,15 @@ def test_writer_layout_and_dtypes_body(tmp_path):
     with open(path, "rb") as f:  # our own file: plain pickle is fine here
         raw = pickle.load(f)
     assert type(raw) is OrderedDict
-    assert list(raw) == ["demo_type", "smpl_type", "image_path", "body_bbox_list", "hand_bbox_list",
-                         "save_mesh", "pred_output_list"]
+    assert list(raw) == [
+        "demo_type",
+        "smpl_type",
+        "image_path",
+        "body_bbox_list",
+        "hand_bbox_list",
+        "save_mesh",
+        "pred_output_list",
+    ]
     assert raw["demo_type"] == "body" and raw["smpl_type"] == "smpl" and raw["save_mesh"] is False
     assert raw["image_path"] == "/data/frames/00007.jpg"
     assert raw["hand_bbox_list"] == [None, None]
@@ -310,8 +315,9 @@ def test_writer_layout_and_dtypes_body(tmp_path):
     assert p["faces"].dtype.kind in "iu"
     assert type(p["bbox_scale_ratio"]) is float
     # rotation matrices are the same pose as the axis-angle
-    np.testing.assert_allclose(p["pred_rotmat"][0], aa_to_matrix(params["pose_aa"].reshape(24, 3).astype(float)),
-                               atol=1e-5)
+    np.testing.assert_allclose(
+        p["pred_rotmat"][0], aa_to_matrix(params["pose_aa"].reshape(24, 3).astype(float)), atol=1e-5
+    )
 
 
 def test_writer_crop_follows_frankmocap():
@@ -440,18 +446,21 @@ def test_body_output_with_torch_tensor_and_eft_extras(tmp_path):
 def _set(key, value):
     def change(data):
         data["pred_output_list"][0][key] = value
+
     return change
 
 
 def _delete(key):
     def change(data):
         del data["pred_output_list"][0][key]
+
     return change
 
 
 def _top(key, value):
     def change(data):
         data[key] = value
+
     return change
 
 
@@ -529,8 +538,11 @@ def test_one_bad_file_among_good_ones_is_skipped(tmp_path):
     assert list(mocap.frames) == [0, 3]
     assert_detection_matches(mocap.frames[3][0], params, person)
     skipped = dict(mocap.skipped)
-    assert list(skipped) == ["00001_prediction_result.pkl", "00002_prediction_result.pkl",
-                             "00005_prediction_result.pkl"]
+    assert list(skipped) == [
+        "00001_prediction_result.pkl",
+        "00002_prediction_result.pkl",
+        "00005_prediction_result.pkl",
+    ]
     assert skipped["00001_prediction_result.pkl"].startswith("is truncated or not a pickle")
     assert "refusing to run code" in skipped["00002_prediction_result.pkl"]
     assert "NaN or infinite" in skipped["00005_prediction_result.pkl"]
@@ -576,8 +588,11 @@ def test_image_folder_with_more_files_than_frames(tmp_path):
     person, _ = make_person()
     for name in ("a", "b", "c"):
         write_frame(tmp_path, name, [person], f"/i/{name}.jpg")
-    with pytest.raises(InputError, match=r"c_prediction_result\.pkl: is for file number 3 in sorted order, "
-                                         r"but the video has only 2 frames"):
+    with pytest.raises(
+        InputError,
+        match=r"c_prediction_result\.pkl: is for file number 3 in sorted order, "
+        r"but the video has only 2 frames",
+    ):
         load_mocap(tmp_path, n_video_frames=2)
 
 
@@ -632,8 +647,12 @@ def test_find_mocap_dir_each_place(tmp_path, which):
     video = tmp_path / "clip.mp4"
     video.write_bytes(b"")
     place = mocap_dir_candidates(video)[which]
-    assert place in (tmp_path / "clip" / "mocap", tmp_path / "mocap_output" / "mocap",
-                     tmp_path / "clip_mocap", tmp_path / "mocap")
+    assert place in (
+        tmp_path / "clip" / "mocap",
+        tmp_path / "mocap_output" / "mocap",
+        tmp_path / "clip_mocap",
+        tmp_path / "mocap",
+    )
     person, _ = make_person()
     write_frame(place, 0, [person], "/f/0.jpg", placeholders=False)
     assert find_mocap_dir(video) == place

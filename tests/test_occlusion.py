@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 import torch
 
-from vidforecast.training.occlusion import (expand_mask, hold_fill, linear_fill, time_consistent_mask,
-                                            whole_prefix_mask)
+from vidforecast.forecast import hold_fill, linear_fill
+from vidforecast.training.masks import expand_mask, time_consistent_mask, whole_prefix_mask
 
 
 @pytest.mark.parametrize("ratio", [0.2, 0.4, 0.8])

@@ -2,7 +2,7 @@ import threading
 
 import pytest
 
-from vidforecast.overlap import WriteBehind, read_ahead
+from vidforecast.outputs.overlap import WriteBehind, read_ahead
 
 
 def test_read_ahead_keeps_order_and_runs_in_another_thread():
@@ -50,7 +50,6 @@ def test_write_behind_raises_a_write_error_when_the_block_ends():
         if item == 5:
             raise OSError("encoder stopped")
 
-    with pytest.raises(OSError, match="encoder stopped"):
-        with WriteBehind(write) as w:
-            for i in range(8):
-                w.put(i)
+    with pytest.raises(OSError, match="encoder stopped"), WriteBehind(write) as w:
+        for i in range(8):
+            w.put(i)

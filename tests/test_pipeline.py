@@ -11,22 +11,33 @@ import pytest
 from typer.testing import CliRunner
 
 from vidforecast.cli import app
-from vidforecast.export import schema
 from vidforecast.model import CONFIGS, TwoChannelTransformer
-from vidforecast.render import renderer_available
-from vidforecast.synthetic import EstimatorNoise, generated_walk, make_clip
+from vidforecast.outputs.export import schema
+from vidforecast.outputs.render import renderer_available
+from vidforecast.synthetic.clip import EstimatorNoise, generated_walk, make_clip
 from vidforecast.video import read_frames
 from vidforecast.weights import save_model
 
-needs_render = pytest.mark.skipif(not renderer_available()[0], reason=f"offscreen rendering unavailable: {renderer_available()[1]}")
+needs_render = pytest.mark.skipif(
+    not renderer_available()[0], reason=f"offscreen rendering unavailable: {renderer_available()[1]}"
+)
 
 
 @pytest.fixture(scope="module")
 def clip(tmp_path_factory):
     root = tmp_path_factory.mktemp("clip")
     walk = generated_walk(45, fps=30.0, start_xz=(-1.0, -4.0))
-    make_clip(root / "walk.mp4", root / "walk" / "mocap", [walk], fps=30.0, size=(320, 240), seed=0,
-              noise=EstimatorNoise.none(), ground_truth=None, label=None)
+    make_clip(
+        root / "walk.mp4",
+        root / "walk" / "mocap",
+        [walk],
+        fps=30.0,
+        size=(320, 240),
+        seed=0,
+        noise=EstimatorNoise.none(),
+        ground_truth=None,
+        label=None,
+    )
     # untrained but for one bias: zero-velocity shifted 0.3 m sideways, so green never hides under red
     model = TwoChannelTransformer(CONFIGS["tiny"])
     model.temporal_channel.decoder.bias.data[72] = 0.3
@@ -67,7 +78,9 @@ def test_run_draws_green_forecasts_where_they_project_and_writes_valid_json(clip
 
 def test_no_video_mode_and_thinned_json(clip, tmp_path):
     js = tmp_path / "f.json"
-    result = _run(clip / "walk.mp4", "--no-video", "--json", js, "--json-every", "4", "--weights", clip / "tiny.safetensors")
+    result = _run(
+        clip / "walk.mp4", "--no-video", "--json", js, "--json-every", "4", "--weights", clip / "tiny.safetensors"
+    )
     assert result.exit_code == 0, result.output
     full = len(range(9 * 30 // 25, 45))  # frames with 10 samples of 25 fps history
     assert abs(len(json.loads(js.read_text())["persons"][0]["forecasts"]) - (full + 3) // 4) <= 1
@@ -118,13 +131,38 @@ def test_a_malicious_frame_among_good_ones_is_skipped_and_named(clip, tmp_path, 
 
 def test_a_person_with_too_little_history_is_skipped_and_said(tmp_path):
     short = generated_walk(9, fps=30.0, start_xz=(0.5, -4.0))  # 0.3 s: under 10 frames at 25 fps
-    make_clip(None, tmp_path / "short" / "mocap", [short], fps=30.0, size=(320, 240), n_frames=20,
-              noise=EstimatorNoise.none(), ground_truth=None, label=None)
-    make_clip(tmp_path / "short.mp4", tmp_path / "unused" / "mocap", [short], fps=30.0, size=(320, 240), n_frames=20,
-              noise=EstimatorNoise.none(), ground_truth=None, label=None)
+    make_clip(
+        None,
+        tmp_path / "short" / "mocap",
+        [short],
+        fps=30.0,
+        size=(320, 240),
+        n_frames=20,
+        noise=EstimatorNoise.none(),
+        ground_truth=None,
+        label=None,
+    )
+    make_clip(
+        tmp_path / "short.mp4",
+        tmp_path / "unused" / "mocap",
+        [short],
+        fps=30.0,
+        size=(320, 240),
+        n_frames=20,
+        noise=EstimatorNoise.none(),
+        ground_truth=None,
+        label=None,
+    )
     model = TwoChannelTransformer(CONFIGS["tiny"])
     save_model(model, tmp_path / "tiny.safetensors")
-    r = _run(tmp_path / "short.mp4", "--mocap", tmp_path / "short" / "mocap", "--no-video", "--weights", tmp_path / "tiny.safetensors")
+    r = _run(
+        tmp_path / "short.mp4",
+        "--mocap",
+        tmp_path / "short" / "mocap",
+        "--no-video",
+        "--weights",
+        tmp_path / "tiny.safetensors",
+    )
     assert r.exit_code == 0, r.output
     assert "person 0 skipped" in r.output and "0 persons tracked" in r.output
 
@@ -139,7 +177,7 @@ def test_track_ids_are_written_above_the_head_unless_turned_off(clip, tmp_path):
     b = np.stack(list(read_frames(without))).astype(int)
     changed = (np.abs(a - b).max(axis=-1) > 60).any(axis=0)  # (H, W): where a label was drawn at some frame
     assert changed.sum() > 30
-    rows, cols = np.flatnonzero(changed.any(axis=1)), np.flatnonzero(changed.any(axis=0))
+    rows = np.flatnonzero(changed.any(axis=1))
     assert rows[-1] - rows[0] < 0.5 * a.shape[1] and rows[0] < a.shape[1] // 2  # a label band, in the upper part
     white = (a.min(axis=-1) > 200) & (b.min(axis=-1) < 200)
     assert white.any()

@@ -1,4 +1,4 @@
-"""The Human3.6M benchmark protocols (vidforecast.training.protocols)."""
+"""The Human3.6M benchmark protocols (vidforecast.evaluation.protocols)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from vidforecast.training import protocols as P
+from vidforecast.evaluation import protocols as P
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
@@ -311,7 +311,9 @@ def test_evaluate_protocol_on_a_tiny_subject(tiny_subject: Path, protocol: str):
     def jitter(observed):
         return P.zero_velocity_forecaster(observed) + 0.01
 
-    result = P.evaluate_protocol(protocol, tiny_subject, {"zero-velocity": P.zero_velocity_forecaster, "jitter": jitter})
+    result = P.evaluate_protocol(
+        protocol, tiny_subject, {"zero-velocity": P.zero_velocity_forecaster, "jitter": jitter}
+    )
     result = json.loads(json.dumps(result, allow_nan=False))  # JSON-serialisable, no NaN
     assert {"protocol", "subject", "horizons_ms", "actions", "mean", "missing"} <= set(result)
     assert result["protocol"] == protocol and result["subject"] == "S99"
@@ -399,8 +401,20 @@ def test_evaluate_command_on_a_tiny_subject_writes_valid_json(tiny_subject: Path
     weights = tmp_path / "h36m.safetensors"
     save_model(TwoChannelTransformer(ModelConfig(n_params=99, d_model=16, n_heads=2, n_layers=1, d_ff=16)), weights)
     out = tmp_path / "euler.json"
-    r = CliRunner().invoke(app, ["evaluate", "--protocol", "h36m-euler", "--data", str(tiny_subject),
-                                 "--weights", str(weights), "--json", str(out)])
+    r = CliRunner().invoke(
+        app,
+        [
+            "evaluate",
+            "--protocol",
+            "h36m-euler",
+            "--data",
+            str(tiny_subject),
+            "--weights",
+            str(weights),
+            "--json",
+            str(out),
+        ],
+    )
     assert r.exit_code == 0, r.output
     doc = json.loads(out.read_text())
     assert {"protocol", "subject", "horizons_ms", "actions", "mean", "missing"} <= set(doc)

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from vidforecast import render
+from vidforecast.outputs import render
 from vidforecast.skeleton import PARENTS, REST_JOINTS_M
 
 GL_OK, GL_REASON = render.renderer_available()

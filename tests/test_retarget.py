@@ -1,6 +1,6 @@
 import numpy as np
-
 from helpers import smpl_like_source
+
 from vidforecast import skeleton as smpl
 from vidforecast.datasets.retarget import plan_segments, retarget
 from vidforecast.datasets.source import source_forward_kinematics
@@ -13,7 +13,9 @@ def test_retargeting_matches_bone_directions_on_generated_motion():
     assert result.bone_angle_deg.mean() < 2.0
     assert np.percentile(result.bone_angle_deg, 95) < 6.0
     # limbs are single-target segments: matched exactly
-    limb = [i for i, s in enumerate(result.segments) if smpl.JOINT_NAMES[s.b] in ("left_knee", "right_wrist", "left_ankle")]
+    limb = [
+        i for i, s in enumerate(result.segments) if smpl.JOINT_NAMES[s.b] in ("left_knee", "right_wrist", "left_ankle")
+    ]
     assert result.bone_angle_deg[:, limb].max() < 1e-3
 
 

@@ -8,9 +8,9 @@ import torch
 
 from vidforecast.datasets.catalog import dataset_by_name
 from vidforecast.datasets.convert import convert_file
+from vidforecast.evaluation.baselines import zero_velocity
+from vidforecast.evaluation.evaluate import HORIZONS_MS, errors
 from vidforecast.forecast import predict
-from vidforecast.training.baselines import zero_velocity
-from vidforecast.training.evaluate import HORIZONS_MS, errors
 from vidforecast.weights import load_model
 
 
@@ -27,13 +27,22 @@ def held_out_windows(data: Path, name: str, n_files: int, stride: int = 10) -> t
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name,n_files", [
-    ("h36m", 4),
-    ("bandai_namco", 30),
-    # Known shortfall of the shipped weights (README): 15% below zero-velocity on CMU's test
-    # folder, not 25%. Strict, so the day it passes the marker must go.
-    pytest.param("cmu_expmap", 3, marks=pytest.mark.xfail(strict=True, reason="shipped weights: 15% below zero-velocity on CMU at 400 ms, goal 25%")),
-])
+@pytest.mark.parametrize(
+    "name,n_files",
+    [
+        ("h36m", 4),
+        ("bandai_namco", 30),
+        # Known shortfall of the shipped weights (README): 15% below zero-velocity on CMU's test
+        # folder, not 25%. Strict, so the day it passes the marker must go.
+        pytest.param(
+            "cmu_expmap",
+            3,
+            marks=pytest.mark.xfail(
+                strict=True, reason="shipped weights: 15% below zero-velocity on CMU at 400 ms, goal 25%"
+            ),
+        ),
+    ],
+)
 def test_mpjpe_at_400ms_is_a_quarter_below_zero_velocity(shared_data, name, n_files):
     model = load_model()
     w = held_out_windows(shared_data, name, n_files)
@@ -57,9 +66,12 @@ def test_shipped_h36m_weights_load_as_the_99_value_model():
 
 @pytest.mark.slow
 def test_h36m_model_beats_zero_velocity_on_average_on_s11(shared_data):
-    from vidforecast.training import protocols as h36m
+    from vidforecast.evaluation import protocols as h36m
     from vidforecast.weights import H36M_WEIGHTS
 
-    forecasters = {"2CH-TR": h36m.model_forecaster(load_model(H36M_WEIGHTS)), "zero-velocity": h36m.zero_velocity_forecaster}
+    forecasters = {
+        "2CH-TR": h36m.model_forecaster(load_model(H36M_WEIGHTS)),
+        "zero-velocity": h36m.zero_velocity_forecaster,
+    }
     result = h36m.evaluate_protocol("h36m-euler", shared_data / "h36m" / "S11", forecasters)
     assert all(m < z for m, z in zip(result["mean"]["2CH-TR"], result["mean"]["zero-velocity"])), result["mean"]

@@ -7,7 +7,9 @@ from vidforecast.errors import InputError
 
 
 def test_zero_pose_gives_rest_joints():
-    out = smpl.forward_kinematics(torch.zeros(3, 72, dtype=torch.float64), torch.tensor([[0.1, 0.9, -0.2]] * 3, dtype=torch.float64))
+    out = smpl.forward_kinematics(
+        torch.zeros(3, 72, dtype=torch.float64), torch.tensor([[0.1, 0.9, -0.2]] * 3, dtype=torch.float64)
+    )
     assert np.allclose(out.joints_m[1].numpy(), smpl.REST_JOINTS_M + [0.1, 0.9, -0.2], atol=1e-12)
     assert np.allclose(out.global_rotations.numpy(), np.eye(3), atol=1e-12)
 

@@ -1,4 +1,4 @@
-"""vidforecast.synthetic: camera helpers, the weak-perspective fit, motion splicing, short generated clips.
+"""vidforecast.synthetic.clip: camera helpers, the weak-perspective fit, motion splicing, short generated clips.
 
 Everything here is generated (no ../shared data): clips are driven by synthetic.generated_walk.
 """
@@ -8,7 +8,6 @@ import pickle
 import numpy as np
 import pytest
 
-from vidforecast import render, synthetic as syn
 from vidforecast.camera import (
     SMPL_PELVIS_REST_M,
     SMPL_TO_JOINTS49,
@@ -20,9 +19,11 @@ from vidforecast.camera import (
     weak_project,
     weak_to_perspective,
 )
-from vidforecast.frankmocap import find_mocap_dir, load_mocap
+from vidforecast.inputs.frankmocap import find_mocap_dir, load_mocap
+from vidforecast.outputs import render
 from vidforecast.rotations import aa_to_matrix
 from vidforecast.skeleton import REST_JOINTS_M
+from vidforecast.synthetic import clip as syn
 
 GL_OK, GL_REASON = render.renderer_available()
 needs_gl = pytest.mark.skipif(not GL_OK, reason=f"offscreen OpenGL (OSMesa) is not available: {GL_REASON}")
@@ -93,8 +94,11 @@ def test_local_motion_round_trip_and_replacement():
     walk = syn.generated_walk(60, fps=30.0, start_xz=(1.0, -3.0), heading_rad=0.4)
     back = syn.LocalMotion.of(walk).to_motion(start_xz=(1.0, -3.0), start_heading=0.4)
     np.testing.assert_allclose(back.translation_m, walk.translation_m, atol=1e-5)
-    np.testing.assert_allclose(aa_to_matrix(back.pose_aa.reshape(-1, 24, 3).astype(float)),
-                               aa_to_matrix(walk.pose_aa.reshape(-1, 24, 3).astype(float)), atol=1e-5)
+    np.testing.assert_allclose(
+        aa_to_matrix(back.pose_aa.reshape(-1, 24, 3).astype(float)),
+        aa_to_matrix(walk.pose_aa.reshape(-1, 24, 3).astype(float)),
+        atol=1e-5,
+    )
     # placed elsewhere, facing another way: same speed, new start and direction
     moved = syn.place_motion(walk, (-2.0, -6.0), np.pi / 2)
     np.testing.assert_allclose(moved.translation_m[0, [0, 2]], [-2.0, -6.0], atol=1e-6)
@@ -144,8 +148,9 @@ def detections_with_truth(mocap, gt):
 
 
 def test_exact_predictions_give_back_the_truth(tmp_path):
-    res = syn.make_clip(None, tmp_path / "clip" / "mocap", [walker()], 30.0, (320, 240), seed=1,
-                        noise=syn.EstimatorNoise.none())
+    res = syn.make_clip(
+        None, tmp_path / "clip" / "mocap", [walker()], 30.0, (320, 240), seed=1, noise=syn.EstimatorNoise.none()
+    )
     assert res.n_frames == 40 and res.n_files == 40
     gt = np.load(tmp_path / "clip" / "ground_truth.npz")
     mocap = load_mocap(tmp_path / "clip" / "mocap", 40)
@@ -169,7 +174,7 @@ def test_exact_predictions_give_back_the_truth(tmp_path):
 
 def test_noisy_predictions_are_reproducible_and_noisy_by_the_stated_amounts(tmp_path):
     motions = [walker(60, fps=30.0)]
-    kw = dict(noise=syn.EstimatorNoise(drop_prob=0.0), image_root="/frames")
+    kw = {"noise": syn.EstimatorNoise(drop_prob=0.0), "image_root": "/frames"}
     syn.make_clip(None, tmp_path / "a" / "mocap", motions, 30.0, (320, 240), seed=7, **kw)
     syn.make_clip(None, tmp_path / "b" / "mocap", motions, 30.0, (320, 240), seed=7, **kw)
     syn.make_clip(None, tmp_path / "c" / "mocap", motions, 30.0, (320, 240), seed=8, **kw)
@@ -195,9 +200,17 @@ def test_gaps_none_entries_hidden_people_and_ordering(tmp_path):
     near = walker(40, fps=30.0, speed_m_s=0.0, start_xz=(0.0, -4.5))  # stepping on the spot
     far = walker(40, fps=30.0, speed_m_s=0.0, start_xz=(0.0, -7.0))  # right behind the near one: hidden
     side = walker(40, fps=30.0, start_xz=(-2.2, -8.0))  # farther, to the left: seen, smaller
-    res = syn.make_clip(None, tmp_path / "clip" / "mocap", [near, far, side], 30.0, (320, 240), seed=2,
-                        no_detection_frames=[5, 6], none_entry_frames={20: 0},
-                        noise=syn.EstimatorNoise(drop_prob=0.0))
+    res = syn.make_clip(
+        None,
+        tmp_path / "clip" / "mocap",
+        [near, far, side],
+        30.0,
+        (320, 240),
+        seed=2,
+        no_detection_frames=[5, 6],
+        none_entry_frames={20: 0},
+        noise=syn.EstimatorNoise(drop_prob=0.0),
+    )
     mocap = load_mocap(tmp_path / "clip" / "mocap", 40)
     assert sorted(set(range(40)) - set(mocap.frames)) == [5, 6]
     gt = np.load(tmp_path / "clip" / "ground_truth.npz")
@@ -242,8 +255,9 @@ def test_short_generated_clip(tmp_path):
     from vidforecast.video import probe, read_frames
 
     video = tmp_path / "clip.mp4"
-    res = syn.make_clip(video, tmp_path / "clip" / "mocap", [walker()], 30.0, (320, 240), seed=0,
-                        no_detection_frames=[10, 11])
+    res = syn.make_clip(
+        video, tmp_path / "clip" / "mocap", [walker()], 30.0, (320, 240), seed=0, no_detection_frames=[10, 11]
+    )
     assert res.n_frames == 40  # 34 frames at 25 fps resampled to 30 fps
     info = probe(video)
     assert (info.width, info.height, info.fps) == (320, 240, 30.0)
@@ -257,6 +271,6 @@ def test_short_generated_clip(tmp_path):
     bg = syn.background(syn.SceneCamera(320, 240)).astype(float)
     for i, dets in list(mocap.frames.items())[::10]:
         x, y, w, h = dets[0].bbox_xywh.astype(int)
-        inside = np.abs(frames[i][y:y + h, x:x + w].astype(float) - bg[y:y + h, x:x + w]).mean()
+        inside = np.abs(frames[i][y : y + h, x : x + w].astype(float) - bg[y : y + h, x : x + w]).mean()
         outside = np.abs(frames[i][:, -40:].astype(float) - bg[:, -40:]).mean()  # nobody there
         assert inside > 8.0 > outside

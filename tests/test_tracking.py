@@ -8,14 +8,15 @@ import numpy as np
 import pytest
 from test_camera import synth_detection, upright_pose
 
-from vidforecast.frankmocap import Detection, MocapFrames
+from vidforecast.inputs.frankmocap import Detection, MocapFrames
 from vidforecast.tracking import Track, track
 
 FPS = 25.0
 
 
-def walker(n: int, x: tuple[float, float], z: tuple[float, float], yaw: float, seed: int = 0,
-           y: float = 0.1) -> list[Detection]:
+def walker(
+    n: int, x: tuple[float, float], z: tuple[float, float], yaw: float, seed: int = 0, y: float = 0.1
+) -> list[Detection]:
     """n frames of a person walking from (x0, z0) to (x1, z1) (camera frame, metres), legs swinging."""
     rng = np.random.default_rng(seed)
     base = upright_pose(yaw, rng, noise=0.05)
@@ -74,7 +75,7 @@ def test_crossing_keeps_ids(same_facing):
     assert first[0] == "b" and first[-1] == "a"
     overlap = 0
     for f in range(n):
-        (xa, ya, wa, ha), (xb, yb, wb, hb) = a[f].bbox_xywh, b[f].bbox_xywh
+        (xa, _, wa, _), (xb, _, wb, _) = a[f].bbox_xywh, b[f].bbox_xywh
         iw = min(xa + wa, xb + wb) - max(xa, xb)
         overlap += iw > 0.5 * min(wa, wb)
     assert overlap >= 5
@@ -110,8 +111,12 @@ def test_crossing_while_both_hidden(yaws):
     b = walker(n, (1.6, -1.6), (4.2, 4.2), yaws[1], seed=4)
     centre = int(np.argmin([abs(a[f].bbox_xywh[0] - b[f].bbox_xywh[0]) for f in range(n)]))
     hidden = set(range(centre - 5, centre + 6))
-    mocap, who = scene({"a": {f: d for f, d in enumerate(a) if f not in hidden},
-                        "b": {f: d for f, d in enumerate(b) if f not in hidden}})
+    mocap, who = scene(
+        {
+            "a": {f: d for f, d in enumerate(a) if f not in hidden},
+            "b": {f: d for f, d in enumerate(b) if f not in hidden},
+        }
+    )
     tracks = track(mocap, FPS)
     check_tracks(tracks)
     assert len(tracks) == 2
@@ -153,8 +158,12 @@ def test_spurious_detection_and_new_people():
     b = walker(n - 20, (1.5, 1.0), (5.0, 4.5), -np.pi / 2, seed=8)  # comes in at frame 20
     ghost = walker(1, (1.8, 1.8), (3.0, 3.0), 0.0, seed=9)[0]  # one frame only
     ghost_on_a = synth_detection(upright_pose(0.3), np.array([-0.45, 0.25, 4.7]))[0]  # a duplicate box
-    people = {"a": dict(enumerate(a)), "b": {20 + k: d for k, d in enumerate(b)}, "ghost": {10: ghost},
-              "ghost2": {int(np.argmin([abs(d.bbox_xywh[0] - ghost_on_a.bbox_xywh[0]) for d in a])): ghost_on_a}}
+    people = {
+        "a": dict(enumerate(a)),
+        "b": {20 + k: d for k, d in enumerate(b)},
+        "ghost": {10: ghost},
+        "ghost2": {int(np.argmin([abs(d.bbox_xywh[0] - ghost_on_a.bbox_xywh[0]) for d in a])): ghost_on_a},
+    }
     mocap, who = scene(people)
     mocap.frames[55] = []  # a file whose regressions all failed
     tracks = track(mocap, FPS)

@@ -2,11 +2,11 @@ import numpy as np
 import pytest
 import torch
 
+from vidforecast.evaluation.baselines import damped_constant_velocity, zero_velocity
+from vidforecast.evaluation.evaluate import errors
 from vidforecast.forecast import predict
 from vidforecast.model import CONFIGS, TwoChannelTransformer
-from vidforecast.training.baselines import damped_constant_velocity, zero_velocity
 from vidforecast.training.data import SMPL_MIRROR, WindowSet
-from vidforecast.training.evaluate import errors
 from vidforecast.training.train import TrainConfig, train
 
 
@@ -20,15 +20,17 @@ def generated_windows(n_frames=3000, seed=0) -> WindowSet:
 
 
 def test_a_few_training_steps_lower_the_loss(one_thread, tmp_path):
-    cfg = TrainConfig(model="tiny", steps=60, batch=32, warmup=5, lr=3e-3, checkpoint_every=30, threads=1,
-                      occlusion_share=0.0)
+    cfg = TrainConfig(
+        model="tiny", steps=60, batch=32, warmup=5, lr=3e-3, checkpoint_every=30, threads=1, occlusion_share=0.0
+    )
     model, state = train(generated_windows(), cfg, checkpoint=tmp_path / "ckpt.pt")
     first, last = np.mean(state.losses[:5]), np.mean(state.losses[-5:])
     assert last < 0.7 * first, (first, last)
     assert (tmp_path / "ckpt.pt").exists()
     # resuming from the final checkpoint continues at its step and keeps the weights
-    cfg2 = TrainConfig(model="tiny", steps=60, batch=32, warmup=5, lr=3e-3, checkpoint_every=30, threads=1,
-                       occlusion_share=0.0)
+    cfg2 = TrainConfig(
+        model="tiny", steps=60, batch=32, warmup=5, lr=3e-3, checkpoint_every=30, threads=1, occlusion_share=0.0
+    )
     model2, state2 = train(generated_windows(), cfg2, checkpoint=tmp_path / "ckpt.pt", resume=True)
     assert state2.step == 60
     for a, b in zip(model.state_dict().values(), model2.state_dict().values()):
@@ -69,8 +71,17 @@ def test_h36m_expmap_task_trains_on_raw_99_values(one_thread):
     motion = 0.3 * np.sin(2 * np.pi * rng.uniform(0.3, 1.2, 99) * t + rng.uniform(0, 6, 99))
     windows = windows_from_clips([("a", motion[:1000]), ("b", motion[1000:])], 35)
     assert len(windows.starts) == 2 * (1000 - 35 + 1)  # no window crosses the clip boundary
-    cfg = TrainConfig(model="tiny", task="h36m-expmap", steps=60, batch=32, warmup=5, lr=3e-3, threads=1,
-                      mirror=False, occlusion_share=0.0)
+    cfg = TrainConfig(
+        model="tiny",
+        task="h36m-expmap",
+        steps=60,
+        batch=32,
+        warmup=5,
+        lr=3e-3,
+        threads=1,
+        mirror=False,
+        occlusion_share=0.0,
+    )
     model, state = train(windows, cfg)
     assert model.config.n_params == 99
     assert np.mean(state.losses[-5:]) < 0.7 * np.mean(state.losses[:5])
@@ -110,8 +121,9 @@ def test_model_recovery_keeps_seen_values_and_fills_missing_ones():
 
 
 def test_training_with_recovered_occlusions_runs_and_learns(one_thread):
-    cfg = TrainConfig(model="tiny", steps=40, batch=32, warmup=5, lr=3e-3, threads=1,
-                      occlusion_share=1.0, recovered_share=0.5)
+    cfg = TrainConfig(
+        model="tiny", steps=40, batch=32, warmup=5, lr=3e-3, threads=1, occlusion_share=1.0, recovered_share=0.5
+    )
     model, state = train(generated_windows(), cfg)
     assert np.isfinite(state.losses).all()
     assert np.mean(state.losses[-5:]) < np.mean(state.losses[:5])

@@ -9,7 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 from test_camera import INTR, R_CW, synth_detection, upright_pose
 
-from vidforecast.frankmocap import Detection, MocapFrames
+from vidforecast.inputs.frankmocap import Detection, MocapFrames
 from vidforecast.rotations import aa_to_matrix, matrix_to_aa
 from vidforecast.skeleton import forward_kinematics_np
 from vidforecast.tracking import Track, track
@@ -125,7 +125,7 @@ def geodesic_path(t: np.ndarray, seed: int = 0) -> np.ndarray:
     omega = np.random.default_rng(seed).normal(0, 1.5, (24, 3))
     out = np.empty((t.size, 72))
     for j in range(24):
-        out[:, 3 * j:3 * j + 3] = (Rotation.from_rotvec(t[:, None] * omega[j]) * r0[j]).as_rotvec()
+        out[:, 3 * j : 3 * j + 3] = (Rotation.from_rotvec(t[:, None] * omega[j]) * r0[j]).as_rotvec()
     return out
 
 
@@ -142,8 +142,9 @@ def test_resample_exact_on_geodesics(fps_in):
     got_r = Rotation.from_rotvec(res.pose_aa.reshape(-1, 3))
     want_r = Rotation.from_rotvec(want.reshape(-1, 3))
     assert (got_r.inv() * want_r).magnitude().max() < 1e-9
-    np.testing.assert_allclose(res.translation_m, np.c_[1 + 0.5 * res.times_s, -0.2 * res.times_s,
-                                                        4 - res.times_s], atol=1e-12)
+    np.testing.assert_allclose(
+        res.translation_m, np.c_[1 + 0.5 * res.times_s, -0.2 * res.times_s, 4 - res.times_s], atol=1e-12
+    )
     assert res.observed.all()
 
 
@@ -175,8 +176,10 @@ def test_tracks_to_world_motion_end_to_end():
     """Two people, FrankMocap list order by area, 30 fps video -> tracks -> 25 fps world motion."""
     fps = 30.0
     tr_a, truth_a = walking_track(45, fps)
-    dets_b = [synth_detection(upright_pose(-2.0, np.random.default_rng(k), 0.05),
-                              np.array([1.8 - 0.03 * k, 0.1, 6.0]))[0] for k in range(45)]
+    dets_b = [
+        synth_detection(upright_pose(-2.0, np.random.default_rng(k), 0.05), np.array([1.8 - 0.03 * k, 0.1, 6.0]))[0]
+        for k in range(45)
+    ]
     frames = {}
     for k in range(45):
         frames[k] = sorted([tr_a.detections[k], dets_b[k]], key=lambda d: -d.bbox_xywh[2] * d.bbox_xywh[3])
@@ -189,5 +192,6 @@ def test_tracks_to_world_motion_end_to_end():
     assert res.times_s.size == int(44 / 30 * 25) + 1 and res.observed.all()
     want = truth_a["pelvis"] @ R_CW.T
     for k in range(3):
-        np.testing.assert_allclose(res.translation_m[:, k], np.interp(res.times_s, truth_a["times"], want[:, k]),
-                                   atol=0.12)
+        np.testing.assert_allclose(
+            res.translation_m[:, k], np.interp(res.times_s, truth_a["times"], want[:, k]), atol=0.12
+        )

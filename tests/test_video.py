@@ -50,27 +50,27 @@ def test_h264_is_used_when_imageio_ffmpeg_is_installed():
 
 def test_exception_inside_with_leaves_no_output(tmp_path):
     out = tmp_path / "broken.mp4"
-    with pytest.raises(RuntimeError, match="boom"):
-        with video.VideoWriter(out, fps=30, width=32, height=32) as w:
-            w.write(np.zeros((32, 32, 3), np.uint8))
-            raise RuntimeError("boom")
+    with pytest.raises(RuntimeError, match="boom"), video.VideoWriter(out, fps=30, width=32, height=32) as w:
+        w.write(np.zeros((32, 32, 3), np.uint8))
+        raise RuntimeError("boom")
     assert list(tmp_path.iterdir()) == []
 
 
 def test_existing_target_is_kept_when_writing_fails(tmp_path):
     out = tmp_path / "keep.mp4"
     out.write_bytes(b"old")
-    with pytest.raises(ValueError):
-        with video.VideoWriter(out, fps=30, width=32, height=32) as w:
-            w.write(np.zeros((16, 16, 3), np.uint8))  # wrong size
+    with pytest.raises(ValueError), video.VideoWriter(out, fps=30, width=32, height=32) as w:
+        w.write(np.zeros((16, 16, 3), np.uint8))  # wrong size
     assert out.read_bytes() == b"old"
     assert _leftovers(tmp_path, {"keep.mp4"}) == []
 
 
 def test_no_frames_is_an_error_and_leaves_nothing(tmp_path):
-    with pytest.raises(ValueError, match="no frames"):
-        with video.VideoWriter(tmp_path / "empty.mp4", fps=30, width=32, height=32):
-            pass
+    with (
+        pytest.raises(ValueError, match="no frames"),
+        video.VideoWriter(tmp_path / "empty.mp4", fps=30, width=32, height=32),
+    ):
+        pass
     assert list(tmp_path.iterdir()) == []
 
 
@@ -134,7 +134,7 @@ def test_probe_missing_and_unreadable(tmp_path):
 def test_probe_rejects_absurd_fps(tmp_path):
     out = tmp_path / "fast.mp4"
     with video.VideoWriter(out, fps=500, width=32, height=32) as w:
-        for f in range(3):
+        for _ in range(3):
             w.write(np.zeros((32, 32, 3), np.uint8))
     with pytest.raises(InputError, match="reports an fps of 500"):
         video.probe(out)

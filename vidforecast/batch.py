@@ -33,7 +33,7 @@ def _up_to_date(video: Path, outs: list[Path]) -> bool:
     if not all(o.exists() for o in outs):
         return False
     try:
-        from vidforecast.frankmocap import find_mocap_dir
+        from vidforecast.inputs.frankmocap import find_mocap_dir
 
         inputs = [video.stat().st_mtime, find_mocap_dir(video).stat().st_mtime]
     except InputError:
@@ -46,8 +46,12 @@ def _one(args: tuple[str, str, bool, str | None, bool]) -> BatchRow:
 
     video, out_dir, json_out, weights, quiet = args
     outs = _outputs(Path(video), Path(out_dir), json_out)
-    opts = RunOptions(out_video=outs[0], json_out=outs[1] if json_out else None,
-                      weights=Path(weights) if weights else None, quiet=quiet)
+    opts = RunOptions(
+        out_video=outs[0],
+        json_out=outs[1] if json_out else None,
+        weights=Path(weights) if weights else None,
+        quiet=quiet,
+    )
     try:
         s = run_clip(Path(video), opts, Console(stderr=True, quiet=quiet))
     except InputError as err:
@@ -57,8 +61,16 @@ def _one(args: tuple[str, str, bool, str | None, bool]) -> BatchRow:
     return BatchRow(Path(video).name, "done", s.persons, s.frames_forecast, round(s.wall_s, 1), "; ".join(s.notes))
 
 
-def run_batch(in_dir: Path, out_dir: Path, jobs: int = 1, json_out: bool = False, force: bool = False,
-              weights: Path | None = None, quiet: bool = False, console: Console | None = None) -> list[BatchRow]:
+def run_batch(
+    in_dir: Path,
+    out_dir: Path,
+    jobs: int = 1,
+    json_out: bool = False,
+    force: bool = False,
+    weights: Path | None = None,
+    quiet: bool = False,
+    console: Console | None = None,
+) -> list[BatchRow]:
     in_dir, out_dir = Path(in_dir), Path(out_dir)
     if not in_dir.is_dir():
         raise InputError(in_dir, "is not a folder")
@@ -90,5 +102,7 @@ def print_batch_table(rows: list[BatchRow], console: Console) -> None:
         table.add_column(col, justify="right" if col in ("persons", "frames", "seconds") else "left")
     for r in rows:
         colour = {"done": "green", "skipped": "cyan", "failed": "red"}[r.status]
-        table.add_row(r.clip, str(r.persons), str(r.frames), f"{r.seconds:.1f}", f"[{colour}]{r.status}[/{colour}]", r.reason)
+        table.add_row(
+            r.clip, str(r.persons), str(r.frames), f"{r.seconds:.1f}", f"[{colour}]{r.status}[/{colour}]", r.reason
+        )
     console.print(table)

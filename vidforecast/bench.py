@@ -12,9 +12,7 @@ import time
 import numpy as np
 import torch
 
-from vidforecast.model import CONFIGS, TwoChannelTransformer, count_parameters
-
-DEFAULT_CONFIG = "small"
+from vidforecast.model import CONFIGS, DEFAULT_CONFIG, TwoChannelTransformer, count_parameters
 
 
 def _times_ms(fn, repeats: int, warmup: int = 20) -> np.ndarray:
@@ -41,7 +39,10 @@ def bench_model(config_name: str, repeats: int = 300) -> dict:
             for label, threads in (("batch1_threads1", 1), ("batch1_all_threads", os.cpu_count() or 1)):
                 torch.set_num_threads(threads)
                 t = _times_ms(lambda: model(x1), repeats)
-                result["latency_ms"][label] = {"median": round(float(np.median(t)), 3), "p90": round(float(np.percentile(t, 90)), 3)}
+                result["latency_ms"][label] = {
+                    "median": round(float(np.median(t)), 3),
+                    "p90": round(float(np.percentile(t, 90)), 3),
+                }
             torch.set_num_threads(os.cpu_count() or 1)
             t = _times_ms(lambda: model(x256), max(10, repeats // 20), warmup=3)
             result["batch256_forecasts_per_s"] = round(256 / (float(np.median(t)) / 1000), 1)
@@ -52,8 +53,12 @@ def bench_model(config_name: str, repeats: int = 300) -> dict:
 
 def bench_all(repeats: int = 300) -> dict:
     """``{"default": NAME, "configs": {NAME: {...}}}`` for every configuration."""
-    return {"default": DEFAULT_CONFIG, "threads_all": os.cpu_count(), "torch": torch.__version__,
-            "configs": {name: bench_model(name, repeats) for name in CONFIGS}}
+    return {
+        "default": DEFAULT_CONFIG,
+        "threads_all": os.cpu_count(),
+        "torch": torch.__version__,
+        "configs": {name: bench_model(name, repeats) for name in CONFIGS},
+    }
 
 
 def bench_pipeline(seconds: float = 4.0, weights=None, repeats: int = 3) -> dict:
@@ -64,32 +69,51 @@ def bench_pipeline(seconds: float = 4.0, weights=None, repeats: int = 3) -> dict
     from pathlib import Path
 
     from vidforecast.pipeline import RunOptions, run_clip
-    from vidforecast.synthetic import generated_walk, make_clip
+    from vidforecast.synthetic.clip import generated_walk, make_clip
     from vidforecast.weights import DEFAULT_WEIGHTS, load_model
 
     n = int(seconds * 30)
     model = load_model(weights or DEFAULT_WEIGHTS)
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        people = [generated_walk(n, 30.0, start_xz=(-2.0, -5.0)),
-                  generated_walk(n, 30.0, speed_m_s=1.0, start_xz=(2.0, -6.5), heading_rad=-np.pi / 2)]
-        make_clip(root / "bench.mp4", root / "bench" / "mocap", people, fps=30.0, size=(1280, 720), seed=1,
-                  ground_truth=None, label=None)
-        modes = {"with_video": RunOptions(out_video=root / "out.mp4", weights=weights, quiet=True),
-                 "no_video": RunOptions(weights=weights, quiet=True)}
+        people = [
+            generated_walk(n, 30.0, start_xz=(-2.0, -5.0)),
+            generated_walk(n, 30.0, speed_m_s=1.0, start_xz=(2.0, -6.5), heading_rad=-np.pi / 2),
+        ]
+        make_clip(
+            root / "bench.mp4",
+            root / "bench" / "mocap",
+            people,
+            fps=30.0,
+            size=(1280, 720),
+            seed=1,
+            ground_truth=None,
+            label=None,
+        )
+        modes = {
+            "with_video": RunOptions(out_video=root / "out.mp4", weights=weights, quiet=True),
+            "no_video": RunOptions(weights=weights, quiet=True),
+        }
         run_clip(root / "bench.mp4", modes["with_video"], model=model)  # warm-up: shader compilation, caches
         runs: dict[str, list] = {label: [] for label in modes}
         for _ in range(max(1, repeats)):
             for label, opts in modes.items():
                 runs[label].append(run_clip(root / "bench.mp4", opts, model=model))
-    out: dict = {"clip": {"width": 1280, "height": 720, "fps": 30.0, "frames": n, "persons": 2}, "repeats": max(1, repeats)}
+    out: dict = {
+        "clip": {"width": 1280, "height": 720, "fps": 30.0, "frames": n, "persons": 2},
+        "repeats": max(1, repeats),
+    }
+
     def med(xs) -> float:
         return float(np.median(xs))
 
     for label, summaries in runs.items():
-        out[label] = {"realtime_factor": round(med([s.realtime_factor for s in summaries]), 2),
-                      "realtime_factor_runs": [round(s.realtime_factor, 2) for s in summaries],
-                      "wall_s": round(med([s.wall_s for s in summaries]), 2),
-                      "ms_per_frame": {k: round(med([s.stage_s[k] for s in summaries]) * 1000 / n, 2)
-                                       for k in summaries[0].stage_s}}
+        out[label] = {
+            "realtime_factor": round(med([s.realtime_factor for s in summaries]), 2),
+            "realtime_factor_runs": [round(s.realtime_factor, 2) for s in summaries],
+            "wall_s": round(med([s.wall_s for s in summaries]), 2),
+            "ms_per_frame": {
+                k: round(med([s.stage_s[k] for s in summaries]) * 1000 / n, 2) for k in summaries[0].stage_s
+            },
+        }
     return out

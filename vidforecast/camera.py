@@ -39,8 +39,7 @@ IMG_RES = 224  # FrankMocap's crop resolution (pixels)
 # model space (y up at identity orientation). The value as published in public SMPL tooling.
 SMPL_PELVIS_REST_M = np.array([-0.001795, -0.223333, 0.028219])
 # SMPL joint -> index in FrankMocap's 49 joints (docs/frankmocap_format.md, "Joints")
-SMPL_TO_JOINTS49 = {0: 8, 1: 12, 2: 9, 4: 13, 5: 10, 7: 14, 8: 11, 12: 1, 16: 5, 17: 2, 18: 6, 19: 3,
-                    20: 7, 21: 4}
+SMPL_TO_JOINTS49 = {0: 8, 1: 12, 2: 9, 4: 13, 5: 10, 7: 14, 8: 11, 12: 1, 16: 5, 17: 2, 18: 6, 19: 3, 20: 7, 21: 4}
 PELVIS_JOINT49 = 8
 
 
@@ -56,7 +55,7 @@ class Intrinsics:
     height: int
 
     @staticmethod
-    def default(width: int, height: int, focal_px: float | None = None) -> "Intrinsics":
+    def default(width: int, height: int, focal_px: float | None = None) -> Intrinsics:
         """Square pixels, principal point at the image centre (W/2, H/2).
 
         Without a known focal length, f = sqrt(W^2 + H^2) (the image diagonal in pixels, a field
@@ -166,8 +165,7 @@ def crop_ray_rotation(crop_centre, intr: Intrinsics) -> np.ndarray:
     CLIFF / SPEC for people away from the image centre). Identity at the principal point.
     """
     c = np.asarray(crop_centre, dtype=np.float64)
-    ray = np.stack([(c[..., 0] - intr.cx) / intr.fx, (c[..., 1] - intr.cy) / intr.fy, np.ones(c.shape[:-1])],
-                   axis=-1)
+    ray = np.stack([(c[..., 0] - intr.cx) / intr.fx, (c[..., 1] - intr.cy) / intr.fy, np.ones(c.shape[:-1])], axis=-1)
     z = np.broadcast_to(np.array([0.0, 0.0, 1.0]), ray.shape)
     return rotation_between(z, ray)
 

@@ -31,20 +31,20 @@ def frame_at(x: Tensor, index: int) -> CanonicalFrame:
     root = aa_to_matrix(x[:, index, :3])
     fwd = root[..., :, 2]  # R @ (0, 0, 1)
     yaw = torch.atan2(fwd[:, 0], fwd[:, 2])
-    return CanonicalFrame(yaw_matrix(yaw), x[:, index, POSE_DIMS:POSE_DIMS + 3].clone())
+    return CanonicalFrame(yaw_matrix(yaw), x[:, index, POSE_DIMS : POSE_DIMS + 3].clone())
 
 
 def _apply(x: Tensor, rot: Tensor, shift_before: Tensor | None, shift_after: Tensor | None) -> Tensor:
     out = x.clone()
     root = aa_to_matrix(x[..., :3])
     out[..., :3] = matrix_to_aa(rot[:, None] @ root)
-    t = x[..., POSE_DIMS:POSE_DIMS + 3]
+    t = x[..., POSE_DIMS : POSE_DIMS + 3]
     if shift_before is not None:
         t = t - shift_before[:, None]
     t = (rot[:, None] @ t[..., None])[..., 0]
     if shift_after is not None:
         t = t + shift_after[:, None]
-    out[..., POSE_DIMS:POSE_DIMS + 3] = t
+    out[..., POSE_DIMS : POSE_DIMS + 3] = t
     return out
 
 

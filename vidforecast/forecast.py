@@ -14,9 +14,37 @@ from torch import Tensor
 
 from vidforecast.canonical import CanonicalFrame, frame_at, from_canonical, to_canonical
 from vidforecast.model import TwoChannelTransformer, pad_observation
-from vidforecast.training.occlusion import hold_fill, linear_fill
 
 Recovery = Literal["model", "linear", "hold"]
+
+
+def hold_fill(x: Tensor, missing: Tensor) -> Tensor:
+    """Fill missing values (B, N, P) by the last value seen before (else the first after; else 0)."""
+    n = x.shape[1]
+    idx = torch.arange(n, device=x.device)[None, :, None].expand_as(x)
+    seen = ~missing
+    last_seen = torch.where(seen, idx, torch.full_like(idx, -1)).cummax(dim=1).values
+    rev = torch.where(seen, idx, torch.full_like(idx, n)).flip(1).cummin(dim=1).values.flip(1)
+    src = torch.where(last_seen >= 0, last_seen, rev)
+    filled = torch.gather(x, 1, src.clamp(0, n - 1))
+    return torch.where(src < n, filled, torch.zeros_like(x))
+
+
+def linear_fill(x: Tensor, missing: Tensor) -> Tensor:
+    """Fill missing values by linear interpolation in time between the nearest seen frames
+    (held at the ends; 0 where a parameter is never seen)."""
+    n = x.shape[1]
+    idx = torch.arange(n, device=x.device)[None, :, None].expand_as(x)
+    seen = ~missing
+    before = torch.where(seen, idx, torch.full_like(idx, -1)).cummax(dim=1).values
+    after = torch.where(seen, idx, torch.full_like(idx, n)).flip(1).cummin(dim=1).values.flip(1)
+    xb = torch.gather(x, 1, before.clamp(0, n - 1))
+    xa = torch.gather(x, 1, after.clamp(0, n - 1))
+    w = (idx - before).float() / (after - before).clamp_min(1).float()
+    out = torch.where((before >= 0) & (after < n), xb + (xa - xb) * w.to(x.dtype), x)
+    out = torch.where((before < 0) & (after < n), xa, out)
+    out = torch.where((before >= 0) & (after >= n), xb, out)
+    return torch.where((before < 0) & (after >= n), torch.zeros_like(x), out)
 
 
 @dataclass
@@ -67,4 +95,4 @@ def predict(
             observed = hold_fill(observed, missing)
     prep = prepare(observed, n_future)
     out = from_canonical(model(prep.x), prep.frame)
-    return out[:, observed.shape[1]:], observed
+    return out[:, observed.shape[1] :], observed

@@ -9,31 +9,43 @@ from rich.console import Console
 from rich.table import Table
 
 from vidforecast import __version__
-from vidforecast.bench import DEFAULT_CONFIG
-from vidforecast.model import CONFIGS, TwoChannelTransformer, count_parameters
+from vidforecast.model import CONFIGS, DEFAULT_CONFIG, TwoChannelTransformer, count_parameters
 from vidforecast.weights import DEFAULT_WEIGHTS, read_card
 
 
 def print_info(console: Console) -> None:
-    console.print(f"vidforecast {__version__}  (python {platform.python_version()}, torch {torch.__version__}, "
-                  f"device {'cuda' if torch.cuda.is_available() else 'cpu'})")
+    console.print(
+        f"vidforecast {__version__}  (python {platform.python_version()}, torch {torch.__version__}, "
+        f"device {'cuda' if torch.cuda.is_available() else 'cpu'})"
+    )
     table = Table(title="model configurations")
     for col in ("name", "P", "N", "T'", "D", "heads", "layers/channel", "d_ff", "parameters"):
         table.add_column(col, justify="right")
     for name, c in CONFIGS.items():
         n = count_parameters(TwoChannelTransformer(c))
-        table.add_row(name + (" (default)" if name == DEFAULT_CONFIG else ""), str(c.n_params), str(c.n_observed),
-                      str(c.n_future), str(c.d_model), str(c.n_heads), str(c.n_layers), str(c.d_ff), f"{n:,}")
+        table.add_row(
+            name + (" (default)" if name == DEFAULT_CONFIG else ""),
+            str(c.n_params),
+            str(c.n_observed),
+            str(c.n_future),
+            str(c.d_model),
+            str(c.n_heads),
+            str(c.n_layers),
+            str(c.d_ff),
+            f"{n:,}",
+        )
     console.print(table)
     if DEFAULT_WEIGHTS.exists():
         card = read_card(DEFAULT_WEIGHTS) or {}
         tr = card.get("training", {})
-        console.print(f"default weights: {DEFAULT_WEIGHTS} (config {card.get('config_name', '?')}, "
-                      f"{tr.get('steps', '?')} steps in {tr.get('seconds', '?')} s on {tr.get('hardware', '?')}; "
-                      f"data: {', '.join(card.get('data', {}))})")
+        console.print(
+            f"default weights: {DEFAULT_WEIGHTS} (config {card.get('config_name', '?')}, "
+            f"{tr.get('steps', '?')} steps in {tr.get('seconds', '?')} s on {tr.get('hardware', '?')}; "
+            f"data: {', '.join(card.get('data', {}))})"
+        )
     else:
         console.print(f"default weights: missing ({DEFAULT_WEIGHTS})")
-    from vidforecast.render import renderer_available
+    from vidforecast.outputs.render import renderer_available
     from vidforecast.video import encoder_available
 
     ok, what = renderer_available()

@@ -51,6 +51,7 @@ CONFIGS: dict[str, ModelConfig] = {
     "small": ModelConfig(d_model=80, n_heads=2, n_layers=2, d_ff=320, dropout=0.0),  # 329k
     "tiny": ModelConfig(d_model=64, n_heads=2, n_layers=2, d_ff=128, dropout=0.0),  # 148k
 }
+DEFAULT_CONFIG = "small"  # the shipped weights' configuration
 
 
 def sinusoidal_encoding(length: int, dim: int) -> Tensor:
@@ -133,9 +134,7 @@ class TwoChannelTransformer(nn.Module):
     def _check(self, x: Tensor) -> None:
         c = self.config
         if x.dim() != 3 or x.shape[1:] != (c.n_frames, c.n_params):
-            raise ValueError(
-                f"expected (B, {c.n_frames}, {c.n_params}) padded input, got {tuple(x.shape)}"
-            )
+            raise ValueError(f"expected (B, {c.n_frames}, {c.n_params}) padded input, got {tuple(x.shape)}")
 
     def temporal(self, x: Tensor) -> Tensor:
         """X_T: (B, T, P) -> (B, T, P)."""

@@ -22,12 +22,12 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from vidforecast import skeleton as smpl
 from vidforecast.camera import Intrinsics, project
-from vidforecast.export import PersonForecasts, document, write_document
 from vidforecast.forecast import predict
+from vidforecast.inputs.frankmocap import find_mocap_dir, load_mocap
 from vidforecast.io_utils import ensure_writable_folder
-from vidforecast.frankmocap import find_mocap_dir, load_mocap
 from vidforecast.model import TwoChannelTransformer
 from vidforecast.motion import FPS
+from vidforecast.outputs.export import PersonForecasts, document, write_document
 from vidforecast.tracking import Track, track
 from vidforecast.trajectory import camera_to_world, resample_to, trajectory_of, world_to_camera
 from vidforecast.video import VideoInfo, probe, read_frames
@@ -68,8 +68,9 @@ class ClipSummary:
         return self.video_s / self.wall_s if self.wall_s > 0 else float("inf")
 
 
-def forecast_track(model: TwoChannelTransformer, tr: Track, info: VideoInfo, intr: Intrinsics,
-                   focal_known: bool) -> PersonForecasts | None:
+def forecast_track(
+    model: TwoChannelTransformer, tr: Track, info: VideoInfo, intr: Intrinsics, focal_known: bool
+) -> PersonForecasts | None:
     """All forecasts of one track, in the camera frame; None if it never has 10 frames of history."""
     c = model.config
     traj = trajectory_of(tr, info.fps, intr, focal_known)
@@ -102,7 +103,9 @@ def forecast_track(model: TwoChannelTransformer, tr: Track, info: VideoInfo, int
     end_t = grid.times_s[ends]
     n = len(ends)
     return PersonForecasts(
-        person_id=tr.id, frames=frames, time_s=frames / info.fps,
+        person_id=tr.id,
+        frames=frames,
+        time_s=frames / info.fps,
         observed_pose_aa=obs_pose.reshape(n, c.n_observed, 72)[row],
         observed_translation_m=obs_trans.reshape(n, c.n_observed, 3)[row],
         observed_filled=(~grid.observed[idx])[row],
@@ -122,10 +125,18 @@ def _observed_joints(p: PersonForecasts, rows: list[int]) -> np.ndarray:
     return smpl.forward_kinematics_np(pose, trans).reshape(n, len(rows), 24, 3)
 
 
-def render_video(video: Path, out: Path, info: VideoInfo, intr: Intrinsics, persons: list[PersonForecasts],
-                 every: int, progress: Progress | None, show_ids: bool = True) -> None:
-    from vidforecast.overlap import WriteBehind, read_ahead
-    from vidforecast.render import OBSERVED_RGBA, SkeletonRenderer, composite, draw_label, forecast_colours
+def render_video(
+    video: Path,
+    out: Path,
+    info: VideoInfo,
+    intr: Intrinsics,
+    persons: list[PersonForecasts],
+    every: int,
+    progress: Progress | None,
+    show_ids: bool = True,
+) -> None:
+    from vidforecast.outputs.overlap import WriteBehind, read_ahead
+    from vidforecast.outputs.render import OBSERVED_RGBA, SkeletonRenderer, composite, draw_label, forecast_colours
     from vidforecast.video import VideoWriter
 
     n_obs, n_fut = persons[0].observed_pose_aa.shape[1] if persons else 10, 25
@@ -135,7 +146,10 @@ def render_video(video: Path, out: Path, info: VideoInfo, intr: Intrinsics, pers
     by_frame = [{int(f): k for k, f in enumerate(p.frames)} for p in persons]
     observed = [_observed_joints(p, obs_rows) for p in persons]
     task = progress.add_task("render", total=info.n_frames) if progress else None
-    with SkeletonRenderer(intr, smpl.PARENTS) as renderer, VideoWriter(out, info.fps, info.width, info.height) as writer:
+    with (
+        SkeletonRenderer(intr, smpl.PARENTS) as renderer,
+        VideoWriter(out, info.fps, info.width, info.height) as writer,
+    ):
         last_key, overlay = None, None
         with WriteBehind(writer.write) as write:
             for f, frame in enumerate(read_ahead(read_frames(video))):
@@ -160,8 +174,9 @@ def render_video(video: Path, out: Path, info: VideoInfo, intr: Intrinsics, pers
                     progress.advance(task)
 
 
-def run_clip(video: Path, opts: RunOptions, console: Console | None = None,
-             model: TwoChannelTransformer | None = None) -> ClipSummary:
+def run_clip(
+    video: Path, opts: RunOptions, console: Console | None = None, model: TwoChannelTransformer | None = None
+) -> ClipSummary:
     """Run every stage on one video; raises :class:`InputError` on bad input (nothing half-written)."""
     from vidforecast.weights import DEFAULT_WEIGHTS, load_model, sha256_of
 
@@ -197,8 +212,15 @@ def run_clip(video: Path, opts: RunOptions, console: Console | None = None,
     summary.persons = len(persons)
     summary.frames_forecast = int(sum(len(p.frames) for p in persons))
     summary.video_s = info.n_frames / info.fps
-    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                  console=console, transient=True, disable=opts.quiet) as progress:
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=console,
+        transient=True,
+        disable=opts.quiet,
+    ) as progress:
         if opts.out_video is not None:
             t0 = time.perf_counter()
             render_video(Path(video), Path(opts.out_video), info, intr, persons, opts.every, progress, opts.show_ids)
@@ -206,11 +228,25 @@ def run_clip(video: Path, opts: RunOptions, console: Console | None = None,
     if opts.json_out is not None:
         t0 = time.perf_counter()
         doc = document(
-            video={"path": str(video), "fps": info.fps, "width": info.width, "height": info.height, "frames": info.n_frames},
-            camera={"fx": intr.fx, "fy": intr.fy, "cx": intr.cx, "cy": intr.cy,
-                    "focal_source": "--focal" if opts.focal_px else "default sqrt(W^2 + H^2)"},
+            video={
+                "path": str(video),
+                "fps": info.fps,
+                "width": info.width,
+                "height": info.height,
+                "frames": info.n_frames,
+            },
+            camera={
+                "fx": intr.fx,
+                "fy": intr.fy,
+                "cx": intr.cx,
+                "cy": intr.cy,
+                "focal_source": "--focal" if opts.focal_px else "default sqrt(W^2 + H^2)",
+            },
             model={"name": "2CH-TR", "weights": str(weights), "sha256": sha256_of(weights)},
-            forecast_fps=FPS, persons=persons, every=opts.json_every)
+            forecast_fps=FPS,
+            persons=persons,
+            every=opts.json_every,
+        )
         write_document(Path(opts.json_out), doc)
         stage("json", t0)
     summary.wall_s = time.perf_counter() - start

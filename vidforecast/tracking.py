@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from vidforecast.frankmocap import Detection, MocapFrames
+from vidforecast.inputs.frankmocap import Detection, MocapFrames
 from vidforecast.rotations import aa_to_matrix
 
 _INFEASIBLE = 1e6
@@ -165,8 +165,13 @@ def track(
                         size_change = min(size_change, abs(np.log(_size(box) / _size(last))))
                 if dist > 0.35 + 1.0 * gap_s or size_change > np.log(1.4) + 0.5 * gap_s:
                     continue
-                c = (dist + w_iou * (1.0 - _iou(pred, box)) + w_size * size_change
-                     + w_pose * _pose_angle(tr.rotmats, rots[j]) + 0.2 * gap_s)
+                c = (
+                    dist
+                    + w_iou * (1.0 - _iou(pred, box))
+                    + w_size * size_change
+                    + w_pose * _pose_angle(tr.rotmats, rots[j])
+                    + 0.2 * gap_s
+                )
                 if c <= max_cost:
                     cost[i, j] = c
         taken = set()
@@ -182,7 +187,10 @@ def track(
                 n_made += 1
                 tr.add(frame, det, boxes[j], rots[j])
                 open_tracks.append(tr)
-    kept = sorted((t for t in closed + open_tracks if len(t.frames) >= min_frames),
-                  key=lambda t: (t.frames[0], t.order))
-    return [Track(id=k, frames=np.asarray(t.frames, dtype=np.int64), detections=list(t.detections))
-            for k, t in enumerate(kept)]
+    kept = sorted(
+        (t for t in closed + open_tracks if len(t.frames) >= min_frames), key=lambda t: (t.frames[0], t.order)
+    )
+    return [
+        Track(id=k, frames=np.asarray(t.frames, dtype=np.int64), detections=list(t.detections))
+        for k, t in enumerate(kept)
+    ]

@@ -67,8 +67,9 @@ class Trajectory:
         return int(self.frames.shape[0])
 
 
-def trajectory_of(track: Track, fps: float, intr: Intrinsics, focal_known: bool,
-                  smooth_window_s: float = 0.3) -> Trajectory:
+def trajectory_of(
+    track: Track, fps: float, intr: Intrinsics, focal_known: bool, smooth_window_s: float = 0.3
+) -> Trajectory:
     """The camera-frame trajectory of one track.
 
     Per detection: crop centre and side (:func:`~vidforecast.camera.crop_geometry`); global
@@ -164,8 +165,9 @@ def resample_to(pose_aa, translation_m, times_s, fps_out: float = FPS, max_gap_s
     trans = np.asarray(translation_m, dtype=np.float64)
     t = np.asarray(times_s, dtype=np.float64).reshape(-1)
     if pose.shape != (t.size, 72) or trans.shape != (t.size, 3):
-        raise ValueError(f"expected pose_aa ({t.size}, 72) and translation_m ({t.size}, 3), "
-                         f"got {pose.shape} and {trans.shape}")
+        raise ValueError(
+            f"expected pose_aa ({t.size}, 72) and translation_m ({t.size}, 3), got {pose.shape} and {trans.shape}"
+        )
     if not fps_out > 0:
         raise ValueError(f"fps_out must be positive, not {fps_out}")
     if t.size and np.any(np.diff(t) <= 0):
@@ -180,12 +182,13 @@ def resample_to(pose_aa, translation_m, times_s, fps_out: float = FPS, max_gap_s
         return Resampled(grid, np.zeros((0, 72)), np.zeros((0, 3)), np.zeros(0, dtype=bool), fps_out)
     query = np.clip(grid, t[0], t[-1])
     if t.size == 1:
-        return Resampled(grid, np.repeat(pose, grid.size, 0), np.repeat(trans, grid.size, 0),
-                         np.ones(grid.size, dtype=bool), fps_out)
+        return Resampled(
+            grid, np.repeat(pose, grid.size, 0), np.repeat(trans, grid.size, 0), np.ones(grid.size, dtype=bool), fps_out
+        )
     out_pose = np.empty((grid.size, 72))
     for j in range(24):
-        slerp = Slerp(t, Rotation.from_rotvec(pose[:, 3 * j:3 * j + 3]))
-        out_pose[:, 3 * j:3 * j + 3] = slerp(query).as_rotvec()
+        slerp = Slerp(t, Rotation.from_rotvec(pose[:, 3 * j : 3 * j + 3]))
+        out_pose[:, 3 * j : 3 * j + 3] = slerp(query).as_rotvec()
     out_trans = np.stack([np.interp(query, t, trans[:, k]) for k in range(3)], axis=1)
     # a grid point is observed when it sits on a sample or between two samples at most max_gap_s apart
     hi = np.clip(np.searchsorted(t, query, side="left"), 1, t.size - 1)

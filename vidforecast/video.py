@@ -11,6 +11,7 @@ target only when it is closed without error, so a crash never leaves a half-writ
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
 import math
@@ -18,10 +19,10 @@ import os
 import subprocess
 import tempfile
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
-from typing import Iterator
 
 import cv2
 import numpy as np
@@ -189,20 +190,40 @@ class VideoWriter:
 
     def _start_ffmpeg(self, exe: str) -> None:
         cmd = [
-            exe, "-y", "-hide_banner", "-loglevel", "error",
+            exe,
+            "-y",
+            "-hide_banner",
+            "-loglevel",
+            "error",
             # frames arrive already in yuv420p (see write()): half the bytes of bgr24 through the
             # pipe, and OpenCV's SIMD conversion (BT.601, limited range, as ffmpeg's own
             # bgr24 -> yuv420p gives) instead of ffmpeg's swscale
-            "-f", "rawvideo", "-pix_fmt", "yuv420p", "-s", f"{self.out_width}x{self.out_height}",
-            "-r", str(Fraction(self.fps).limit_denominator(100_000)),  # 29.97 -> 2997/100, exact NTSC stays 30000/1001
-            "-i", "-", "-an",
-            "-c:v", "libx264", "-preset", X264_PRESET, "-crf", str(X264_CRF), "-pix_fmt", "yuv420p",
-            "-movflags", "+faststart",
+            "-f",
+            "rawvideo",
+            "-pix_fmt",
+            "yuv420p",
+            "-s",
+            f"{self.out_width}x{self.out_height}",
+            "-r",
+            str(Fraction(self.fps).limit_denominator(100_000)),  # 29.97 -> 2997/100, exact NTSC stays 30000/1001
+            "-i",
+            "-",
+            "-an",
+            "-c:v",
+            "libx264",
+            "-preset",
+            X264_PRESET,
+            "-crf",
+            str(X264_CRF),
+            "-pix_fmt",
+            "yuv420p",
+            "-movflags",
+            "+faststart",
         ]
         if not self.path.suffix:
             cmd += ["-f", "mp4"]
         cmd.append(str(self._tmp))
-        self._stderr = tempfile.TemporaryFile()
+        self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 -- lives as long as the encoder; closed in close()
         self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._stderr)
 
     def _start_opencv(self) -> None:
@@ -217,7 +238,7 @@ class VideoWriter:
         self._stderr.seek(0)
         return self._stderr.read().decode(errors="replace").strip()[-2000:]
 
-    def __enter__(self) -> "VideoWriter":
+    def __enter__(self) -> VideoWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
@@ -288,17 +309,13 @@ class VideoWriter:
         except _Aborted as err:
             # atomic_path removes its temporary file when the block raises; this exception is ours
             # and goes no further.
-            try:
+            with contextlib.suppress(_Aborted):
                 self._atomic.__exit__(_Aborted, err, err.__traceback__)
-            except _Aborted:
-                pass
 
     def _release(self) -> None:
         if self._proc is not None and self._proc.stdin and not self._proc.stdin.closed:
-            try:
+            with contextlib.suppress(OSError):
                 self._proc.stdin.close()
-            except OSError:
-                pass
         if self._stderr is not None:
             self._stderr.close()
             self._stderr = None

@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import asdict, fields
+from importlib import resources
 from pathlib import Path
 
 from safetensors.torch import load_file, save_file
@@ -13,7 +14,16 @@ from vidforecast.errors import InputError
 from vidforecast.io_utils import atomic_path
 from vidforecast.model import ModelConfig, TwoChannelTransformer
 
-WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "weights"
+
+def _weights_dir() -> Path:
+    """The shipped weights: the package ``vidforecast.weights_data`` (the repo's ``weights/`` folder)."""
+    try:
+        return Path(str(resources.files("vidforecast.weights_data")))
+    except ModuleNotFoundError:  # a source tree used without installing
+        return Path(__file__).resolve().parent.parent / "weights"
+
+
+WEIGHTS_DIR = _weights_dir()
 DEFAULT_WEIGHTS = WEIGHTS_DIR / "2chtr_smpl_trans.safetensors"
 H36M_WEIGHTS = WEIGHTS_DIR / "2chtr_h36m.safetensors"  # the P = 99 exp-map model of the benchmark
 FORMAT = "vidforecast-2chtr-v1"
@@ -34,12 +44,17 @@ def save_model(model: TwoChannelTransformer, path: Path, card: dict | None = Non
             tmp.write_text(json.dumps(card, indent=2) + "\n")
 
 
-def load_model(path: Path | None = None, expect: ModelConfig | None = None, device: str = "cpu") -> TwoChannelTransformer:
+def load_model(
+    path: Path | None = None, expect: ModelConfig | None = None, device: str = "cpu"
+) -> TwoChannelTransformer:
     """Load weights; one clear sentence if the file is missing, unreadable or of another configuration."""
     path = Path(path) if path is not None else DEFAULT_WEIGHTS
     if not path.exists():
-        raise InputError(path, "is missing: the default weights ship in the repository's weights/ folder; "
-                               "pass --weights FILE or train your own with `vidforecast train`")
+        raise InputError(
+            path,
+            "is missing: the default weights ship in the repository's weights/ folder; "
+            "pass --weights FILE or train your own with `vidforecast train`",
+        )
     try:
         from safetensors import safe_open
 
@@ -52,9 +67,16 @@ def load_model(path: Path | None = None, expect: ModelConfig | None = None, devi
         raise InputError(path, f"is not a vidforecast 2CH-TR weights file (no '{FORMAT}' metadata)")
     names = {f.name for f in fields(ModelConfig)}
     config = ModelConfig(**{k: v for k, v in json.loads(meta["config"]).items() if k in names})
-    if expect is not None and (config.n_params, config.n_observed, config.n_future) != (expect.n_params, expect.n_observed, expect.n_future):
-        raise InputError(path, f"holds a model for P={config.n_params}, N={config.n_observed}, T'={config.n_future}, "
-                               f"not the expected P={expect.n_params}, N={expect.n_observed}, T'={expect.n_future}")
+    if expect is not None and (config.n_params, config.n_observed, config.n_future) != (
+        expect.n_params,
+        expect.n_observed,
+        expect.n_future,
+    ):
+        raise InputError(
+            path,
+            f"holds a model for P={config.n_params}, N={config.n_observed}, T'={config.n_future}, "
+            f"not the expected P={expect.n_params}, N={expect.n_observed}, T'={expect.n_future}",
+        )
     model = TwoChannelTransformer(config)
     try:
         model.load_state_dict(tensors)

@@ -7,6 +7,7 @@ rest joint ``J0`` and adds ``trans``, so the pelvis sits at ``trans + J0``.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import zipfile
 from pathlib import Path
@@ -48,8 +49,9 @@ def read_amass(path: str | Path) -> SmplMotion:
     poses = np.asarray(data["poses"], dtype=np.float64)
     trans = np.asarray(data["trans"], dtype=np.float64)
     if poses.ndim != 2 or poses.shape[1] < 3 * _N_BODY or poses.shape[0] == 0:
-        raise InputError(path, f"'poses' has shape {poses.shape}, expected (frames, 156), (frames, 72) "
-                               "or (frames, at least 66)")
+        raise InputError(
+            path, f"'poses' has shape {poses.shape}, expected (frames, 156), (frames, 72) or (frames, at least 66)"
+        )
     if trans.shape != (poses.shape[0], 3):
         raise InputError(path, f"'trans' has shape {trans.shape}, expected ({poses.shape[0]}, 3)")
     rate_key = next((k for k in ("mocap_framerate", "mocap_frame_rate") if k in data), None)
@@ -72,8 +74,9 @@ def read_amass(path: str | Path) -> SmplMotion:
     # hand joint with finger chains (and SMPL-X puts jaw/eyes at 22-24), so no value maps onto it.
     pose_aa[:, :3] = matrix_to_aa(Z_UP_TO_Y_UP @ aa_to_matrix(poses[:, :3]))
     pelvis = (trans + PELVIS_REST_M) @ Z_UP_TO_Y_UP.T
-    return SmplMotion(pose_aa=pose_aa.astype(np.float32), translation_m=pelvis.astype(np.float32),
-                      fps=fps, name=stem_without_xz(path))
+    return SmplMotion(
+        pose_aa=pose_aa.astype(np.float32), translation_m=pelvis.astype(np.float32), fps=fps, name=stem_without_xz(path)
+    )
 
 
 def _load_npz(path: str | Path) -> dict[str, np.ndarray]:
@@ -84,10 +87,9 @@ def _load_npz(path: str | Path) -> dict[str, np.ndarray]:
         with np.load(io.BytesIO(raw), allow_pickle=False) as npz:
             out = {}
             for key in npz.files:
-                try:
+                # a pickled object array (some files' 'gender') raises ValueError; not needed here
+                with contextlib.suppress(ValueError):
                     out[key] = npz[key]
-                except ValueError:
-                    pass  # a pickled object array (some files' 'gender'); not needed here
             return out
     except (zipfile.BadZipFile, ValueError, OSError, EOFError) as err:
         raise InputError(path, f"is not a readable .npz file ({err})") from err

@@ -110,8 +110,7 @@ class AsfSkeleton:
             if bone is not None:
                 b = self.bones[bone]
                 offsets[j] = b.length * b.direction * self.unit_m
-        return SourceSkeleton(name="asf", joint_names=tuple(names), parents=np.array(parents),
-                              offsets_m=offsets)
+        return SourceSkeleton(name="asf", joint_names=tuple(names), parents=np.array(parents), offsets_m=offsets)
 
 
 def _euler_matrix(order: str, angles: np.ndarray, degrees: bool) -> np.ndarray:
@@ -194,10 +193,19 @@ def read_asf(path: str | Path) -> AsfSkeleton:
                 raise InputError(path, f"line {n}: hierarchy names unknown bone {name!r}")
         children[parent] = children.get(parent, ()) + tuple(kids)
     name = sec.get("name", [(0, "")])[0][1] if sec.get("name") else ""
-    skel = AsfSkeleton(name=name, mass=mass, length_scale=length_scale, angle_unit=angle_unit,
-                       root_order=root_order, root_axis=root_axis, root_position=root_position,
-                       root_orientation=root_orientation, bones=bones, children=children,
-                       source_path=str(path))
+    skel = AsfSkeleton(
+        name=name,
+        mass=mass,
+        length_scale=length_scale,
+        angle_unit=angle_unit,
+        root_order=root_order,
+        root_axis=root_axis,
+        root_position=root_position,
+        root_orientation=root_orientation,
+        bones=bones,
+        children=children,
+        source_path=str(path),
+    )
     reached = set(skel.joint_tree()[0])
     if unreached := [b for b in bones if b not in reached]:
         raise InputError(path, f"bones {', '.join(unreached)} are not reached from the root in :hierarchy")
@@ -211,7 +219,7 @@ def _parse_bone(path, block: list[tuple[int, str]]) -> AsfBone:
         key, *rest = line.split()
         key = key.lower()
         if key == "limits" or (key.startswith("(") and limit_lines):
-            limit_lines.append(line[len("limits"):] if key == "limits" else line)
+            limit_lines.append(line[len("limits") :] if key == "limits" else line)
         else:
             fields[key] = (n, rest)
     first_line = block[0][0] if block else 0
@@ -247,15 +255,15 @@ def _parse_bone(path, block: list[tuple[int, str]]) -> AsfBone:
     )
 
 
-def read_amc(amc_path: str | Path, asf_path_or_skeleton: str | Path | AsfSkeleton,
-             fps: float = CMU_FPS) -> SourceMotion:
+def read_amc(
+    amc_path: str | Path, asf_path_or_skeleton: str | Path | AsfSkeleton, fps: float = CMU_FPS
+) -> SourceMotion:
     """Read an AMC motion on its ASF skeleton into a :class:`SourceMotion`.
 
     Returns local rotations (F, J, 3, 3) on :meth:`AsfSkeleton.source_skeleton`'s joints and
     root positions (F, 3) in metres; ``fps`` defaults to CMU's 120 (AMC does not store it).
     """
-    asf = (asf_path_or_skeleton if isinstance(asf_path_or_skeleton, AsfSkeleton)
-           else read_asf(asf_path_or_skeleton))
+    asf = asf_path_or_skeleton if isinstance(asf_path_or_skeleton, AsfSkeleton) else read_asf(asf_path_or_skeleton)
     frames = _parse_amc(amc_path, asf)
     degrees = asf.angle_unit == "deg"
     names, _, _ = asf.joint_tree()
@@ -286,9 +294,14 @@ def read_amc(amc_path: str | Path, asf_path_or_skeleton: str | Path | AsfSkeleto
         c = _euler_matrix(bone.axis_order, bone.axis, degrees)
         order = "".join(d[1].upper() for d in bone.dof)
         local[:, j] = c @ _euler_matrix(order, values, degrees) @ c.T
-    return SourceMotion(skeleton=asf.source_skeleton(), local_rotations=local,
-                        root_position_m=trans * asf.unit_m, fps=float(fps), to_yup=np.eye(3),
-                        source_path=str(amc_path))
+    return SourceMotion(
+        skeleton=asf.source_skeleton(),
+        local_rotations=local,
+        root_position_m=trans * asf.unit_m,
+        fps=float(fps),
+        to_yup=np.eye(3),
+        source_path=str(amc_path),
+    )
 
 
 def _parse_amc(path: str | Path, asf: AsfSkeleton) -> list[dict[str, np.ndarray]]:
@@ -311,11 +324,15 @@ def _parse_amc(path: str | Path, asf: AsfSkeleton) -> list[dict[str, np.ndarray]
             raise InputError(path, f"line {n}: bone values before the first frame number")
         name = parts[0]
         if name not in expected:
-            raise InputError(path, f"line {n}: frame {len(frames)} names unknown bone {name!r}"
-                             + ("" if name not in asf.bones else " (it has no dof in the ASF)"))
+            raise InputError(
+                path,
+                f"line {n}: frame {len(frames)} names unknown bone {name!r}"
+                + ("" if name not in asf.bones else " (it has no dof in the ASF)"),
+            )
         if len(parts) - 1 != expected[name]:
-            raise InputError(path, f"line {n}: {name} has {len(parts) - 1} values, the ASF gives it "
-                                   f"{expected[name]} dof")
+            raise InputError(
+                path, f"line {n}: {name} has {len(parts) - 1} values, the ASF gives it {expected[name]} dof"
+            )
         values = _floats(path, n, parts[1:], name)
         if not np.all(np.isfinite(values)):
             raise InputError(path, f"line {n}: {name} holds NaN or infinite values")

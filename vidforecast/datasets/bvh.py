@@ -81,17 +81,18 @@ def read_bvh(path: str | Path, unit_m: float | None = None) -> SourceMotion:
     )
     for j in animated:
         if j != 0:
-            warnings.warn(f"{path}: joint {names[j]} has animated translation; using its median "
-                          "offset (bone stretching is not represented)", stacklevel=2)
+            warnings.warn(
+                f"{path}: joint {names[j]} has animated translation; using its median "
+                "offset (bone stretching is not represented)",
+                stacklevel=2,
+            )
     # Position channels on non-root joints hold a (near-)constant offset in Bandai-Namco's
     # files; the per-joint median over frames is that fixed offset, robust to stray frames.
     offsets = np.median(local_pos, axis=0)
     offsets[0] = 0.0
     if unit_m is None:
         unit_m = _guess_unit_m(_tree_diameter(parents, offsets))
-    skeleton = SourceSkeleton(
-        name="bvh", joint_names=tuple(names), parents=parents, offsets_m=offsets * unit_m
-    )
+    skeleton = SourceSkeleton(name="bvh", joint_names=tuple(names), parents=parents, offsets_m=offsets * unit_m)
     fps = 1.0 / frame_time
     if abs(fps - round(fps)) < 1e-3 * fps:
         fps = float(round(fps))  # "0.0333333" is 30 fps printed with six digits
@@ -188,8 +189,9 @@ def _parse_hierarchy(path: str | Path, lines: list[str]) -> list[_Joint]:
             raise InputError(path, f"line {ln}: unexpected {tok!r} in the HIERARCHY section")
     if stack:
         joint = joints[stack[-1]]
-        raise InputError(path, f"unbalanced braces: the block of {joint.name} opened at line "
-                               f"{joint.line} is never closed")
+        raise InputError(
+            path, f"unbalanced braces: the block of {joint.name} opened at line {joint.line} is never closed"
+        )
     if not joints:
         raise InputError(path, "has no ROOT joint")
     column = 0
@@ -199,10 +201,9 @@ def _parse_hierarchy(path: str | Path, lines: list[str]) -> list[_Joint]:
     return joints
 
 
-def _parse_motion(path: str | Path, lines: list[str], motion_at: int,
-                  joints: list[_Joint]) -> tuple[float, np.ndarray]:
+def _parse_motion(path: str | Path, lines: list[str], motion_at: int, joints: list[_Joint]) -> tuple[float, np.ndarray]:
     """MOTION section -> (frame time in seconds, values (F, C)) with C channels in all."""
-    rest = [(n, ln.strip()) for n, ln in enumerate(lines[motion_at + 1:], start=motion_at + 2)]
+    rest = [(n, ln.strip()) for n, ln in enumerate(lines[motion_at + 1 :], start=motion_at + 2)]
     rest = [(n, ln) for n, ln in rest if ln]
     header = {}
     for key in ("frames", "frame time"):
@@ -222,15 +223,13 @@ def _parse_motion(path: str | Path, lines: list[str], motion_at: int,
     if len(rest) < n_frames:
         raise InputError(path, f"is truncated: Frames: says {n_frames} but only {len(rest)} motion lines follow")
     if len(rest) > n_frames:
-        warnings.warn(f"{path}: {len(rest) - n_frames} motion lines beyond Frames: {n_frames} ignored",
-                      stacklevel=3)
+        warnings.warn(f"{path}: {len(rest) - n_frames} motion lines beyond Frames: {n_frames} ignored", stacklevel=3)
     n_channels = sum(len(j.channels) for j in joints)
     rows = []
     for n, ln in rest[:n_frames]:
         parts = ln.split()
         if len(parts) != n_channels:
-            raise InputError(path, f"line {n} has {len(parts)} values but the HIERARCHY declares "
-                                   f"{n_channels} channels")
+            raise InputError(path, f"line {n} has {len(parts)} values but the HIERARCHY declares {n_channels} channels")
         rows.append(parts)
     try:
         values = np.array(rows, dtype=np.float64).reshape(n_frames, n_channels)
@@ -274,9 +273,9 @@ def _animated_joints(joints: list[_Joint], pos: np.ndarray, tol: float) -> list[
     """Joints whose translation changes over the clip (always includes the root)."""
     out = [0]
     for j in range(1, len(joints)):
-        if any(kind == "pos" for kind, _ in joints[j].channels):
-            if np.max(np.abs(pos[:, j] - np.median(pos[:, j], axis=0))) > tol:
-                out.append(j)
+        has_position = any(kind == "pos" for kind, _ in joints[j].channels)
+        if has_position and np.max(np.abs(pos[:, j] - np.median(pos[:, j], axis=0))) > tol:
+            out.append(j)
     return out
 
 
@@ -297,7 +296,7 @@ def _fold_static_root_chain(
     if new_root == 0:
         return names, parents, rot, pos, animated
     g_rot, g_pos = rot[:, 0].copy(), pos[:, 0].copy()
-    for j in chain[1:new_root + 1]:
+    for j in chain[1 : new_root + 1]:
         g_pos = g_pos + np.einsum("fab,fb->fa", g_rot, pos[:, j])
         g_rot = g_rot @ rot[:, j]
     keep = [j for j in range(len(names)) if j not in chain[:new_root]]

@@ -8,9 +8,9 @@ clips whose name hashes to 0 mod 10 (sha1 of the file name without extensions), 
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 from vidforecast.datasets import joint_maps
 from vidforecast.datasets.retarget import JointMap
@@ -87,18 +87,61 @@ class DatasetSpec:
 
 
 DATASETS: tuple[DatasetSpec, ...] = (
-    DatasetSpec("h36m", "h36m", ("S*/*.txt", "S*/*.txt.xz"), _read_h36m,
-                lambda m: joint_maps.H36M, _h36m_split, "Human3.6M licence: academic, non-commercial"),
-    DatasetSpec("bandai_namco", "bandai_namco", ("dataset-*/*.bvh", "dataset-*/*.bvh.xz"), _read_bvh,
-                lambda m: joint_maps.BANDAI_NAMCO, _bandai_split, "CC BY-NC 4.0 (Bandai Namco Research Motion)"),
-    DatasetSpec("cmu_expmap", "cmu/expmap", ("*/*/*.txt", "*/*/*.txt.xz"), _read_cmu_expmap,
-                lambda m: joint_maps.CMU38, _cmu_split, "CMU Graphics Lab mocap terms (free for research, may be included in products)"),
-    DatasetSpec("cmu_asfamc", "cmu/asfamc", ("*.amc", "*.amc.xz"), _read_amc,
-                lambda m: joint_maps.CMU_ASF, lambda p: "train", "CMU Graphics Lab mocap terms"),
-    DatasetSpec("amass", "amass", ("**/*.npz", "**/*.npz.xz"), _read_amass, None,
-                lambda p: "test" if "test" in p.parts else "train", "AMASS licence: academic, non-commercial (per sub-set)"),
-    DatasetSpec("cmu_bvh", "cmu/asfamc", ("*.bvh", "*.bvh.xz"), _read_bvh,
-                lambda m: joint_maps.CMU_BVH, lambda p: "train", "CMU Graphics Lab mocap terms", in_cache=False),
+    DatasetSpec(
+        "h36m",
+        "h36m",
+        ("S*/*.txt", "S*/*.txt.xz"),
+        _read_h36m,
+        lambda m: joint_maps.H36M,
+        _h36m_split,
+        "Human3.6M licence: academic, non-commercial",
+    ),
+    DatasetSpec(
+        "bandai_namco",
+        "bandai_namco",
+        ("dataset-*/*.bvh", "dataset-*/*.bvh.xz"),
+        _read_bvh,
+        lambda m: joint_maps.BANDAI_NAMCO,
+        _bandai_split,
+        "CC BY-NC 4.0 (Bandai Namco Research Motion)",
+    ),
+    DatasetSpec(
+        "cmu_expmap",
+        "cmu/expmap",
+        ("*/*/*.txt", "*/*/*.txt.xz"),
+        _read_cmu_expmap,
+        lambda m: joint_maps.CMU38,
+        _cmu_split,
+        "CMU Graphics Lab mocap terms (free for research, may be included in products)",
+    ),
+    DatasetSpec(
+        "cmu_asfamc",
+        "cmu/asfamc",
+        ("*.amc", "*.amc.xz"),
+        _read_amc,
+        lambda m: joint_maps.CMU_ASF,
+        lambda p: "train",
+        "CMU Graphics Lab mocap terms",
+    ),
+    DatasetSpec(
+        "amass",
+        "amass",
+        ("**/*.npz", "**/*.npz.xz"),
+        _read_amass,
+        None,
+        lambda p: "test" if "test" in p.parts else "train",
+        "AMASS licence: academic, non-commercial (per sub-set)",
+    ),
+    DatasetSpec(
+        "cmu_bvh",
+        "cmu/asfamc",
+        ("*.bvh", "*.bvh.xz"),
+        _read_bvh,
+        lambda m: joint_maps.CMU_BVH,
+        lambda p: "train",
+        "CMU Graphics Lab mocap terms",
+        in_cache=False,
+    ),
 )
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 from rich.console import Console
@@ -40,11 +41,17 @@ def run_check(
         known = ", ".join(sorted({s.folder for s in DATASETS}))
         raise InputError(data_dir, f"holds none of the known data sets (looked for {known})")
     reports = []
-    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                  console=console, transient=True) as progress:
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=console,
+        transient=True,
+    ) as progress:
         for spec, files in found:
             task = progress.add_task(f"{spec.name:>13}", total=len(files))
-            results, report = convert_dataset(spec, files, workers, lambda n: progress.advance(task, n))
+            results, report = convert_dataset(spec, files, workers, partial(progress.advance, task))
             if (cache_dir is not None or write) and spec.in_cache and results:
                 for path in write_cache(spec.name, results, cache_dir or default_cache_dir()):
                     console.print(f"cached {path}", soft_wrap=True)
@@ -58,11 +65,27 @@ def run_check(
 
 def report_table(reports: list[DatasetReport]) -> Table:
     table = Table(title="Retargeting to SMPL (frames and minutes at 25 fps)")
-    for col in ("data set", "clips", "frames", "minutes", "bone angle mean (deg)", "bone angle p95 (deg)",
-                "foot drift median (cm)", "failed"):
+    for col in (
+        "data set",
+        "clips",
+        "frames",
+        "minutes",
+        "bone angle mean (deg)",
+        "bone angle p95 (deg)",
+        "foot drift median (cm)",
+        "failed",
+    ):
         table.add_column(col, justify="left" if col == "data set" else "right")
     fmt = lambda v: "-" if v is None else f"{v:.2f}" if isinstance(v, float) else str(v)  # noqa: E731
     for r in reports:
-        table.add_row(r.name, str(r.clips), str(r.frames), fmt(r.minutes), fmt(r.bone_angle_mean_deg),
-                      fmt(r.bone_angle_p95_deg), fmt(r.foot_drift_cm_median), str(len(r.failed)))
+        table.add_row(
+            r.name,
+            str(r.clips),
+            str(r.frames),
+            fmt(r.minutes),
+            fmt(r.bone_angle_mean_deg),
+            fmt(r.bone_angle_p95_deg),
+            fmt(r.foot_drift_cm_median),
+            str(len(r.failed)),
+        )
     return table

@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Callable, Iterable
 
 import numpy as np
 
@@ -64,14 +64,20 @@ def convert_file(spec: DatasetSpec, path: Path) -> ClipResult:
         from vidforecast.rotations import aa_to_matrix, matrix_to_aa, resample_linear, resample_rotations
 
         rot = resample_rotations(aa_to_matrix(source.pose_aa.reshape(-1, 24, 3)), source.fps, FPS)
-        motion = SmplMotion(matrix_to_aa(rot).reshape(-1, 72).astype(np.float32),
-                            resample_linear(source.translation_m, source.fps, FPS).astype(np.float32), FPS, str(path))
+        motion = SmplMotion(
+            matrix_to_aa(rot).reshape(-1, 72).astype(np.float32),
+            resample_linear(source.translation_m, source.fps, FPS).astype(np.float32),
+            FPS,
+            str(path),
+        )
         return ClipResult(str(path), spec.split_of(path), motion, np.zeros(0), 0.0)
     if source.n_frames < 2:
         raise InputError(path, "holds fewer than 2 frames of motion")
     result = retarget(source, spec.joint_map(source))
     result.motion_25fps.name = str(path)
-    return ClipResult(str(path), spec.split_of(path), result.motion_25fps, result.bone_angle_deg.ravel(), result.foot_drift_m)
+    return ClipResult(
+        str(path), spec.split_of(path), result.motion_25fps, result.bone_angle_deg.ravel(), result.foot_drift_m
+    )
 
 
 def _convert_job(args: tuple[str, str]) -> ClipResult | tuple[str, str]:

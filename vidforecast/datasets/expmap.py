@@ -154,9 +154,7 @@ def _read_table(path: str | Path, n_columns: int) -> np.ndarray:
             continue
         fields = line.split(",")
         if len(fields) != n_columns:
-            raise InputError(
-                path, f"line {number} has {len(fields)} comma-separated columns, expected {n_columns}"
-            )
+            raise InputError(path, f"line {number} has {len(fields)} comma-separated columns, expected {n_columns}")
         rows.append(fields)
         line_numbers.append(number)
     if not rows:

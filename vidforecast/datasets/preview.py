@@ -57,14 +57,19 @@ def render_retarget_strip(motion_file: Path, out: Path, n_frames: int = 6) -> Pa
         fwd = aa_to_matrix(result.pose_aa_source_fps[f, :3])[:, 2]
         face = axis_rotation("y", -np.arctan2(fwd[0], fwd[2]))
         for row, view in enumerate(("front", "side")):
-            for k, (pos, parents, color, left) in enumerate((
-                ((src_pos[f] - src_pos[f, root]) * scale @ face.T, source.skeleton.parents, SOURCE_BGR, src_left),
-                ((smpl_pos[f] - smpl_pos[f, 0]) @ face.T, smpl.PARENTS, SMPL_BGR, smpl_left),
-            )):
+            for k, (pos, parents, color, left) in enumerate(
+                (
+                    ((src_pos[f] - src_pos[f, root]) * scale @ face.T, source.skeleton.parents, SOURCE_BGR, src_left),
+                    ((smpl_pos[f] - smpl_pos[f, 0]) @ face.T, smpl.PARENTS, SMPL_BGR, smpl_left),
+                )
+            ):
                 origin = np.array([(2 * col + k + 0.5) * PANEL_PX / 2, row * PANEL_PX + PANEL_PX * 0.45 + 30])
                 _draw(canvas, origin, pos, parents, color, left, view)
         cv2.putText(canvas, f"frame {f}", (col * PANEL_PX + 8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1)
-    legend = f"{motion_file.name}: source (blue) | SMPL retarget (green); left side red; rows: front, side (body turned to face the viewer)"
+    legend = (
+        f"{motion_file.name}: source (blue) | SMPL retarget (green); left side red; "
+        "rows: front, side (body turned to face the viewer)"
+    )
     cv2.putText(canvas, legend, (8, h + 22), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1)
     with atomic_path(Path(out)) as tmp:
         if not cv2.imwrite(str(tmp), canvas):
@@ -79,4 +84,7 @@ def _is_left(name: str) -> bool:
 
 def _leg(src_pos: np.ndarray, source: SourceMotion, jmap) -> float:
     idx = [source.skeleton.index(jmap.joints[k]) for k in ("left_hip", "left_knee", "left_ankle")]
-    return float(np.linalg.norm(src_pos[0, idx[1]] - src_pos[0, idx[0]]) + np.linalg.norm(src_pos[0, idx[2]] - src_pos[0, idx[1]]))
+    return float(
+        np.linalg.norm(src_pos[0, idx[1]] - src_pos[0, idx[0]])
+        + np.linalg.norm(src_pos[0, idx[2]] - src_pos[0, idx[1]])
+    )

@@ -36,8 +36,10 @@ FOOT_JOINTS = (7, 8, 10, 11)  # ankles and feet: what touches the ground
 # Bend direction of the straight-in-rest limbs, in the rest (T-pose) frame: knees bend
 # backward, elbows forward. Other joints take their bend plane from the rest pose itself.
 BEND_DIRECTIONS = {
-    "left_knee": (0.0, 0.0, -1.0), "right_knee": (0.0, 0.0, -1.0),
-    "left_elbow": (0.0, 0.0, 1.0), "right_elbow": (0.0, 0.0, 1.0),
+    "left_knee": (0.0, 0.0, -1.0),
+    "right_knee": (0.0, 0.0, -1.0),
+    "left_elbow": (0.0, 0.0, 1.0),
+    "right_elbow": (0.0, 0.0, 1.0),
 }
 PARENT_TWIST_WEIGHT = 0.05  # weight of "twist like the parent" against sin(bend angle)
 

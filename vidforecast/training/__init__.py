@@ -1,1 +1,1 @@
-"""Training, evaluation and benchmarking of the forecaster."""
+"""Training the forecaster: windows, occlusion masks, the loop and the command."""

@@ -26,13 +26,15 @@ class Mirror:
 
 def swap_sides(names: tuple[str, ...] | list[str], pairs: tuple[tuple[str, str], ...]) -> np.ndarray:
     """For each joint, the index of its other-side twin (itself for the middle joints)."""
+
     def other(name: str) -> str:
         for a, b in pairs:
             if name.startswith(a):
-                return b + name[len(a):]
+                return b + name[len(a) :]
             if name.startswith(b):
-                return a + name[len(b):]
+                return a + name[len(b) :]
         return name
+
     return np.array([list(names).index(other(n)) for n in names])
 
 
@@ -78,7 +80,7 @@ class WindowSet:
         """(B, window, 75) windows beginning at the given global frame indices."""
         return self.motion[starts[:, None] + np.arange(self.window)]
 
-    def with_shares(self, shares: dict[str, float]) -> "WindowSet":
+    def with_shares(self, shares: dict[str, float]) -> WindowSet:
         """Sample ``shares[name]`` of each batch from that source (uniformly within it); the
         sources not named share the rest in proportion to their window counts. Small data sets
         of motion the others lack (CMU's sports) would otherwise be a percent of every batch."""
@@ -90,15 +92,20 @@ class WindowSet:
         counts = np.bincount(self.source, minlength=len(self.source_names)).astype(float)
         named = np.array([n in shares for n in self.source_names])
         rest = 1.0 - sum(shares.values())
-        share = np.where(named, [shares.get(n, 0.0) for n in self.source_names],
-                         rest * counts / max(counts[~named].sum(), 1.0))
+        share = np.where(
+            named, [shares.get(n, 0.0) for n in self.source_names], rest * counts / max(counts[~named].sum(), 1.0)
+        )
         per_window = share[self.source] / np.maximum(counts[self.source], 1.0)
         cumulative = np.cumsum(per_window)
         return replace(self, cumulative=cumulative / cumulative[-1])
 
     def source_shares(self) -> dict[str, float]:
         """The expected share of each source in a batch."""
-        p = np.diff(self.cumulative, prepend=0.0) if self.cumulative is not None else np.full(len(self.starts), 1 / len(self.starts))
+        p = (
+            np.diff(self.cumulative, prepend=0.0)
+            if self.cumulative is not None
+            else np.full(len(self.starts), 1 / len(self.starts))
+        )
         return {n: float(p[self.source == i].sum()) for i, n in enumerate(self.source_names)}
 
     def sample(self, batch: int, rng: np.random.Generator, mirror: bool = True) -> np.ndarray:
@@ -113,8 +120,13 @@ class WindowSet:
         return x
 
 
-def windows_from_clips(clips: list[tuple[str, np.ndarray]], window: int, stride: int = 1,
-                       clip_source: list[int] | None = None, source_names: tuple[str, ...] = ()) -> WindowSet:
+def windows_from_clips(
+    clips: list[tuple[str, np.ndarray]],
+    window: int,
+    stride: int = 1,
+    clip_source: list[int] | None = None,
+    source_names: tuple[str, ...] = (),
+) -> WindowSet:
     """Clips (name, (F, P) motion) back to back; a window never crosses a clip boundary.
     ``clip_source`` gives each clip's index into ``source_names`` (all 0 if None)."""
     motions, starts, names, source, offset = [], [], [], [], 0
@@ -129,8 +141,9 @@ def windows_from_clips(clips: list[tuple[str, np.ndarray]], window: int, stride:
     if not motions:
         raise ValueError("no clips to make windows from")
     cat = lambda parts: np.concatenate(parts) if parts else np.zeros(0, int)  # noqa: E731
-    return WindowSet(np.concatenate(motions).astype(np.float32), cat(starts), window, names,
-                     cat(source), source_names or ("all",))
+    return WindowSet(
+        np.concatenate(motions).astype(np.float32), cat(starts), window, names, cat(source), source_names or ("all",)
+    )
 
 
 def load_windows(cache_files: list[Path], window: int, stride: int = 1) -> WindowSet:

@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import torch
@@ -18,8 +18,7 @@ from vidforecast.canonical import to_canonical
 from vidforecast.forecast import prepare, recover
 from vidforecast.model import CONFIGS, ModelConfig, TwoChannelTransformer, pad_observation
 from vidforecast.training.data import WindowSet
-from vidforecast.training.occlusion import expand_mask, time_consistent_mask, whole_prefix_mask
-
+from vidforecast.training.masks import expand_mask, time_consistent_mask, whole_prefix_mask
 
 TASK_PARAMS = {"smpl": 75, "h36m-expmap": 99}
 
@@ -65,8 +64,13 @@ def joints_of(x: Tensor) -> Tensor:
     return smpl.forward_kinematics(x[..., :72], x[..., 72:75]).joints_m
 
 
-def make_batch(windows: WindowSet, cfg: TrainConfig, mc: ModelConfig, rng: np.random.Generator,
-               model: TwoChannelTransformer | None = None):
+def make_batch(
+    windows: WindowSet,
+    cfg: TrainConfig,
+    mc: ModelConfig,
+    rng: np.random.Generator,
+    model: TwoChannelTransformer | None = None,
+):
     """Model input (B, T, 75), target (B, T, 75), both canonical, and the prefix's missing values
     (B, N, 75); the prefix occluded on a share of samples, some of them recovered by ``model``."""
     world = torch.from_numpy(windows.sample(cfg.batch, rng, cfg.mirror))
@@ -76,8 +80,12 @@ def make_batch(windows: WindowSet, cfg: TrainConfig, mc: ModelConfig, rng: np.ra
     if n_occ:
         ratio = rng.uniform(*cfg.occlusion_ratio, size=n_occ)
         half = n_occ // 2
-        m = np.concatenate([time_consistent_mask(half, mc.n_observed, ratio[:half], rng),
-                            whole_prefix_mask(n_occ - half, mc.n_observed, ratio[half:], rng)])
+        m = np.concatenate(
+            [
+                time_consistent_mask(half, mc.n_observed, ratio[:half], rng),
+                whole_prefix_mask(n_occ - half, mc.n_observed, ratio[half:], rng),
+            ]
+        )
         missing[-n_occ:] = expand_mask(torch.from_numpy(m))
         n_rec = int(round(n_occ * cfg.recovered_share)) if model is not None else 0
         if n_rec:
@@ -173,8 +181,9 @@ def train(
             x, target, missing = make_expmap_batch(windows, cfg, mc, rng)
         else:
             x, target, missing = make_batch(windows, cfg, mc, rng, model)
-        loss = loss_fn(model(x.to(device)), target.to(device), cfg, mc.n_observed,
-                       None if missing is None else missing.to(device))
+        loss = loss_fn(
+            model(x.to(device)), target.to(device), cfg, mc.n_observed, None if missing is None else missing.to(device)
+        )
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -195,6 +204,14 @@ def train(
 def _save_checkpoint(path: Path, model, opt, state: TrainState, rng, cfg: TrainConfig) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
-    torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "state": asdict(state),
-                "rng": rng.bit_generator.state, "config": asdict(cfg)}, tmp)
+    torch.save(
+        {
+            "model": model.state_dict(),
+            "optimizer": opt.state_dict(),
+            "state": asdict(state),
+            "rng": rng.bit_generator.state,
+            "config": asdict(cfg),
+        },
+        tmp,
+    )
     os.replace(tmp, path)

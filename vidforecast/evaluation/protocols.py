@@ -41,8 +41,9 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable, Literal
+from typing import Any, Literal
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -321,9 +322,7 @@ def h36m_positions_mm(frames: np.ndarray) -> np.ndarray:
     return pos
 
 
-def mpjpe_3d(
-    pred: np.ndarray, truth: np.ndarray, joints: Literal["literature", "used22"] = "literature"
-) -> np.ndarray:
+def mpjpe_3d(pred: np.ndarray, truth: np.ndarray, joints: Literal["literature", "used22"] = "literature") -> np.ndarray:
     """3D-protocol MPJPE: (W, T', 99) exp-map pred and truth -> (T',) millimetres.
 
     Forward kinematics with the root zeroed (:func:`h36m_positions_mm`), per-joint distance,
@@ -400,9 +399,7 @@ def model_forecaster(model, batch_size: int = 256) -> Forecaster:
 # --------------------------------------------------------------------------------------------
 
 
-def evaluate_protocol(
-    protocol: str, subject_dir: str | Path, forecasters: dict[str, Forecaster]
-) -> dict[str, Any]:
+def evaluate_protocol(protocol: str, subject_dir: str | Path, forecasters: dict[str, Forecaster]) -> dict[str, Any]:
     """Run ``"h36m-euler"`` or ``"h36m-3d"`` on one subject folder for every forecaster.
 
     Returns a JSON-serialisable dict::
@@ -441,7 +438,9 @@ def evaluate_protocol(
                 raise ValueError(f"forecaster {name!r} returned {pred.shape}, expected {fut.shape}")
             actions[action][name] = [float(v) for v in metric(pred, fut)[cols]]
     mean = {
-        name: [float(np.mean([actions[a][name][k] for a in actions])) if actions else math.nan for k in range(len(cols))]
+        name: [
+            float(np.mean([actions[a][name][k] for a in actions])) if actions else math.nan for k in range(len(cols))
+        ]
         for name in forecasters
     }
     return {
@@ -488,7 +487,9 @@ def print_table(result: dict[str, Any], console=None) -> None:
             for k, v in enumerate(rows[name]):
                 text = f"{v:.{digits}f}"
                 cells.append(f"[bold]{text}[/bold]" if len(names) > 1 and v == best[k] else text)
-            table.add_row(label.upper() if i == 0 else "", name, *cells, end_section=end_section and i == len(names) - 1)
+            table.add_row(
+                label.upper() if i == 0 else "", name, *cells, end_section=end_section and i == len(names) - 1
+            )
 
     for action, rows in result["actions"].items():
         add_block(action, rows, end_section=True)

@@ -17,5 +17,5 @@ def damped_constant_velocity(observed: Tensor, n_future: int, gamma: float = DAM
     """x_{N+k} = x_N + v * sum_{i=1..k} gamma^i with v = x_N - x_{N-1} (per parameter)."""
     v = observed[:, -1] - observed[:, -2]
     k = torch.arange(1, n_future + 1, dtype=observed.dtype, device=observed.device)
-    gain = torch.cumsum(gamma ** k, 0)
+    gain = torch.cumsum(gamma**k, 0)
     return observed[:, -1:] + gain[None, :, None] * v[:, None]

@@ -3,7 +3,7 @@
 FrankMocap (facebookresearch/frankmocap) writes ``<out_dir>/mocap/<name>_prediction_result.pkl``
 for every frame in which it found at least one person (``mocap_utils/demo_utils.py``
 ``save_pred_to_pkl``). The files are pickles; they are read here with
-:mod:`vidforecast.safe_pickle`, which refuses anything but plain containers and numpy arrays,
+:mod:`vidforecast.inputs.safe_pickle`, which refuses anything but plain containers and numpy arrays,
 so a malicious file cannot run code. See ``docs/frankmocap_format.md`` for the layout.
 
 People are NOT tracked: FrankMocap re-sorts them by bbox area every frame, so a detection's
@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from vidforecast.errors import InputError
-from vidforecast.safe_pickle import UnloadedTorchTensor, load_pickle
+from vidforecast.inputs.safe_pickle import UnloadedTorchTensor, load_pickle
 
 SUFFIX = "_prediction_result.pkl"
 N_BODY_JOINTS_IMG = 49
@@ -137,8 +137,9 @@ def _type_name(value: Any) -> str:
     return f"a {type(value).__name__}"
 
 
-def _array(path: Path, where: str, value: Any, shapes: tuple[tuple[int, ...], ...], out_shape: tuple[int, ...],
-           dtype: type) -> np.ndarray:
+def _array(
+    path: Path, where: str, value: Any, shapes: tuple[tuple[int, ...], ...], out_shape: tuple[int, ...], dtype: type
+) -> np.ndarray:
     """``value`` as a finite numeric array of one of ``shapes``, reshaped to ``out_shape``."""
     if isinstance(value, (list, tuple)):
         try:
@@ -182,16 +183,24 @@ def _detection(path: Path, k: int, person: Any, bbox: Any) -> Detection:
     joints_key = next((key for key in ("pred_body_joints_img", "pred_joints_img") if key in person), None)
     joints = None
     if joints_key is not None and person[joints_key] is not None:
-        joints = _array(path, f"{where}['{joints_key}']", person[joints_key],
-                        ((N_BODY_JOINTS_IMG, 3),), (N_BODY_JOINTS_IMG, 3), np.float64)
+        joints = _array(
+            path,
+            f"{where}['{joints_key}']",
+            person[joints_key],
+            ((N_BODY_JOINTS_IMG, 3),),
+            (N_BODY_JOINTS_IMG, 3),
+            np.float64,
+        )
     return Detection(
         bbox_xywh=_array(path, f"body_bbox_list[{k}]", bbox, ((4,), (1, 4)), (4,), np.float64),
-        pose_aa=_array(path, f"{where}['pred_body_pose']", person["pred_body_pose"], ((1, 72), (72,)), (72,),
-                       np.float32),
+        pose_aa=_array(
+            path, f"{where}['pred_body_pose']", person["pred_body_pose"], ((1, 72), (72,)), (72,), np.float32
+        ),
         betas=_array(path, f"{where}['pred_betas']", person["pred_betas"], ((1, 10), (10,)), (10,), np.float32),
         camera_wp=_array(path, f"{where}['pred_camera']", person["pred_camera"], ((3,), (1, 3)), (3,), np.float64),
-        bbox_top_left=_array(path, f"{where}['bbox_top_left']", person["bbox_top_left"], ((2,), (1, 2)), (2,),
-                             np.float64),
+        bbox_top_left=_array(
+            path, f"{where}['bbox_top_left']", person["bbox_top_left"], ((2,), (1, 2)), (2,), np.float64
+        ),
         bbox_scale_ratio=_scalar(path, f"{where}['bbox_scale_ratio']", person["bbox_scale_ratio"]),
         joints_img=joints,
     )
@@ -221,11 +230,7 @@ def read_frame_file(path: Path) -> tuple[str, list[Detection]]:
         raise InputError(path, "has no 'body_bbox_list' list")
     if len(bboxes) != len(outputs):
         raise InputError(path, f"has {len(bboxes)} body bboxes but {len(outputs)} entries in 'pred_output_list'")
-    detections = [
-        _detection(path, k, person, bboxes[k])
-        for k, person in enumerate(outputs)
-        if person is not None
-    ]
+    detections = [_detection(path, k, person, bboxes[k]) for k, person in enumerate(outputs) if person is not None]
     return demo_type, detections
 
 
@@ -260,8 +265,9 @@ def load_mocap(folder: Path, n_video_frames: int | None = None) -> MocapFrames:
         for f in files:
             if indices[f] >= n_video_frames:
                 what = f"frame {indices[f]}" if from_names else f"file number {indices[f] + 1} in sorted order"
-                raise InputError(f, f"is for {what}, but the video has only {n_video_frames} frames "
-                                    f"(0 to {n_video_frames - 1})")
+                raise InputError(
+                    f, f"is for {what}, but the video has only {n_video_frames} frames (0 to {n_video_frames - 1})"
+                )
 
     frames: dict[int, list[Detection]] = {}
     skipped: list[tuple[str, str]] = []
@@ -281,14 +287,21 @@ def load_mocap(folder: Path, n_video_frames: int | None = None) -> MocapFrames:
         frames[indices[f]] = detections
     if not frames:
         if hand_files and len(hand_files) == len(files):
-            raise InputError(folder, f"holds FrankMocap hand-demo outputs only (e.g. {hand_files[0].name}); "
-                                     f"{NEEDS_BODY}")
+            raise InputError(
+                folder, f"holds FrankMocap hand-demo outputs only (e.g. {hand_files[0].name}); {NEEDS_BODY}"
+            )
         assert first_error is not None
-        raise InputError(folder, f"has no readable FrankMocap prediction file: all {len(files)} failed "
-                                 f"(first: {first_error[0]} {first_error[1]})")
+        raise InputError(
+            folder,
+            f"has no readable FrankMocap prediction file: all {len(files)} failed "
+            f"(first: {first_error[0]} {first_error[1]})",
+        )
     if len(types) > 1:
-        raise InputError(folder, f"mixes FrankMocap body-demo and frank-demo outputs ({types['body'].name} is "
-                                 f"'body', {types['frank'].name} is 'frank'); keep one run per folder")
+        raise InputError(
+            folder,
+            f"mixes FrankMocap body-demo and frank-demo outputs ({types['body'].name} is "
+            f"'body', {types['frank'].name} is 'frank'); keep one run per folder",
+        )
     return MocapFrames(
         folder=folder,
         n_frames_hint=n_video_frames,

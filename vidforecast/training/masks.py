@@ -1,4 +1,4 @@
-"""Occlusions of the observed prefix (paper IV-D) and the ways of filling them.
+"""Occlusions of the observed prefix (paper IV-D) for training and evaluation (the fills are in ``forecast.py``).
 
 A mask is a bool array (B, N, G) over N prefix frames and G parameter groups (the 24 joints'
 axis-angle triples, then the translation), True where the value is missing.
@@ -15,7 +15,6 @@ axis-angle triples, then the translation), True where the value is missing.
 from __future__ import annotations
 
 import numpy as np
-import torch
 from torch import Tensor
 
 N_GROUPS = 25  # 24 joints + translation
@@ -23,12 +22,16 @@ JOINT_GROUPS = 24
 BODY_GROUPS = np.arange(1, 24)
 
 
-def time_consistent_mask(n_batch: int, n_frames: int, ratio: float | np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def time_consistent_mask(
+    n_batch: int, n_frames: int, ratio: float | np.ndarray, rng: np.random.Generator
+) -> np.ndarray:
     """(B, N, 25) bool; each sample misses round(ratio * N * 24) joint values in per-joint intervals."""
     ratio = np.broadcast_to(np.asarray(ratio, float), (n_batch,))
     budget = np.round(ratio * n_frames * JOINT_GROUPS).astype(int)
     lengths = rng.exponential(np.maximum(ratio, 1e-3)[:, None] * n_frames, size=(n_batch, JOINT_GROUPS))
-    lengths = np.minimum(np.round(lengths * budget[:, None] / np.maximum(lengths.sum(1, keepdims=True), 1e-9)), n_frames).astype(int)
+    lengths = np.minimum(
+        np.round(lengths * budget[:, None] / np.maximum(lengths.sum(1, keepdims=True), 1e-9)), n_frames
+    ).astype(int)
     for b in range(n_batch):  # hand the rounding remainder to groups that still have room
         short = budget[b] - lengths[b].sum()
         while short != 0:
@@ -56,32 +59,3 @@ def whole_prefix_mask(n_batch: int, n_frames: int, ratio: float | np.ndarray, rn
 def expand_mask(mask: Tensor) -> Tensor:
     """(B, N, 25) -> (B, N, 75), one entry per parameter."""
     return mask.repeat_interleave(3, dim=-1)
-
-
-def hold_fill(x: Tensor, missing: Tensor) -> Tensor:
-    """Fill missing values (B, N, P) by the last value seen before (else the first after; else 0)."""
-    n = x.shape[1]
-    idx = torch.arange(n, device=x.device)[None, :, None].expand_as(x)
-    seen = ~missing
-    last_seen = torch.where(seen, idx, torch.full_like(idx, -1)).cummax(dim=1).values
-    rev = torch.where(seen, idx, torch.full_like(idx, n)).flip(1).cummin(dim=1).values.flip(1)
-    src = torch.where(last_seen >= 0, last_seen, rev)
-    filled = torch.gather(x, 1, src.clamp(0, n - 1))
-    return torch.where(src < n, filled, torch.zeros_like(x))
-
-
-def linear_fill(x: Tensor, missing: Tensor) -> Tensor:
-    """Fill missing values by linear interpolation in time between the nearest seen frames
-    (held at the ends; 0 where a parameter is never seen)."""
-    n = x.shape[1]
-    idx = torch.arange(n, device=x.device)[None, :, None].expand_as(x)
-    seen = ~missing
-    before = torch.where(seen, idx, torch.full_like(idx, -1)).cummax(dim=1).values
-    after = torch.where(seen, idx, torch.full_like(idx, n)).flip(1).cummin(dim=1).values.flip(1)
-    xb = torch.gather(x, 1, before.clamp(0, n - 1))
-    xa = torch.gather(x, 1, after.clamp(0, n - 1))
-    w = (idx - before).float() / (after - before).clamp_min(1).float()
-    out = torch.where((before >= 0) & (after < n), xb + (xa - xb) * w.to(x.dtype), x)
-    out = torch.where((before < 0) & (after < n), xa, out)
-    out = torch.where((before >= 0) & (after >= n), xb, out)
-    return torch.where((before < 0) & (after >= n), torch.zeros_like(x), out)

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import queue
 import threading
-from typing import Callable, Generic, Iterable, Iterator, TypeVar
+from collections.abc import Callable, Iterable, Iterator
+from typing import Generic, TypeVar
 
 T = TypeVar("T")
 _DONE = object()
@@ -85,7 +86,7 @@ class WriteBehind(Generic[T]):
             raise self._error
         self._q.put(item)
 
-    def __enter__(self) -> "WriteBehind[T]":
+    def __enter__(self) -> WriteBehind[T]:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:

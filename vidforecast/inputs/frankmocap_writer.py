@@ -83,8 +83,15 @@ def _body_entry(person: dict, save_mesh: bool, placeholders: bool) -> dict:
     if save_mesh:
         out["pred_vertices_smpl"] = np.zeros((N_VERTS["smpl"], 3), dtype=np.float16)
         out["pred_vertices_img"] = np.zeros((N_VERTS["smpl"], 3), dtype=np.float16)
-    for key in ("pred_joints_img", "pred_body_pose", "pred_rotmat", "pred_betas", "pred_camera",
-                "bbox_top_left", "bbox_scale_ratio"):
+    for key in (
+        "pred_joints_img",
+        "pred_body_pose",
+        "pred_rotmat",
+        "pred_betas",
+        "pred_camera",
+        "bbox_top_left",
+        "bbox_scale_ratio",
+    ):
         if key in person:
             out[key] = person[key]
     if placeholders:
@@ -175,7 +182,6 @@ def write_frame(
     data["save_mesh"] = bool(save_mesh)
     data["pred_output_list"] = pred_output_list
     target = Path(folder) / frame_file_name(frame_index)
-    with atomic_path(target) as tmp:
-        with open(tmp, "wb") as f:
-            pickle.dump(data, f, protocol=protocol)
+    with atomic_path(target) as tmp, open(tmp, "wb") as f:
+        pickle.dump(data, f, protocol=protocol)
     return target

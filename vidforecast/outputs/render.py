@@ -99,8 +99,15 @@ def composite(frame_bgr: np.ndarray, overlay: np.ndarray | OverlayCrop) -> np.nd
         raise ValueError(f"frame must be (H, W, 3) and overlay (h, w, 4), got {frame.shape} and {over.shape}")
     if not isinstance(overlay, OverlayCrop) and over.shape[:2] != frame.shape[:2]:
         raise ValueError(f"a full overlay must have the frame's size, got {frame.shape} and {over.shape}")
-    if crop.x0 < 0 or crop.y0 < 0 or crop.y0 + over.shape[0] > frame.shape[0] or crop.x0 + over.shape[1] > frame.shape[1]:
-        raise ValueError(f"overlay crop {over.shape[1]}x{over.shape[0]} at ({crop.x0}, {crop.y0}) does not fit a frame of {frame.shape[1]}x{frame.shape[0]}")
+    if (
+        crop.x0 < 0
+        or crop.y0 < 0
+        or crop.y0 + over.shape[0] > frame.shape[0]
+        or crop.x0 + over.shape[1] > frame.shape[1]
+    ):
+        raise ValueError(
+            f"overlay crop {over.shape[1]}x{over.shape[0]} at ({crop.x0}, {crop.y0}) does not fit a frame of {frame.shape[1]}x{frame.shape[0]}"
+        )
     if frame.dtype != np.uint8 or over.dtype != np.uint8:
         raise ValueError(f"frame and overlay must be uint8, got {frame.dtype} and {over.dtype}")
     out = frame.copy()
@@ -282,12 +289,15 @@ def _make_program_cache(pyrender):
             key = (_context_key(), tuple(names), tuple(sorted(defines.items())))
             program = self._program_cache.get(key)
             if program is None:
+
                 def full(fn):
                     return None if fn is None else os.path.join(self.shader_dir, fn)
 
                 program = ShaderProgram(
-                    vertex_shader=full(vertex_shader), fragment_shader=full(fragment_shader),
-                    geometry_shader=full(geometry_shader), defines=defines,
+                    vertex_shader=full(vertex_shader),
+                    fragment_shader=full(fragment_shader),
+                    geometry_shader=full(geometry_shader),
+                    defines=defines,
                 )
                 self._program_cache[key] = program
             return program
@@ -306,8 +316,14 @@ class SkeletonRenderer:
     breaks every other live renderer.
     """
 
-    def __init__(self, camera: Intrinsics, parents: np.ndarray, style: SkeletonStyle | None = None,
-                 *, fix_shader_cache: bool = True):
+    def __init__(
+        self,
+        camera: Intrinsics,
+        parents: np.ndarray,
+        style: SkeletonStyle | None = None,
+        *,
+        fix_shader_cache: bool = True,
+    ):
         pyrender = _import_pyrender()
         self._pyrender = pyrender
         self.camera = camera
@@ -318,8 +334,9 @@ class SkeletonRenderer:
             self._r._renderer._program_cache = _make_program_cache(pyrender)
         self._scene = pyrender.Scene(bg_color=(0.0, 0.0, 0.0, 0.0), ambient_light=(0.0, 0.0, 0.0))
         # +0.5: OpenCV puts pixel centres at integer coordinates, OpenGL at half-integers
-        cam = pyrender.IntrinsicsCamera(fx=camera.fx, fy=camera.fy, cx=camera.cx + 0.5, cy=camera.cy + 0.5,
-                                        znear=Z_NEAR_M, zfar=Z_FAR_M)
+        cam = pyrender.IntrinsicsCamera(
+            fx=camera.fx, fy=camera.fy, cx=camera.cx + 0.5, cy=camera.cy + 0.5, znear=Z_NEAR_M, zfar=Z_FAR_M
+        )
         self._scene.add(cam, pose=np.eye(4))
         # OPAQUE: pyrender draws without blending, so the overlay's alpha is exactly the vertex
         # colour's alpha where a skeleton is in front, and 0 elsewhere. White: the vertex colours
@@ -366,8 +383,9 @@ class SkeletonRenderer:
         vcol = np.empty((len(pos), 4), np.float32)
         vcol[:, :3] = shade(nrm, pos, colours[owner, :3])
         vcol[:, 3] = colours[owner, 3]
-        prim = self._pyrender.Primitive(positions=pos * CV_TO_GL.astype(np.float32), color_0=vcol,
-                                        indices=faces, material=self._material)
+        prim = self._pyrender.Primitive(
+            positions=pos * CV_TO_GL.astype(np.float32), color_0=vcol, indices=faces, material=self._material
+        )
         self._mesh_node = self._scene.add(self._pyrender.Mesh([prim]))
         return self._draw(*box)
 
@@ -414,7 +432,7 @@ class SkeletonRenderer:
             self._r.delete()
             self._r = None
 
-    def __enter__(self) -> "SkeletonRenderer":
+    def __enter__(self) -> SkeletonRenderer:
         return self
 
     def __exit__(self, *exc) -> None:

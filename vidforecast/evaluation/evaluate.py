@@ -14,9 +14,9 @@ interpolation, then forecast by the model.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import torch
@@ -25,12 +25,12 @@ from torch import Tensor
 from vidforecast import skeleton as smpl
 from vidforecast.datasets.convert import default_cache_dir
 from vidforecast.errors import InputError
+from vidforecast.evaluation.baselines import damped_constant_velocity, zero_velocity
 from vidforecast.forecast import predict
 from vidforecast.model import TwoChannelTransformer
 from vidforecast.torch_rotations import aa_to_matrix, rotation_angle
-from vidforecast.training.baselines import damped_constant_velocity, zero_velocity
 from vidforecast.training.data import load_windows
-from vidforecast.training.occlusion import expand_mask, time_consistent_mask
+from vidforecast.training.masks import expand_mask, time_consistent_mask
 
 HORIZON_FRAMES = (2, 4, 8, 10, 14, 25)
 HORIZONS_MS = tuple(f * 40 for f in HORIZON_FRAMES)
@@ -71,11 +71,13 @@ def evaluate_split(model: TwoChannelTransformer, windows: Tensor) -> dict[str, d
     """All tables for one split's windows (B, N + T', 75)."""
     c = model.config
     obs, fut = windows[:, : c.n_observed], windows[:, c.n_observed :]
-    tables = {"clean": {
-        "2CH-TR": errors(_batched(lambda o: predict(model, o)[0], obs), fut),
-        "zero-velocity": errors(zero_velocity(obs, c.n_future), fut),
-        "damped-const-velocity": errors(damped_constant_velocity(obs, c.n_future), fut),
-    }}
+    tables = {
+        "clean": {
+            "2CH-TR": errors(_batched(lambda o: predict(model, o)[0], obs), fut),
+            "zero-velocity": errors(zero_velocity(obs, c.n_future), fut),
+            "damped-const-velocity": errors(damped_constant_velocity(obs, c.n_future), fut),
+        }
+    }
     rng = np.random.default_rng(OCCLUSION_SEED)
     for ratio in OCCLUSION_RATIOS:
         missing = expand_mask(torch.from_numpy(time_consistent_mask(len(obs), c.n_observed, ratio, rng)))
@@ -99,7 +101,9 @@ def test_windows(name: str, cache_dir: Path, window: int) -> Tensor | None:
     return torch.from_numpy(ws.gather(starts))
 
 
-def evaluate(model: TwoChannelTransformer, cache_dir: Path | None = None, splits: tuple[str, ...] = TEST_SPLITS) -> dict:
+def evaluate(
+    model: TwoChannelTransformer, cache_dir: Path | None = None, splits: tuple[str, ...] = TEST_SPLITS
+) -> dict:
     """``{"splits": {NAME: {"horizons_ms", "windows", "models": {MODEL: {metric: [...]}}}}}``; occluded
     variants are splits named ``NAME@occluded40`` / ``NAME@occluded80``."""
     cache_dir = cache_dir or default_cache_dir()
@@ -111,8 +115,13 @@ def evaluate(model: TwoChannelTransformer, cache_dir: Path | None = None, splits
             continue
         for table, models in evaluate_split(model, windows).items():
             key = f"{name}_test" if table == "clean" else f"{name}_test@{table}"
-            out["splits"][key] = {"horizons_ms": list(HORIZONS_MS), "windows": len(windows),
-                                  "models": {m: vars(e) for m, e in models.items()}}
+            out["splits"][key] = {
+                "horizons_ms": list(HORIZONS_MS),
+                "windows": len(windows),
+                "models": {m: vars(e) for m, e in models.items()},
+            }
     if not out["splits"]:
-        raise InputError(cache_dir, "holds no held-out split (*_test.npz); build it with `vidforecast data build DATA_DIR`")
+        raise InputError(
+            cache_dir, "holds no held-out split (*_test.npz); build it with `vidforecast data build DATA_DIR`"
+        )
     return out

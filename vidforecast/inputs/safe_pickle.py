@@ -28,8 +28,9 @@ import _compat_pickle
 import importlib
 import io
 import pickle
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -55,20 +56,34 @@ def _unloaded_torch_tensor(*args: Any, **kwargs: Any) -> UnloadedTorchTensor:
 
 
 # The names a plain-pickled CPU tensor is made of (torch 1.x and 2.x). Answered with stand-ins.
-TORCH_TENSOR_NAMES = frozenset({
-    ("torch._utils", "_rebuild_tensor"),
-    ("torch._utils", "_rebuild_tensor_v2"),
-    ("torch._utils", "_rebuild_parameter"),
-    ("torch._tensor", "_rebuild_from_type"),
-    ("torch._tensor", "_rebuild_from_type_v2"),
-    ("torch.storage", "_load_from_bytes"),
-    ("torch", "Tensor"),
-})
+TORCH_TENSOR_NAMES = frozenset(
+    {
+        ("torch._utils", "_rebuild_tensor"),
+        ("torch._utils", "_rebuild_tensor_v2"),
+        ("torch._utils", "_rebuild_parameter"),
+        ("torch._tensor", "_rebuild_from_type"),
+        ("torch._tensor", "_rebuild_from_type_v2"),
+        ("torch.storage", "_load_from_bytes"),
+        ("torch", "Tensor"),
+    }
+)
 
-_BUILTINS = frozenset({
-    "dict", "list", "tuple", "set", "frozenset", "str", "bytes", "bytearray",
-    "int", "float", "complex", "bool",
-})
+_BUILTINS = frozenset(
+    {
+        "dict",
+        "list",
+        "tuple",
+        "set",
+        "frozenset",
+        "str",
+        "bytes",
+        "bytearray",
+        "int",
+        "float",
+        "complex",
+        "bool",
+    }
+)
 
 
 class _Refused(Exception):
@@ -110,7 +125,7 @@ def _resolver_table() -> dict[tuple[str, str], Callable[[], Any]]:
         table[(f"{pkg}.multiarray", "scalar")] = lambda: _numpy_module("multiarray").scalar
         table[(f"{pkg}.numeric", "_frombuffer")] = lambda: _numpy_module("numeric")._frombuffer
     for name in _BUILTINS:
-        table[("builtins", name)] = (lambda n=name: getattr(__import__("builtins"), n))
+        table[("builtins", name)] = lambda n=name: getattr(__import__("builtins"), n)
     for key in TORCH_TENSOR_NAMES:
         table[key] = (lambda: UnloadedTorchTensor) if key == ("torch", "Tensor") else (lambda: _unloaded_torch_tensor)
     return table
@@ -144,8 +159,7 @@ def loads_pickle(data: bytes, path: str | Path | None = None) -> object:
     except _Refused as err:
         raise InputError(
             path,
-            f"tries to load {err.what}, which a FrankMocap output never contains; "
-            "refusing to run code from a pickle",
+            f"tries to load {err.what}, which a FrankMocap output never contains; refusing to run code from a pickle",
         ) from None
     except RecursionError:
         raise InputError(path, "is truncated or not a pickle (it nests too deeply)") from None

@@ -1,10 +1,10 @@
 """Synthetic demo clips: SMPL-driven mannequins filmed by a pinhole camera, with FrankMocap outputs.
 
 Nothing here is a real person or an SMPL mesh. People are mannequins (spheres and cylinders on
-the SMPL mean-shape skeleton, drawn with :class:`vidforecast.render.SkeletonRenderer`) driven by
+the SMPL mean-shape skeleton, drawn with :class:`vidforecast.outputs.render.SkeletonRenderer`) driven by
 SMPL motions (:class:`vidforecast.motion.SmplMotion`, y-up world, pelvis translation). The same
 ground truth, with estimator-like noise, is written as FrankMocap ``--save_pred_pkl`` outputs
-(:mod:`vidforecast.frankmocap_writer`), so the whole pipeline can run on the clip, and the truth is
+(:mod:`vidforecast.inputs.frankmocap_writer`), so the whole pipeline can run on the clip, and the truth is
 kept beside it (``ground_truth.npz``) for checking what the pipeline recovers.
 
 Camera (:class:`SceneCamera`)
@@ -20,7 +20,7 @@ What each prediction file holds, per detected person (see :func:`frame_detection
     - ``body_bbox_list``: the box around the projected joints (plus margins in metres that
       cover the mannequin's thickness and head), each edge jittered (by less than the margins),
       rounded to integers, clipped to the image;
-    - crop: FrankMocap's (1.2 x the box's longer side, :func:`~vidforecast.frankmocap_writer.crop_of_bbox`);
+    - crop: FrankMocap's (1.2 x the box's longer side, :func:`~vidforecast.inputs.frankmocap_writer.crop_of_bbox`);
     - ``pred_camera`` [s, tx, ty]: FITTED by least squares (:func:`fit_weak_perspective`) so
       that the weak-perspective image of the body-space joints matches their true perspective
       image, then s jittered. Body space is SMPL's model space as FrankMocap uses it: the
@@ -67,7 +67,7 @@ from scipy.spatial.transform import Rotation
 
 from vidforecast import skeleton as smpl
 from vidforecast.camera import SMPL_PELVIS_REST_M, SMPL_TO_JOINTS49, Intrinsics, crop_ray_rotation
-from vidforecast.frankmocap_writer import IMG_RES, crop_of_bbox, person_from_params, write_frame
+from vidforecast.inputs.frankmocap_writer import IMG_RES, crop_of_bbox, person_from_params, write_frame
 from vidforecast.motion import SmplMotion
 from vidforecast.rotations import aa_to_matrix, matrix_to_aa, resample_linear, resample_rotations
 
@@ -76,14 +76,59 @@ R_CW = np.diag([1.0, -1.0, -1.0])  # camera axes (x right, y down, z forward) as
 # For each of FrankMocap's 49 joints (docs/frankmocap_format.md, "Joints"): the SMPL joint whose
 # projection stands for it; HEAD_TOP for the top of the head. Exact for SMPL_TO_JOINTS49's 14.
 HEAD_TOP = 24
-JOINTS49_FROM_SMPL = np.array([
-    15, 12, 17, 19, 21, 16, 18, 20, 0, 2, 5, 8, 1, 4, 7,   # 0-14 OpenPose: nose .. LAnkle
-    15, 15, 15, 15,                                        # 15-18 eyes, ears
-    10, 10, 7, 11, 11, 8,                                  # 19-24 toes, heels
-    8, 5, 2, 1, 4, 7, 21, 19, 17, 16, 18, 20,              # 25-36 LSP limbs
-    12, HEAD_TOP, 0, 9, 6, 15, 15,                         # 37-43 neck, head top, pelvis, thorax, spine, jaw, head
-    15, 15, 15, 15, 15,                                    # 44-48 nose, eyes, ears
-])
+JOINTS49_FROM_SMPL = np.array(
+    [
+        15,
+        12,
+        17,
+        19,
+        21,
+        16,
+        18,
+        20,
+        0,
+        2,
+        5,
+        8,
+        1,
+        4,
+        7,  # 0-14 OpenPose: nose .. LAnkle
+        15,
+        15,
+        15,
+        15,  # 15-18 eyes, ears
+        10,
+        10,
+        7,
+        11,
+        11,
+        8,  # 19-24 toes, heels
+        8,
+        5,
+        2,
+        1,
+        4,
+        7,
+        21,
+        19,
+        17,
+        16,
+        18,
+        20,  # 25-36 LSP limbs
+        12,
+        HEAD_TOP,
+        0,
+        9,
+        6,
+        15,
+        15,  # 37-43 neck, head top, pelvis, thorax, spine, jaw, head
+        15,
+        15,
+        15,
+        15,
+        15,  # 44-48 nose, eyes, ears
+    ]
+)
 assert len(JOINTS49_FROM_SMPL) == 49
 assert all(JOINTS49_FROM_SMPL[k] == j for j, k in SMPL_TO_JOINTS49.items())
 
@@ -133,8 +178,9 @@ class SceneCamera:
         return np.stack([k.fx * p[..., 0] / p[..., 2] + k.cx, k.fy * p[..., 1] / p[..., 2] + k.cy], axis=-1)
 
 
-def fit_weak_perspective(joints_rel_cam: np.ndarray, joints_px: np.ndarray, crop_centre: np.ndarray,
-                         crop_side: float) -> np.ndarray:
+def fit_weak_perspective(
+    joints_rel_cam: np.ndarray, joints_px: np.ndarray, crop_centre: np.ndarray, crop_side: float
+) -> np.ndarray:
     """Least-squares weak-perspective camera ``[s, tx, ty]`` of a crop, FrankMocap's convention.
 
     Finds s, tx, ty minimising the pixel error of ``u = c + (b/2) (s X[:2] + [tx, ty])`` over the
@@ -173,8 +219,9 @@ def resample_motion(motion: SmplMotion, fps: float) -> SmplMotion:
     rot = aa_to_matrix(np.asarray(motion.pose_aa, dtype=np.float64).reshape(-1, 24, 3))
     rot = resample_rotations(rot, motion.fps, fps)
     trans = resample_linear(np.asarray(motion.translation_m, dtype=np.float64), motion.fps, fps)
-    return SmplMotion(matrix_to_aa(rot).reshape(-1, 72).astype(np.float32), trans.astype(np.float32),
-                      float(fps), motion.name)
+    return SmplMotion(
+        matrix_to_aa(rot).reshape(-1, 72).astype(np.float32), trans.astype(np.float32), float(fps), motion.name
+    )
 
 
 def _yaw_matrix(theta: np.ndarray) -> np.ndarray:
@@ -210,12 +257,12 @@ class LocalMotion:
     def __len__(self) -> int:
         return int(self.rot.shape[0])
 
-    def slice(self, start: int, stop: int) -> "LocalMotion":
+    def slice(self, start: int, stop: int) -> LocalMotion:
         s = np.s_[start:stop]
         return LocalMotion(self.rot[s], self.height[s], self.step[s], self.turn[s], self.fps, self.name)
 
     @staticmethod
-    def of(motion: SmplMotion) -> "LocalMotion":
+    def of(motion: SmplMotion) -> LocalMotion:
         rot = aa_to_matrix(np.asarray(motion.pose_aa, dtype=np.float64).reshape(-1, 24, 3))
         trans = np.asarray(motion.translation_m, dtype=np.float64)
         theta = np.unwrap(heading_of(rot[:, 0]))
@@ -235,13 +282,18 @@ class LocalMotion:
         yaw = _yaw_matrix(theta)
         step = np.stack([self.step[:, 0], np.zeros(n), self.step[:, 1]], axis=1)
         world_step = np.einsum("fij,fj->fi", yaw, step)
-        xz = np.asarray(start_xz, dtype=np.float64) + np.concatenate([[[0.0, 0.0]],
-                                                                       np.cumsum(world_step[:-1, [0, 2]], axis=0)])
+        xz = np.asarray(start_xz, dtype=np.float64) + np.concatenate(
+            [[[0.0, 0.0]], np.cumsum(world_step[:-1, [0, 2]], axis=0)]
+        )
         rot = self.rot.copy()
         rot[:, 0] = yaw @ rot[:, 0]
         trans = np.stack([xz[:, 0], self.height, xz[:, 1]], axis=1)
-        return SmplMotion(matrix_to_aa(rot).reshape(n, 72).astype(np.float32), trans.astype(np.float32),
-                          self.fps, self.name if name is None else name)
+        return SmplMotion(
+            matrix_to_aa(rot).reshape(n, 72).astype(np.float32),
+            trans.astype(np.float32),
+            self.fps,
+            self.name if name is None else name,
+        )
 
 
 def _pose_features(lm: LocalMotion) -> np.ndarray:
@@ -258,8 +310,13 @@ def _slerp_weighted(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
     return (ra * Rotation.from_rotvec(delta)).as_matrix().reshape(a.shape)
 
 
-def splice(a: LocalMotion, b: LocalMotion, blend_frames: int, a_window: tuple[int, int] | None = None,
-           b_window: tuple[int, int] | None = None) -> tuple[LocalMotion, int, int]:
+def splice(
+    a: LocalMotion,
+    b: LocalMotion,
+    blend_frames: int,
+    a_window: tuple[int, int] | None = None,
+    b_window: tuple[int, int] | None = None,
+) -> tuple[LocalMotion, int, int]:
     """``a`` then ``b``, cross-faded where they match best.
 
     Picks i in ``a_window`` and j in ``b_window`` (frame ranges, stop exclusive; default: all)
@@ -297,13 +354,17 @@ def splice(a: LocalMotion, b: LocalMotion, blend_frames: int, a_window: tuple[in
         a.fps,
     )
     parts = [a.slice(0, i), mid, b.slice(j + n, len(b))]
-    out = LocalMotion(*(np.concatenate([getattr(p, k) for p in parts]) for k in ("rot", "height", "step", "turn")),
-                      fps=a.fps, name=f"{a.name}+{b.name}")
+    out = LocalMotion(
+        *(np.concatenate([getattr(p, k) for p in parts]) for k in ("rot", "height", "step", "turn")),
+        fps=a.fps,
+        name=f"{a.name}+{b.name}",
+    )
     return out, i, j
 
 
-def place_motion(motion: SmplMotion, start_xz, direction_rad: float, over_frames: int | None = None,
-                 name: str | None = None) -> SmplMotion:
+def place_motion(
+    motion: SmplMotion, start_xz, direction_rad: float, over_frames: int | None = None, name: str | None = None
+) -> SmplMotion:
     """The motion moved rigidly on the floor: frame 0's pelvis at ``start_xz`` (world x, z), the
     travel from frame 0 to ``over_frames`` (default: the last) along ``direction_rad`` (the
     heading convention: 0 = +z, pi/2 = +x). For a motion that does not travel, frame 0's body
@@ -317,12 +378,23 @@ def place_motion(motion: SmplMotion, start_xz, direction_rad: float, over_frames
     rot[:, 0] = yaw @ rot[:, 0]
     rel = (trans - trans[0] * [1.0, 0.0, 1.0]) @ yaw.T
     rel[:, [0, 2]] += np.asarray(start_xz, dtype=np.float64)
-    return SmplMotion(matrix_to_aa(rot).reshape(-1, 72).astype(np.float32), rel.astype(np.float32),
-                      motion.fps, motion.name if name is None else name)
+    return SmplMotion(
+        matrix_to_aa(rot).reshape(-1, 72).astype(np.float32),
+        rel.astype(np.float32),
+        motion.fps,
+        motion.name if name is None else name,
+    )
 
 
-def generated_walk(n_frames: int, fps: float = 30.0, speed_m_s: float = 1.2, stride_hz: float = 0.9,
-                   start_xz=(0.0, -4.0), heading_rad: float = np.pi / 2, name: str = "generated_walk") -> SmplMotion:
+def generated_walk(
+    n_frames: int,
+    fps: float = 30.0,
+    speed_m_s: float = 1.2,
+    stride_hz: float = 0.9,
+    start_xz=(0.0, -4.0),
+    heading_rad: float = np.pi / 2,
+    name: str = "generated_walk",
+) -> SmplMotion:
     """A procedural SMPL walk (no data needed; for tests): legs and arms swinging, straight line.
 
     Not a model of human gait: sine-driven hips, knees and shoulders on the mean-shape skeleton,
@@ -340,7 +412,8 @@ def generated_walk(n_frames: int, fps: float = 30.0, speed_m_s: float = 1.2, str
     # arms down from the T-pose, swinging against the legs; elbows a little bent
     for joint, down, sign in ((16, -1.35, 1.0), (17, 1.35, -1.0)):
         rot[:, joint] = aa_to_matrix(np.stack([sign * 0.35 * np.sin(ph), 0 * t, 0 * t], 1)) @ aa_to_matrix(
-            np.array([0.0, 0.0, down]))
+            np.array([0.0, 0.0, down])
+        )
     rot[:, 18] = aa_to_matrix(np.array([0.0, -0.3, 0.0]))
     rot[:, 19] = aa_to_matrix(np.array([0.0, 0.3, 0.0]))
     fwd = np.array([np.sin(heading_rad), np.cos(heading_rad)])
@@ -377,7 +450,7 @@ class EstimatorNoise:
     max_hidden: float = 0.6
 
     @staticmethod
-    def none() -> "EstimatorNoise":
+    def none() -> EstimatorNoise:
         """Exact predictions, and no random misses (off-screen and hidden people are still missed)."""
         return EstimatorNoise(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
@@ -403,8 +476,12 @@ def person_truth(motion: SmplMotion, cam: SceneCamera, n_frames: int) -> PersonT
     joints_w = np.concatenate([joints_w, head_top[:, None]], axis=1)
     pose_cam = pose.copy()
     pose_cam[:, :3] = matrix_to_aa(cam.rotation_to_camera(aa_to_matrix(pose[:, :3])))
-    out = PersonTruth(np.full((n_frames, 72), np.nan), np.full((n_frames, 3), np.nan),
-                      np.full((n_frames, 25, 3), np.nan), np.zeros(n_frames, bool))
+    out = PersonTruth(
+        np.full((n_frames, 72), np.nan),
+        np.full((n_frames, 3), np.nan),
+        np.full((n_frames, 25, 3), np.nan),
+        np.zeros(n_frames, bool),
+    )
     out.pose_cam[:m] = pose_cam
     out.joints_cam[:m] = cam.world_to_camera(joints_w)
     out.pelvis_cam[:m] = out.joints_cam[:m, 0]
@@ -418,8 +495,14 @@ def joints_box(joints_cam: np.ndarray, cam: SceneCamera) -> np.ndarray | None:
         return None
     px = cam.project(joints_cam)
     m = cam.f / float(joints_cam[0, 2])  # pixels per metre at the pelvis
-    return np.array([px[:, 0].min() - BOX_MARGIN_SIDE_M * m, px[:, 1].min() - BOX_MARGIN_TOP_M * m,
-                     px[:, 0].max() + BOX_MARGIN_SIDE_M * m, px[:, 1].max() + BOX_MARGIN_BOTTOM_M * m])
+    return np.array(
+        [
+            px[:, 0].min() - BOX_MARGIN_SIDE_M * m,
+            px[:, 1].min() - BOX_MARGIN_TOP_M * m,
+            px[:, 0].max() + BOX_MARGIN_SIDE_M * m,
+            px[:, 1].max() + BOX_MARGIN_BOTTOM_M * m,
+        ]
+    )
 
 
 def _area(box: np.ndarray) -> float:
@@ -443,9 +526,15 @@ class FrameResult:
     reasons: dict[int, str]  # person id -> why not detected ('absent', 'offscreen', 'hidden', 'dropped', 'none')
 
 
-def frame_detections(truths: list[PersonTruth], frame: int, cam: SceneCamera, noise: EstimatorNoise,
-                     rng: np.random.Generator, none_person: int | None = None,
-                     crop_relative_orientation: bool = True) -> FrameResult:
+def frame_detections(
+    truths: list[PersonTruth],
+    frame: int,
+    cam: SceneCamera,
+    noise: EstimatorNoise,
+    rng: np.random.Generator,
+    none_person: int | None = None,
+    crop_relative_orientation: bool = True,
+) -> FrameResult:
     """The FrankMocap-like person dicts of one frame (see the module docstring)."""
     W, H = cam.width, cam.height
     intr = cam.intrinsics
@@ -554,27 +643,28 @@ _PARTS = (
 class MannequinPainter:
     """Draws people as mannequins: body parts (spheres and cylinders) in back-to-front order.
 
-    Each part is one :class:`~vidforecast.render.SkeletonRenderer` call (its own radii); parts
+    Each part is one :class:`~vidforecast.outputs.render.SkeletonRenderer` call (its own radii); parts
     are composited from the farthest to the nearest (people by pelvis depth, parts within a
     person by mean depth), a painter's algorithm that is right for bodies seen from the side or
     the front.
     """
 
     def __init__(self, cam: SceneCamera):
-        from vidforecast.render import SkeletonRenderer, SkeletonStyle
+        from vidforecast.outputs.render import SkeletonRenderer, SkeletonStyle
 
         self._renderers = {}
         rc = cam.intrinsics
         for name, joints, parents, _, (rj, rb) in _PARTS:
             key = (tuple(parents), rj, rb)
             if key not in self._renderers:
-                style = SkeletonStyle(joint_radius_m=rj, bone_radius_m=rb, sphere_subdivisions=3 if rj > 0.08 else 2,
-                                      cylinder_sections=16)
+                style = SkeletonStyle(
+                    joint_radius_m=rj, bone_radius_m=rb, sphere_subdivisions=3 if rj > 0.08 else 2, cylinder_sections=16
+                )
                 self._renderers[key] = SkeletonRenderer(rc, np.array(parents), style)
 
     def paint(self, frame_bgr: np.ndarray, people: list[tuple[np.ndarray, MannequinColours]]) -> np.ndarray:
         """people: (joints_cam (25, 3) as :class:`PersonTruth` holds them, colours)."""
-        from vidforecast.render import composite
+        from vidforecast.outputs.render import composite
 
         out = frame_bgr
         for joints, colours in sorted(people, key=lambda p: -float(p[0][0, 2])):
@@ -584,8 +674,9 @@ class MannequinPainter:
             parts = []
             for name, idx, parents, colour, (rj, rb) in _PARTS:
                 pts = ext[list(idx)]
-                parts.append((float(pts[:, 2].mean()), pts, self._renderers[(tuple(parents), rj, rb)],
-                              getattr(colours, colour)))
+                parts.append(
+                    (float(pts[:, 2].mean()), pts, self._renderers[(tuple(parents), rj, rb)], getattr(colours, colour))
+                )
             for _, pts, renderer, rgb in sorted(parts, key=lambda p: -p[0]):
                 out = composite(out, renderer.render([(pts, (*rgb, 1.0))]))
         return out
@@ -613,8 +704,15 @@ def background(cam: SceneCamera) -> np.ndarray:
     def line(p0, p1, shade):
         pts = cam.project(cam.world_to_camera(np.array([p0, p1])))
         colour = tuple(float(c) for c in (1 - shade) * floor_near * 0.72 + shade * floor_far)
-        cv2.line(img, tuple(int(x) for x in np.rint(pts[0] * 16)), tuple(int(x) for x in np.rint(pts[1] * 16)),
-                 colour, 1, cv2.LINE_AA, shift=4)
+        cv2.line(
+            img,
+            tuple(int(x) for x in np.rint(pts[0] * 16)),
+            tuple(int(x) for x in np.rint(pts[1] * 16)),
+            colour,
+            1,
+            cv2.LINE_AA,
+            shift=4,
+        )
 
     near, far = 1.0, 40.0
     cz = cam.position_m[2]
@@ -631,8 +729,14 @@ def background(cam: SceneCamera) -> np.ndarray:
 def draw_shadow(img: np.ndarray, cam: SceneCamera, pelvis_world_xz: np.ndarray, radius_m: float = 0.35) -> None:
     """A soft dark ellipse on the floor under a person (in place)."""
     ang = np.linspace(0, 2 * np.pi, 40, endpoint=False)
-    ring = np.stack([pelvis_world_xz[0] + radius_m * np.cos(ang), np.zeros_like(ang),
-                     pelvis_world_xz[1] + 0.8 * radius_m * np.sin(ang)], axis=1)
+    ring = np.stack(
+        [
+            pelvis_world_xz[0] + radius_m * np.cos(ang),
+            np.zeros_like(ang),
+            pelvis_world_xz[1] + 0.8 * radius_m * np.sin(ang),
+        ],
+        axis=1,
+    )
     pc = cam.world_to_camera(ring)
     if not np.all(pc[:, 2] > 0.3):
         return
@@ -724,7 +828,7 @@ def make_clip(
     stem = Path(out_video).stem if out_video is not None else mocap_dir.parent.name or "clip"
     image_root = image_root or f"/synthetic/{stem}/frames"
     rng = np.random.default_rng(seed)
-    no_det = set(int(f) for f in no_detection_frames)
+    no_det = {int(f) for f in no_detection_frames}
     none_entry = dict(none_entry_frames or {})
 
     P = len(truths)
@@ -793,19 +897,36 @@ def make_clip(
         k = cam.intrinsics
         np.savez_compressed(
             gt_path,
-            fps=np.float64(fps), width=np.int64(width), height=np.int64(height),
-            focal_px=np.float64(k.fx), principal_point=np.array([k.cx, k.cy]),
-            camera_position_world=np.asarray(cam.position_m, dtype=np.float64), R_cw=R_CW,
+            fps=np.float64(fps),
+            width=np.int64(width),
+            height=np.int64(height),
+            focal_px=np.float64(k.fx),
+            principal_point=np.array([k.cx, k.cy]),
+            camera_position_world=np.asarray(cam.position_m, dtype=np.float64),
+            R_cw=R_CW,
             pelvis_cam=np.stack([t.pelvis_cam for t in truths], axis=1).astype(np.float32),
             pose_cam=np.stack([t.pose_cam for t in truths], axis=1).astype(np.float32),
             joints_cam=np.stack([t.joints_cam[:, :24] for t in truths], axis=1).astype(np.float32),
             present=np.stack([t.present for t in truths], axis=1),
-            in_view=in_view, detected=detected, none_entry=none_mask, det_index=det_index,
+            in_view=in_view,
+            detected=detected,
+            none_entry=none_mask,
+            det_index=det_index,
             names=np.array([m.name for m in motions]),
             readme=np.array(GROUND_TRUTH_README),
         )
-    return ClipResult(n, float(fps), (width, height), n_files, n_entries, reasons, time.monotonic() - t0,
-                      Path(out_video) if out_video is not None else None, mocap_dir, gt_path)
+    return ClipResult(
+        n,
+        float(fps),
+        (width, height),
+        n_files,
+        n_entries,
+        reasons,
+        time.monotonic() - t0,
+        Path(out_video) if out_video is not None else None,
+        mocap_dir,
+        gt_path,
+    )
 
 
 GROUND_TRUTH_README = (

@@ -1,0 +1,1 @@
+"""What a run writes: the rendered overlay video and the JSON export."""
