@@ -62,5 +62,8 @@ bench: $(STAMP) ## Forecast latency and run's real-time factor (out/bench.json)
 	@mkdir -p out
 	$(VENV)/bin/vidforecast bench --json out/bench.json
 
+docs: $(STAMP) ## Regenerate the results tables in README.md and docs/ from the model cards
+	$(VENV)/bin/vidforecast results
+
 clean: ## Remove .venv, out/ and caches
 	rm -rf $(VENV) out .pytest_cache .ruff_cache

@@ -5,8 +5,8 @@
 SYNTHETIC: two mannequins (no real person, no SMPL mesh) driven by real CMU motion capture
 retargeted to SMPL (``vidforecast.datasets``), filmed by a level pinhole camera 1.0 m above the
 floor with the project's default focal length, f = sqrt(W^2 + H^2). Everything but the choice of
-motions is :func:`vidforecast.synthetic.make_clip`; read its module docstring for the camera, the
-predictions, the noise and the gaps.
+motions is :func:`vidforecast.synthetic.make_clip`; read the docstrings of ``vidforecast.synthetic``'s
+modules for the camera (``scene``), the predictions, the noise and the gaps (``detections``).
 
 Writes (under --out, default ``samples/``):
     walk_turn.mp4                         960x540, 30 fps, H.264
@@ -39,10 +39,11 @@ from pathlib import Path
 
 import numpy as np
 
+from vidforecast import synthetic as syn
 from vidforecast.datasets.catalog import spec_for_file
+from vidforecast.datasets.convert import resample_motion
 from vidforecast.datasets.retarget import retarget
 from vidforecast.motion import SmplMotion
-from vidforecast.synthetic import clip as syn
 
 FPS = 30.0
 SIZE = (960, 540)
@@ -65,7 +66,7 @@ def load(data: Path, rel: str, t0: float | None = None, t1: float | None = None)
     a = 0 if t0 is None else int(round(t0 * source.fps))
     b = len(pose) if t1 is None else int(round(t1 * source.fps))
     motion = SmplMotion(pose[a:b].astype(np.float32), trans[a:b].astype(np.float32), source.fps, f"cmu/{rel}")
-    return syn.LocalMotion.of(syn.resample_motion(motion, FPS))
+    return syn.LocalMotion.of(resample_motion(motion, FPS))
 
 
 def person_1(data: Path) -> tuple[SmplMotion, str]:

@@ -5,7 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vidforecast.datasets.amass import PELVIS_REST_M, read_amass
+from vidforecast.camera import SMPL_PELVIS_REST_M
+from vidforecast.datasets.amass import read_amass
 from vidforecast.errors import InputError
 from vidforecast.rotations import aa_to_matrix
 
@@ -48,7 +49,7 @@ def test_reads_smplh_and_converts_z_up_to_y_up(tmp_path, name, rate_key):
     assert np.allclose(root @ [0.0, 1.0, 0.0], [0.0, 1.0, 0.0], atol=1e-6)
     assert np.allclose(root, np.eye(3), atol=1e-6)
     # Pelvis = trans + J0, then z-up -> y-up: (x, y, z) -> (x, z, -y).
-    pelvis = arrays["trans"] + PELVIS_REST_M
+    pelvis = arrays["trans"] + SMPL_PELVIS_REST_M
     assert np.allclose(motion.translation_m, np.stack([pelvis[:, 0], pelvis[:, 2], -pelvis[:, 1]], 1), atol=1e-6)
 
 

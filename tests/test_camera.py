@@ -57,7 +57,7 @@ def synth_detection(
     lo, hi = lo - [0.5 * pad * h, 1.2 * pad * h], hi + [0.5 * pad * h, 0.8 * pad * h]
     bbox = np.rint(np.r_[lo, hi - lo])
     top_left, ratio = crop_of_bbox(bbox)
-    side = 224.0 / ratio
+    side = cm.IMG_RES / ratio
     centre = top_left + side / 2
     r_ray = cm.crop_ray_rotation(centre, intr)
     pose_crop = pose_cam.copy()

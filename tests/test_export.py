@@ -5,7 +5,8 @@ import pytest
 from typer.testing import CliRunner
 
 from vidforecast.cli import app
-from vidforecast.outputs.export import PersonForecasts, document
+from vidforecast.forecast import PersonForecasts
+from vidforecast.outputs.export import document
 
 
 def _person(k=3, bad=None):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import venv
@@ -25,22 +26,12 @@ def test_declared_packages_are_the_folders():
 @pytest.mark.slow
 def test_wheel_installs_with_its_weights(tmp_path):
     """A non-editable install into a fresh venv (reusing this one's packages) finds the shipped weights."""
+    # build from a copy: an in-tree build would leave build/ and egg-info behind in the checkout
+    src = tmp_path / "src"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".venv", ".git", "build", "out", "runs", "*.egg-info"))
     wheel_dir = tmp_path / "wheel"
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pip",
-            "wheel",
-            "--no-deps",
-            "--no-build-isolation",
-            "-q",
-            "-w",
-            str(wheel_dir),
-            str(ROOT),
-        ],
-        check=True,
-    )
+    pip_wheel = [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(wheel_dir)]
+    subprocess.run([*pip_wheel, str(src)], check=True)
     (wheel,) = wheel_dir.glob("vidforecast-*.whl")
     env_dir = tmp_path / "venv"
     venv.create(env_dir, system_site_packages=False, with_pip=True)

@@ -4,17 +4,26 @@ import json
 import os
 import pickle
 import shutil
+from dataclasses import replace
+from pathlib import Path
 
 import jsonschema
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from vidforecast import pipeline
+from vidforecast.batch import _outputs as batch_outputs
+from vidforecast.batch import run_batch
 from vidforecast.cli import app
+from vidforecast.errors import InputError
+from vidforecast.inputs.frankmocap import load_mocap
 from vidforecast.model import CONFIGS, TwoChannelTransformer
+from vidforecast.outputs import overlay
 from vidforecast.outputs.export import schema
 from vidforecast.outputs.render import renderer_available
-from vidforecast.synthetic.clip import EstimatorNoise, generated_walk, make_clip
+from vidforecast.pipeline import RunOptions, default_output, run_clip
+from vidforecast.synthetic import EstimatorNoise, generated_walk, make_clip
 from vidforecast.video import read_frames
 from vidforecast.weights import save_model
 
@@ -181,3 +190,96 @@ def test_track_ids_are_written_above_the_head_unless_turned_off(clip, tmp_path):
     assert rows[-1] - rows[0] < 0.5 * a.shape[1] and rows[0] < a.shape[1] // 2  # a label band, in the upper part
     white = (a.min(axis=-1) > 200) & (b.min(axis=-1) < 200)
     assert white.any()
+
+
+SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
+SAMPLE_MOCAP = SAMPLE.parent / "walk_turn" / "mocap"
+
+
+@pytest.fixture
+def no_renderer(monkeypatch):
+    """A machine without pyrender/OSMesa, as renderer_available reports it."""
+    monkeypatch.setattr(overlay, "renderer_available", lambda: (False, "pyrender is not installed (test)"))
+
+
+@pytest.fixture
+def mocap_reads(monkeypatch):
+    """Every FrankMocap folder read by the pipeline, recorded (the read itself still happens)."""
+    reads = []
+
+    def recording(folder, *args, **kwargs):
+        reads.append(folder)
+        return load_mocap(folder, *args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "load_mocap", recording)
+    return reads
+
+
+def test_no_renderer_is_one_sentence_before_any_work(no_renderer, mocap_reads, tmp_path):
+    out = tmp_path / "annotated.mp4"
+    r = _run(SAMPLE, "--mocap", SAMPLE_MOCAP, "--out", out)
+    assert r.exit_code == 1, r.output
+    message = r.output.strip()
+    assert message.startswith("error:") and "no working renderer" in message and "--no-video" in message
+    assert "pyrender is not installed (test)" in message and "Traceback" not in message
+    assert len(message.splitlines()) == 1
+    assert mocap_reads == [] and not out.exists()
+    with pytest.raises(InputError, match="--no-video"):
+        run_clip(SAMPLE, RunOptions(out_video=out, mocap_dir=SAMPLE_MOCAP, quiet=True))
+
+
+def test_no_video_needs_no_renderer(no_renderer, clip, tmp_path):
+    js = tmp_path / "f.json"
+    r = _run(clip / "walk.mp4", "--no-video", "--json", js, "--weights", clip / "tiny.safetensors")
+    assert r.exit_code == 0, r.output
+    assert json.loads(js.read_text())["persons"]
+
+
+def test_batch_says_there_is_no_renderer_before_any_clip(no_renderer, tmp_path):
+    (tmp_path / "in").mkdir()
+    (tmp_path / "in" / "clip.mp4").write_bytes(b"not read")
+    with pytest.raises(InputError, match="no working renderer"):
+        run_batch(tmp_path / "in", tmp_path / "out")
+
+
+def _junk(path):
+    path.write_bytes(b"not weights")
+    return path
+
+
+def _weights_with(tmp_path, **shape):
+    path = tmp_path / "other.safetensors"
+    save_model(TwoChannelTransformer(replace(CONFIGS["tiny"], **shape)), path)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("make", "said"),
+    [
+        (lambda tmp: tmp / "absent.safetensors", "is missing"),
+        (lambda tmp: _junk(tmp / "junk.safetensors"), "not a readable safetensors"),
+        (lambda tmp: _weights_with(tmp, n_future=20), "T'=20"),
+        (lambda tmp: _weights_with(tmp, n_observed=8), "N=8"),
+        (lambda tmp: _weights_with(tmp, n_params=99), "P=99"),
+    ],
+    ids=["missing", "unreadable", "other-horizon", "other-history", "other-parameters"],
+)
+def test_bad_weights_are_one_sentence_before_the_pickles_are_read(make, said, mocap_reads, tmp_path):
+    weights = make(tmp_path)
+    r = _run(SAMPLE, "--mocap", SAMPLE_MOCAP, "--no-video", "--weights", weights)
+    assert r.exit_code == 1, r.output
+    message = r.output.strip()
+    assert message.startswith("error:") and str(weights.name) in message and said in message
+    assert len(message.splitlines()) == 1 and "Traceback" not in message
+    assert mocap_reads == []
+
+
+def test_run_and_batch_name_outputs_alike(tmp_path):
+    video = tmp_path / "clips" / "walk_turn.mp4"
+    assert default_output(video) == tmp_path / "clips" / "walk_turn_forecast.mp4"
+    assert default_output(video, tmp_path / "out") == tmp_path / "out" / "walk_turn_forecast.mp4"
+    assert default_output(video, tmp_path / "out", ".json") == tmp_path / "out" / "walk_turn_forecast.json"
+    assert batch_outputs(video, tmp_path / "out", json_out=True) == [
+        default_output(video, tmp_path / "out"),
+        default_output(video, tmp_path / "out", ".json"),
+    ]

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from vidforecast.outputs import render
+from vidforecast.outputs import composite, mesh, overlay, render
 from vidforecast.skeleton import PARENTS, REST_JOINTS_M
 
 GL_OK, GL_REASON = render.renderer_available()
@@ -62,7 +62,7 @@ def test_one_skeleton_is_green_where_its_joints_project(renderer):
 @needs_gl
 @pytest.mark.parametrize("point", [(0.0, 0.0, 2.0), (0.4, -0.25, 2.5), (-0.6, 0.3, 3.0), (0.2, 0.5, 1.5)])
 def test_projection_matches_the_opencv_pinhole(renderer, point):
-    one = render.SkeletonRenderer(CAMERA, np.array([-1]), render.SkeletonStyle(joint_radius_m=0.02))
+    one = render.SkeletonRenderer(CAMERA, np.array([-1]), mesh.SkeletonStyle(joint_radius_m=0.02))
     try:
         img = one.render([(np.array([point]), GREEN)])
     finally:
@@ -120,7 +120,7 @@ def test_shader_programs_are_compiled_once(renderer):
 def test_composite_is_alpha_blending():
     frame = np.array([[[10, 20, 30], [10, 20, 30], [10, 20, 30], [200, 100, 0]]], np.uint8)  # BGR
     over = np.array([[[255, 0, 0, 0], [255, 0, 0, 255], [0, 0, 255, 128], [0, 0, 0, 0]]], np.uint8)  # RGBA
-    out = render.composite(frame, over)
+    out = composite.composite(frame, over)
     assert out.dtype == np.uint8 and out.shape == frame.shape
     assert out[0, 0].tolist() == [10, 20, 30]  # transparent: frame unchanged
     assert out[0, 1].tolist() == [0, 0, 255]  # opaque red (RGB) is BGR (0, 0, 255)
@@ -128,26 +128,26 @@ def test_composite_is_alpha_blending():
     assert out[0, 2].tolist() == [round(255 * a + 10 * (1 - a)), round(20 * (1 - a)), round(30 * (1 - a))]
     assert out[0, 3].tolist() == [200, 100, 0]
     assert frame[0, 1].tolist() == [10, 20, 30]  # input untouched
-    assert render.composite(frame, np.zeros((1, 4, 4), np.uint8)).tolist() == frame.tolist()
+    assert composite.composite(frame, np.zeros((1, 4, 4), np.uint8)).tolist() == frame.tolist()
     with pytest.raises(ValueError):
-        render.composite(frame, np.zeros((2, 4, 4), np.uint8))
+        composite.composite(frame, np.zeros((2, 4, 4), np.uint8))
 
 
 def test_forecast_colours_are_graded_greens():
-    cols = render.forecast_colours(5)
-    assert len(cols) == 5 and render.forecast_colours(0) == []
-    assert len(render.forecast_colours(1)) == 1
+    cols = overlay.forecast_colours(5)
+    assert len(cols) == 5 and overlay.forecast_colours(0) == []
+    assert len(overlay.forecast_colours(1)) == 1
     for r, g, b, a in cols:
         assert g > r + 0.3 and g > b + 0.3 and a == 1.0
     brightness = [sum(c[:3]) for c in cols]
     assert brightness == sorted(brightness, reverse=True)  # light (near future) -> dark (1 s)
-    r, g, b, _ = render.OBSERVED_RGBA
+    r, g, b, _ = overlay.OBSERVED_RGBA
     assert r > g + 0.5 and r > b + 0.5
 
 
 def test_skeleton_geometry_counts():
-    style = render.SkeletonStyle(sphere_subdivisions=1, cylinder_sections=8)
-    pos, nrm, faces, owner = render.skeleton_geometry(np.stack([t_pose(), t_pose(x=1)]), PARENTS, style)
+    style = mesh.SkeletonStyle(sphere_subdivisions=1, cylinder_sections=8)
+    pos, nrm, faces, owner = mesh.skeleton_geometry(np.stack([t_pose(), t_pose(x=1)]), PARENTS, style)
     n_sphere, n_tube = 42, 16
     assert len(pos) == len(nrm) == len(owner) == 2 * (24 * n_sphere + 23 * n_tube)
     assert faces.max() < len(pos)
@@ -178,7 +178,7 @@ def test_composite_of_a_crop_equals_composite_of_the_whole_overlay():
     for alphas in ((0, 255), (0, 90, 255)):  # opaque (masked copy) and partly transparent (blend)
         rgba = rng.integers(0, 256, (12, 20, 4), dtype=np.uint8)
         rgba[..., 3] = rng.choice(alphas, size=(12, 20))
-        crop = render.OverlayCrop(30, 21, rgba)
-        assert np.array_equal(render.composite(frame, crop), render.composite(frame, crop.full(60, 40)))
+        crop = composite.OverlayCrop(30, 21, rgba)
+        assert np.array_equal(composite.composite(frame, crop), composite.composite(frame, crop.full(60, 40)))
     with pytest.raises(ValueError):
-        render.composite(frame, render.OverlayCrop(50, 30, rgba))  # sticks out of the frame
+        composite.composite(frame, composite.OverlayCrop(50, 30, rgba))  # sticks out of the frame

@@ -9,7 +9,8 @@ import torch
 from vidforecast.datasets.catalog import dataset_by_name
 from vidforecast.datasets.convert import convert_file
 from vidforecast.evaluation.baselines import zero_velocity
-from vidforecast.evaluation.evaluate import HORIZONS_MS, errors
+from vidforecast.evaluation.evaluate import errors
+from vidforecast.evaluation.horizons import HORIZONS_MS
 from vidforecast.forecast import predict
 from vidforecast.weights import load_model
 

@@ -1,4 +1,4 @@
-"""vidforecast.synthetic.clip: camera helpers, the weak-perspective fit, motion splicing, short generated clips.
+"""vidforecast.synthetic: camera helpers, the writer's weak-perspective fit, motion splicing, short generated clips.
 
 Everything here is generated (no ../shared data): clips are driven by synthetic.generated_walk.
 """
@@ -8,6 +8,7 @@ import pickle
 import numpy as np
 import pytest
 
+from vidforecast import synthetic as syn
 from vidforecast.camera import (
     SMPL_PELVIS_REST_M,
     SMPL_TO_JOINTS49,
@@ -19,11 +20,13 @@ from vidforecast.camera import (
     weak_project,
     weak_to_perspective,
 )
+from vidforecast.canonical import heading_of
+from vidforecast.datasets.convert import resample_motion
 from vidforecast.inputs.frankmocap import find_mocap_dir, load_mocap
+from vidforecast.inputs.frankmocap_writer import fit_weak_perspective
 from vidforecast.outputs import render
 from vidforecast.rotations import aa_to_matrix
 from vidforecast.skeleton import REST_JOINTS_M
-from vidforecast.synthetic import clip as syn
 
 GL_OK, GL_REASON = render.renderer_available()
 needs_gl = pytest.mark.skipif(not GL_OK, reason=f"offscreen OpenGL (OSMesa) is not available: {GL_REASON}")
@@ -43,7 +46,7 @@ def test_fit_weak_perspective_recovers_an_exact_weak_projection():
     for cam in ([0.93, 0.05, -0.12], [1.4, -0.3, 0.2]):
         c, b = np.array([412.0, 233.5]), 317.0
         u = weak_project(X, np.array(cam), c, b)
-        np.testing.assert_allclose(syn.fit_weak_perspective(X, u, c, b), cam, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(fit_weak_perspective(X, u, c, b), cam, rtol=0, atol=1e-12)
 
 
 def test_fit_weak_perspective_ignores_non_finite_joints_and_refuses_too_few():
@@ -53,11 +56,11 @@ def test_fit_weak_perspective_ignores_non_finite_joints_and_refuses_too_few():
     u = weak_project(X, cam, c, b)
     X[3] = np.nan
     u[7] = np.inf
-    np.testing.assert_allclose(syn.fit_weak_perspective(X, u, c, b), cam, atol=1e-12)
+    np.testing.assert_allclose(fit_weak_perspective(X, u, c, b), cam, atol=1e-12)
     with pytest.raises(ValueError):
-        syn.fit_weak_perspective(X[:1], u[:1], c, b)
+        fit_weak_perspective(X[:1], u[:1], c, b)
     with pytest.raises(ValueError):
-        syn.fit_weak_perspective(X, u[:, :1], c, b)
+        fit_weak_perspective(X, u[:, :1], c, b)
 
 
 def test_fit_of_a_perspective_image_gives_the_bodys_depth():
@@ -67,7 +70,7 @@ def test_fit_of_a_perspective_image_gives_the_bodys_depth():
     joints = REST_JOINTS_M * [1.0, -1.0, -1.0] + pelvis  # upright in camera axes (y down)
     px = cam.project(joints)
     c, b = np.array([560.0, 300.0]), 400.0
-    wp = syn.fit_weak_perspective(joints - joints[0] + SMPL_PELVIS_REST_M, px, c, b)
+    wp = fit_weak_perspective(joints - joints[0] + SMPL_PELVIS_REST_M, px, c, b)
     depth = weak_to_perspective(wp, c, b, intr)[2] + SMPL_PELVIS_REST_M[2]
     assert depth == pytest.approx(5.0, abs=0.06)
     # the pelvis's own weak image is within a pixel of its perspective image
@@ -104,7 +107,7 @@ def test_local_motion_round_trip_and_replacement():
     np.testing.assert_allclose(moved.translation_m[0, [0, 2]], [-2.0, -6.0], atol=1e-6)
     travel = moved.translation_m[-1] - moved.translation_m[0]
     assert travel[0] == pytest.approx(1.2 * 59 / 30, rel=1e-4) and abs(travel[2]) < 1e-4
-    assert syn.heading_of(aa_to_matrix(moved.pose_aa[0, :3].astype(float))) == pytest.approx(np.pi / 2, abs=1e-5)
+    assert heading_of(aa_to_matrix(moved.pose_aa[0, :3].astype(float))) == pytest.approx(np.pi / 2, abs=1e-5)
 
 
 def test_splice_is_continuous_and_picks_a_matching_phase():
@@ -122,7 +125,7 @@ def test_splice_is_continuous_and_picks_a_matching_phase():
 
 def test_resample_motion_changes_the_frame_rate():
     walk = syn.generated_walk(26, fps=25.0)
-    m30 = syn.resample_motion(walk, 30.0)
+    m30 = resample_motion(walk, 30.0)
     assert m30.fps == 30.0 and m30.n_frames == 31
     np.testing.assert_allclose(m30.translation_m[-1], walk.translation_m[-1], atol=1e-5)
 

@@ -134,7 +134,8 @@ def test_resume_can_extend_a_finished_run(one_thread, tmp_path):
     train(generated_windows(), cfg, checkpoint=tmp_path / "ckpt.pt")
     again = TrainConfig(model="tiny", steps=20, batch=16, warmup=2, threads=1, occlusion_share=0.0, checkpoint_every=10)
     _, state = train(generated_windows(), again, checkpoint=tmp_path / "ckpt.pt", resume=True, extend_to=35)
-    assert state.step == 35 and len(state.losses) == 35 and again.steps == 35
+    assert state.step == 35 and len(state.losses) == 35 and state.config.steps == 35
+    assert again.steps == 20  # the extension is in the effective recipe, not in the caller's config
     assert state.resumed_at_step == 20
 
 

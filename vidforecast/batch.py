@@ -10,12 +10,16 @@ from rich.console import Console
 from rich.table import Table
 
 from vidforecast.errors import InputError
+from vidforecast.outputs.overlay import require_renderer
+from vidforecast.pipeline import RunOptions, default_output, run_clip
 
 VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v")
 
 
 @dataclass
 class BatchRow:
+    """One clip's line of the batch table."""
+
     clip: str
     status: str  # done | skipped | failed
     persons: int = 0
@@ -25,8 +29,9 @@ class BatchRow:
 
 
 def _outputs(video: Path, out_dir: Path, json_out: bool) -> list[Path]:
-    outs = [out_dir / f"{video.stem}_forecast.mp4"]
-    return outs + [out_dir / f"{video.stem}_forecast.json"] if json_out else outs
+    """The clip's annotated video, then its JSON when asked: named as ``run`` names them."""
+    outs = [default_output(video, out_dir)]
+    return outs + [default_output(video, out_dir, ".json")] if json_out else outs
 
 
 def _up_to_date(video: Path, outs: list[Path]) -> bool:
@@ -42,8 +47,7 @@ def _up_to_date(video: Path, outs: list[Path]) -> bool:
 
 
 def _one(args: tuple[str, str, bool, str | None, bool]) -> BatchRow:
-    from vidforecast.pipeline import RunOptions, run_clip
-
+    """Run one clip (in a worker process when ``--jobs`` > 1): plain arguments, so they pickle."""
     video, out_dir, json_out, weights, quiet = args
     outs = _outputs(Path(video), Path(out_dir), json_out)
     opts = RunOptions(
@@ -71,12 +75,15 @@ def run_batch(
     quiet: bool = False,
     console: Console | None = None,
 ) -> list[BatchRow]:
+    """One row per video of ``in_dir``, in name order; clips whose outputs are newer than their
+    inputs are skipped unless ``force``, and a failing clip is a row, not the end of the batch."""
     in_dir, out_dir = Path(in_dir), Path(out_dir)
     if not in_dir.is_dir():
         raise InputError(in_dir, "is not a folder")
     videos = sorted(p for p in in_dir.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES and p.is_file())
     if not videos:
         raise InputError(in_dir, f"holds no videos ({', '.join(VIDEO_SUFFIXES)})")
+    require_renderer("batch draws every clip's video; `vidforecast run --no-video` forecasts without drawing")
     out_dir.mkdir(parents=True, exist_ok=True)
     rows: dict[str, BatchRow] = {}
     todo = []
@@ -97,6 +104,7 @@ def run_batch(
 
 
 def print_batch_table(rows: list[BatchRow], console: Console) -> None:
+    """The rows as one table, the status coloured so failures stand out."""
     table = Table(title="batch")
     for col in ("clip", "persons", "frames", "seconds", "status", "reason"):
         table.add_column(col, justify="right" if col in ("persons", "frames", "seconds") else "left")

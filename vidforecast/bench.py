@@ -11,6 +11,8 @@ import time
 
 import numpy as np
 import torch
+from rich.console import Console
+from rich.table import Table
 
 from vidforecast.model import CONFIGS, DEFAULT_CONFIG, TwoChannelTransformer, count_parameters
 
@@ -69,7 +71,7 @@ def bench_pipeline(seconds: float = 4.0, weights=None, repeats: int = 3) -> dict
     from pathlib import Path
 
     from vidforecast.pipeline import RunOptions, run_clip
-    from vidforecast.synthetic.clip import generated_walk, make_clip
+    from vidforecast.synthetic import generated_walk, make_clip
     from vidforecast.weights import DEFAULT_WEIGHTS, load_model
 
     n = int(seconds * 30)
@@ -117,3 +119,63 @@ def bench_pipeline(seconds: float = 4.0, weights=None, repeats: int = 3) -> dict
             },
         }
     return out
+
+
+def _configs_table(result: dict) -> Table:
+    """One row per configuration: size, batch-1 latency on one and on all threads, batch-256 throughput."""
+    table = Table(
+        title=f"2CH-TR forecast timing on this CPU ({result['threads_all']} threads, torch {result['torch']})"
+    )
+    for col in (
+        "config",
+        "params",
+        "batch 1, 1 thread: median ms",
+        "p90 ms",
+        "batch 1, all threads: median ms",
+        "p90 ms",
+        "batch 256: forecasts/s",
+    ):
+        table.add_column(col, justify="right")
+    for name, r in result["configs"].items():
+        l1, la = r["latency_ms"]["batch1_threads1"], r["latency_ms"]["batch1_all_threads"]
+        label = name + (" (default)" if name == result["default"] else "")
+        table.add_row(
+            label,
+            f"{r['params']:,}",
+            f"{l1['median']:.3f}",
+            f"{l1['p90']:.3f}",
+            f"{la['median']:.3f}",
+            f"{la['p90']:.3f}",
+            f"{r['batch256_forecasts_per_s']:,.0f}",
+        )
+    return table
+
+
+def _pipeline_table(p: dict) -> Table:
+    """One row per mode (with and without video): real-time factor and each stage's ms per frame."""
+    table = Table(
+        title=f"vidforecast run on a generated 1280x720, 30 fps clip, 2 people: ms per video frame, "
+        f"medians of {p['repeats']} interleaved runs ('render' = decode + draw + composite + encode)"
+    )
+    stages = list(p["with_video"]["ms_per_frame"])
+    for col in ("mode", "real-time factor", "runs", *stages):
+        table.add_column(col, justify="right")
+    for mode in ("with_video", "no_video"):
+        r = p[mode]
+        table.add_row(
+            mode.replace("_", " "),
+            f"{r['realtime_factor']:.2f}",
+            " ".join(f"{x:.2f}" for x in r["realtime_factor_runs"]),
+            *(f"{r['ms_per_frame'].get(k, 0):.2f}" for k in stages),
+        )
+    return table
+
+
+def print_bench_tables(result: dict, console: Console) -> None:
+    """The tables of what ``result`` holds: the configurations (from :func:`bench_all`) and the
+    pipeline (its ``"pipeline"`` entry, from :func:`bench_pipeline`). Either may be absent, so the
+    configurations' table can be shown before the slower pipeline timing starts."""
+    if "configs" in result:
+        console.print(_configs_table(result))
+    if "pipeline" in result:
+        console.print(_pipeline_table(result["pipeline"]))

@@ -36,11 +36,18 @@ from vidforecast.rotations import rotation_between
 
 IMG_RES = 224  # FrankMocap's crop resolution (pixels)
 # SMPL neutral mean-shape rest pelvis joint J0 = J_regressor[0] @ v_template, metres, in SMPL's
-# model space (y up at identity orientation). The value as published in public SMPL tooling.
-SMPL_PELVIS_REST_M = np.array([-0.001795, -0.223333, 0.028219])
+# model space (y up at identity orientation). These numbers are the first row of ``smpl_offsets``
+# in Stanford-TML/EDGE's ``vis.py`` (MIT; derived from the SMPL mean shape); public
+# AMASS-processing code uses the same root offset for zero-beta SMPL-H (to 4e-7 m). The true J0
+# moves with betas and gender by about a centimetre.
+SMPL_PELVIS_REST_M = np.array([-0.00179506, -0.22333345, 0.02821913])
 # SMPL joint -> index in FrankMocap's 49 joints (docs/frankmocap_format.md, "Joints")
 SMPL_TO_JOINTS49 = {0: 8, 1: 12, 2: 9, 4: 13, 5: 10, 7: 14, 8: 11, 12: 1, 16: 5, 17: 2, 18: 6, 19: 3, 20: 7, 21: 4}
 PELVIS_JOINT49 = 8
+# median absolute deviation -> standard deviation of a normal distribution (robust sigma)
+_MAD_TO_SIGMA = 1.4826
+# smooth_scale: residuals beyond this many robust sigmas are outliers (single-frame glitches)
+_OUTLIER_SIGMAS = 3.0
 
 
 @dataclass(frozen=True)
@@ -252,8 +259,8 @@ def smooth_scale(s, times_s, window_s: float = 0.3, outlier_rel: float = 0.05) -
         half = window_s / 2.0
         ref = _window_median(tv, inv, half)
         resid = np.abs(inv - ref)
-        sigma = 1.4826 * np.median(resid)
-        inlier = (resid <= 3.0 * sigma) | (resid <= outlier_rel * np.abs(ref))
+        sigma = _MAD_TO_SIGMA * np.median(resid)
+        inlier = (resid <= _OUTLIER_SIGMAS * sigma) | (resid <= outlier_rel * np.abs(ref))
         smooth = _local_linear(tv, inv, inlier, half, window_s / 4.0)
         ok = np.isfinite(smooth)
         if ok.any():

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -26,8 +27,21 @@ class CanonicalFrame:
     origin_m: Tensor
 
 
+def heading_of(rot_root: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) y-up world root rotations -> heading (rad): the yaw of the body's forward (+z) about y.
+
+    0 faces world +z, +pi/2 faces +x. The numpy form, for data preparation and pictures;
+    :func:`frame_at` takes the same yaw in torch, on the model's batches.
+    """
+    fwd = np.asarray(rot_root)[..., :, 2]  # R @ (0, 0, 1)
+    return np.arctan2(fwd[..., 0], fwd[..., 2])
+
+
 def frame_at(x: Tensor, index: int) -> CanonicalFrame:
-    """The canonical frame of sequences x (B, F, 75) at frame ``index`` (the last observed one)."""
+    """The canonical frame of sequences x (B, F, 75) at frame ``index`` (the last observed one).
+
+    Its heading is :func:`heading_of`'s yaw, computed in torch (batched, on the model's device).
+    """
     root = aa_to_matrix(x[:, index, :3])
     fwd = root[..., :, 2]  # R @ (0, 0, 1)
     yaw = torch.atan2(fwd[:, 0], fwd[:, 2])

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import json
 import sys
+from enum import Enum
 from pathlib import Path
 
 import typer
 from rich.console import Console
-from rich.table import Table
 
 from vidforecast.errors import InputError
 
@@ -98,9 +98,25 @@ def data_show(
     console.print(f"wrote {out}")
 
 
+class TrainModel(str, Enum):
+    """``train --config``: the keys of ``vidforecast.model.CONFIGS``, listed rather than imported so
+    that the command line starts without torch (tests/test_training_run.py checks that they agree)."""
+
+    PAPER = "paper"
+    SMALL = "small"
+    TINY = "tiny"
+
+
+class TrainTask(str, Enum):
+    """``train --task``: the keys of ``vidforecast.training.train.TASK_PARAMS`` (checked by the same test)."""
+
+    SMPL = "smpl"
+    H36M_EXPMAP = "h36m-expmap"
+
+
 @app.command()
 def train(
-    config: str = typer.Option("small", help="Model configuration (see `vidforecast info`)."),
+    config: TrainModel = typer.Option(TrainModel.SMALL, help="Model configuration (see `vidforecast info`)."),
     steps: int = typer.Option(20000, help="Optimizer steps (an upper bound when --minutes is given)."),
     minutes: float | None = typer.Option(None, help="Fit the number of steps to this time budget."),
     batch: int = typer.Option(256, help="Windows per step."),
@@ -115,52 +131,60 @@ def train(
     resume: bool = typer.Option(False, help="Continue from --checkpoint."),
     extend_to: int | None = typer.Option(
         None,
-        help="With --resume: go on to this many steps in all (the schedule re-spans them; a warm restart if the run had finished).",
+        help="With --resume: go on to this many steps in all "
+        "(the schedule re-spans them; a warm restart if the run had finished).",
     ),
     quiet: bool = typer.Option(False, help="No progress bar."),
-    task: str = typer.Option(
-        "smpl", help="smpl (SMPL pose + translation, P = 75) or h36m-expmap (Human3.6M's raw 99 values)."
+    task: TrainTask = typer.Option(
+        TrainTask.SMPL, help="smpl (SMPL pose + translation, P = 75) or h36m-expmap (Human3.6M's raw 99 values)."
     ),
     h36m: Path | None = typer.Option(None, help="Human3.6M folder (S1 ... S9) for --task h36m-expmap."),
     share: list[str] = typer.Option(
         [],
-        help="NAME=FRACTION: draw this share of each batch from one data set (repeatable); the rest in proportion to size.",
+        help="NAME=FRACTION: draw this share of each batch from one data set (repeatable); "
+        "the rest in proportion to size.",
     ),
     mirror: bool = typer.Option(True, help="Mirror half of the training windows left <-> right."),
 ) -> None:
     """Train the 2CH-TR on the retargeted cache or on Human3.6M exp-maps (CUDA when present, else all CPU cores)."""
-    from vidforecast.training.run import run_training
+    from vidforecast.training.run import TrainRun, parse_shares, run_training
+    from vidforecast.training.train import TrainConfig
 
-    shares = {}
-    for item in share:
-        name, _, value = item.partition("=")
-        try:
-            shares[name] = float(value)
-        except ValueError:
-            _fail(f"--share '{item}' is not NAME=FRACTION (e.g. cmu_expmap=0.15)")
     try:
-        run_training(
-            config=config,
+        recipe = TrainConfig(
+            model=config.value,
+            task=task.value,
             steps=steps,
-            minutes=minutes,
             batch=batch,
             lr=lr,
             seed=seed,
+            mirror=mirror,
+            shares=parse_shares(share),
+        )
+        where = TrainRun(
             cache_dir=cache_dir,
-            datasets=[d for d in datasets.split(",") if d],
+            datasets=tuple(d for d in datasets.split(",") if d),
             out=out,
             checkpoint=checkpoint,
             resume=resume,
-            console=console,
-            quiet=quiet,
-            task=task,
-            h36m_dir=h36m,
-            shares=shares,
+            minutes=minutes,
             extend_to=extend_to,
-            mirror=mirror,
+            h36m_dir=h36m,
+            quiet=quiet,
         )
+        run_training(recipe, where, console)
     except InputError as err:
         _fail(str(err))
+
+
+class EvalProtocol(str, Enum):
+    """``evaluate --protocol``: "smpl" and the keys of ``vidforecast.evaluation.protocols.PROTOCOLS``, listed
+    rather than imported so that the command line starts without loading the evaluation (or numpy and torch);
+    tests/test_evaluate.py checks that they agree."""
+
+    SMPL = "smpl"
+    H36M_EULER = "h36m-euler"
+    H36M_3D = "h36m-3d"
 
 
 @app.command()
@@ -173,30 +197,30 @@ def evaluate(
         None, help="The retargeted cache holding the held-out *_test.npz splits (smpl protocol)."
     ),
     update_card: bool = typer.Option(False, help="Write the tables into the weights' model card."),
-    protocol: str = typer.Option("smpl", help="smpl (held-out SMPL + translation splits), h36m-euler or h36m-3d."),
+    protocol: EvalProtocol = typer.Option(
+        EvalProtocol.SMPL, help="smpl (held-out SMPL + translation splits), h36m-euler or h36m-3d."
+    ),
     data: Path | None = typer.Option(None, help="Human3.6M subject folder for the h36m protocols (e.g. .../h36m/S11)."),
 ) -> None:
     """Held-out errors of 2CH-TR against zero-velocity (and damped constant velocity), clean and occluded;
     or the Human3.6M benchmark protocols on one subject."""
     from vidforecast.weights import DEFAULT_WEIGHTS, H36M_WEIGHTS, load_model
 
-    if protocol.startswith("h36m"):
+    if protocol is not EvalProtocol.SMPL:
         from vidforecast.evaluation import protocols as h36m
 
-        if protocol not in h36m.PROTOCOLS:
-            _fail(f"unknown protocol '{protocol}': use smpl, {', '.join(h36m.PROTOCOLS)}")
         if data is None:
-            _fail(f"--protocol {protocol} needs --data SUBJECT_DIR (a folder of <action>_<1,2>.txt files)")
+            _fail(f"--protocol {protocol.value} needs --data SUBJECT_DIR (a folder of <action>_<1,2>.txt files)")
         forecasters = {"zero-velocity": h36m.zero_velocity_forecaster}
         path = weights or H36M_WEIGHTS
         try:
             if weights is not None or H36M_WEIGHTS.exists():
-                forecasters = {"2CH-TR": h36m.model_forecaster(load_model(path)), **forecasters}
+                forecasters = {"2CH-TR": h36m.load_forecaster(path), **forecasters}
             else:
                 console.print(
                     f"[yellow]note[/yellow] {H36M_WEIGHTS} is not there yet: zero-velocity only", soft_wrap=True
                 )
-            result = h36m.evaluate_protocol(protocol, data, forecasters)
+            result = h36m.evaluate_protocol(protocol.value, data, forecasters)
         except InputError as err:
             _fail(str(err))
         h36m.print_table(result, _tables())
@@ -213,9 +237,10 @@ def evaluate(
     if json_out:
         _write_json_atomic(json_out, result)
     if update_card:
-        from vidforecast.evaluation.report import store_in_card
+        from vidforecast.weights import update_card as set_card_entry
 
-        store_in_card(path, result, key="evaluation" if protocol == "smpl" else f"evaluation_{protocol}")
+        key = "evaluation" if protocol is EvalProtocol.SMPL else f"evaluation_{protocol.value}"
+        set_card_entry(path, key, result)
 
 
 @app.command()
@@ -228,63 +253,23 @@ def bench(
 ) -> None:
     """Latency (batch 1, one thread and all threads) and batch-256 throughput of every configuration,
     and the real-time factor of `run` with and without rendering."""
-    from vidforecast.bench import bench_all, bench_pipeline
+    from vidforecast.bench import bench_all, bench_pipeline, print_bench_tables
 
     result = bench_all(repeats)
-    table = Table(
-        title=f"2CH-TR forecast timing on this CPU ({result['threads_all']} threads, torch {result['torch']})"
-    )
-    for col in (
-        "config",
-        "params",
-        "batch 1, 1 thread: median ms",
-        "p90 ms",
-        "batch 1, all threads: median ms",
-        "p90 ms",
-        "batch 256: forecasts/s",
-    ):
-        table.add_column(col, justify="right")
-    for name, r in result["configs"].items():
-        l1, la = r["latency_ms"]["batch1_threads1"], r["latency_ms"]["batch1_all_threads"]
-        label = name + (" (default)" if name == result["default"] else "")
-        table.add_row(
-            label,
-            f"{r['params']:,}",
-            f"{l1['median']:.3f}",
-            f"{l1['p90']:.3f}",
-            f"{la['median']:.3f}",
-            f"{la['p90']:.3f}",
-            f"{r['batch256_forecasts_per_s']:,.0f}",
-        )
-    _tables().print(table)
+    print_bench_tables(result, _tables())  # the configurations first: the pipeline timing takes a minute more
     if pipeline:
         try:
-            result["pipeline"] = p = bench_pipeline(weights=weights)
+            result["pipeline"] = bench_pipeline(weights=weights)
         except InputError as err:
             _fail(str(err))
-        table = Table(
-            title=f"vidforecast run on a generated 1280x720, 30 fps clip, 2 people: ms per video frame, "
-            f"medians of {p['repeats']} interleaved runs ('render' = decode + draw + composite + encode)"
-        )
-        stages = list(p["with_video"]["ms_per_frame"])
-        for col in ("mode", "real-time factor", "runs", *stages):
-            table.add_column(col, justify="right")
-        for mode in ("with_video", "no_video"):
-            r = p[mode]
-            table.add_row(
-                mode.replace("_", " "),
-                f"{r['realtime_factor']:.2f}",
-                " ".join(f"{x:.2f}" for x in r["realtime_factor_runs"]),
-                *(f"{r['ms_per_frame'].get(k, 0):.2f}" for k in stages),
-            )
-        _tables().print(table)
+        print_bench_tables({"pipeline": result["pipeline"]}, _tables())
     if json_out:
         _write_json_atomic(json_out, result)
     if update_card:
-        from vidforecast.evaluation.report import store_in_card
         from vidforecast.weights import DEFAULT_WEIGHTS
+        from vidforecast.weights import update_card as set_card_entry
 
-        store_in_card(weights or DEFAULT_WEIGHTS, result, key="benchmark")
+        set_card_entry(weights or DEFAULT_WEIGHTS, "benchmark", result)
 
 
 @app.command()
@@ -305,10 +290,10 @@ def run(
     quiet: bool = typer.Option(False, help="No progress bars."),
 ) -> None:
     """Forecast the next second of every person in VIDEO from its FrankMocap outputs."""
-    from vidforecast.pipeline import RunOptions, run_clip
+    from vidforecast.pipeline import RunOptions, default_output, run_clip
 
     if out is None and not no_video:
-        out = video.with_name(video.stem + "_forecast.mp4")
+        out = default_output(video)
     opts = RunOptions(
         out_video=None if no_video else out,
         json_out=json_out,
@@ -375,6 +360,25 @@ def info() -> None:
     from vidforecast.info import print_info
 
     print_info(Console())
+
+
+@app.command()
+def results(
+    out: list[Path] | None = typer.Option(
+        None, "--out", help="Page to fill (repeatable; default: docs/results.md, docs/performance.md, README.md)."
+    ),
+    weights_dir: Path | None = typer.Option(None, help="Folder of the model cards (default: the shipped weights)."),
+) -> None:
+    """Write the docs' results tables from the model cards (inside their <!-- results:NAME --> markers)."""
+    from vidforecast.results import DEFAULT_PAGES, write_results
+    from vidforecast.weights import WEIGHTS_DIR
+
+    try:
+        pages = write_results(list(out or DEFAULT_PAGES), weights_dir or WEIGHTS_DIR)
+    except InputError as err:
+        _fail(str(err))
+    for page, changed in pages:
+        console.print(f"{page}: {'updated' if changed else 'unchanged'}", highlight=False)
 
 
 def main() -> None:

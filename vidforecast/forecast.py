@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -16,6 +17,30 @@ from vidforecast.canonical import CanonicalFrame, frame_at, from_canonical, to_c
 from vidforecast.model import TwoChannelTransformer, pad_observation
 
 Recovery = Literal["model", "linear", "hold"]
+
+
+@dataclass
+class PersonForecasts:
+    """All forecasts of one tracked person (camera frame, OpenCV axes, metres, radians): what
+    the forecaster makes of a track, and what the renderer draws and the exporter writes.
+
+    frames: (K,) video frame index each forecast is made at; time_s: (K,)
+    observed_pose_aa: (K, 10, 72); observed_translation_m: (K, 10, 3); observed_filled: (K, 10) bool
+    forecast_time_s: (K, 25) absolute times; pose_aa: (K, 25, 72); translation_m: (K, 25, 3)
+    joints_m: (K, 25, 24, 3); joints_px: (K, 25, 24, 2)
+    """
+
+    person_id: int
+    frames: np.ndarray
+    time_s: np.ndarray
+    observed_pose_aa: np.ndarray
+    observed_translation_m: np.ndarray
+    observed_filled: np.ndarray
+    forecast_time_s: np.ndarray
+    pose_aa: np.ndarray
+    translation_m: np.ndarray
+    joints_m: np.ndarray
+    joints_px: np.ndarray
 
 
 def hold_fill(x: Tensor, missing: Tensor) -> Tensor:

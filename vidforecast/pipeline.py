@@ -4,6 +4,9 @@ read the video -> load its FrankMocap outputs -> track people -> global translat
 frame) -> upright world at 25 fps -> 2CH-TR forecast at every video frame -> render the
 observed (red) and forecast (green) skeletons over the frames -> annotated video and JSON.
 
+Everything the user gave is checked first (output folders, the renderer, the video, the
+weights), so a bad input is one sentence before any work, never a failure after it.
+
 Forecast timing: each track is resampled onto the shared 25 fps grid (multiples of 40 ms).
 The forecast shown at video frame f is the one made from the 10 grid samples ending at the
 last grid time at or before f's time (up to 40 ms earlier); its 25 frames follow at 40 ms.
@@ -12,6 +15,8 @@ last grid time at or before f's time (up to 40 ms earlier); its 25 frames follow
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,18 +27,19 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from vidforecast import skeleton as smpl
 from vidforecast.camera import Intrinsics, project
-from vidforecast.forecast import predict
-from vidforecast.inputs.frankmocap import find_mocap_dir, load_mocap
+from vidforecast.forecast import PersonForecasts, predict
+from vidforecast.inputs.frankmocap import MocapFrames, find_mocap_dir, load_mocap
 from vidforecast.io_utils import ensure_writable_folder
-from vidforecast.model import TwoChannelTransformer
+from vidforecast.model import ModelConfig, TwoChannelTransformer
 from vidforecast.motion import FPS
-from vidforecast.outputs.export import PersonForecasts, document, write_document
+from vidforecast.outputs.export import document, write_document
 from vidforecast.tracking import Track, track
-from vidforecast.trajectory import camera_to_world, resample_to, trajectory_of, world_to_camera
-from vidforecast.video import VideoInfo, probe, read_frames
+from vidforecast.trajectory import Resampled, camera_to_world, resample_to, trajectory_of, world_to_camera
+from vidforecast.video import VideoInfo, probe
 
 BATCH = 256
-HEAD_JOINT = smpl.JOINT_NAMES.index("head")
+# The window the forecasts' JSON schema holds (P = 75: SMPL pose + translation, N = 10, T' = 25).
+RUN_MODEL_SHAPE = ModelConfig()
 
 
 @dataclass
@@ -55,6 +61,8 @@ class RunOptions:
 
 @dataclass
 class ClipSummary:
+    """What one clip's run did and how long each stage took (``stage_s``: seconds by stage name)."""
+
     video: str
     persons: int = 0
     frames_forecast: int = 0
@@ -67,15 +75,73 @@ class ClipSummary:
     def realtime_factor(self) -> float:
         return self.video_s / self.wall_s if self.wall_s > 0 else float("inf")
 
+    @contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        """Time the block as stage ``name`` (ms per frame of each stage is what ``bench`` reports)."""
+        t0 = time.perf_counter()
+        yield
+        self.stage_s[name] = round(time.perf_counter() - t0, 3)
+
+
+def default_output(video: Path, out_dir: Path | None = None, suffix: str = ".mp4") -> Path:
+    """``<stem>_forecast.mp4`` (or ``suffix``) in ``out_dir``, else beside the video: the one place
+    output names are made, so ``run`` and ``batch`` name a clip's outputs alike."""
+    video = Path(video)
+    return (Path(out_dir) if out_dir is not None else video.parent) / f"{video.stem}_forecast{suffix}"
+
+
+def _check_outputs(opts: RunOptions) -> None:
+    """Fail before the work, not after it: the output folders are writable and, when a video is
+    wanted, the renderer works."""
+    for out in (opts.out_video, opts.json_out):
+        if out is not None:
+            ensure_writable_folder(Path(out))
+    if opts.out_video is not None:
+        from vidforecast.outputs.overlay import require_renderer
+
+        require_renderer("pass --no-video to forecast without drawing")
+
+
+def _load_model(opts: RunOptions, model: TwoChannelTransformer | None) -> tuple[TwoChannelTransformer, Path]:
+    """The model (``model`` if given, e.g. by ``bench``) and its weights file, checked for the
+    run's window before any FrankMocap pickle is read."""
+    from vidforecast.weights import DEFAULT_WEIGHTS, load_model
+
+    weights = Path(opts.weights) if opts.weights else DEFAULT_WEIGHTS
+    return model or load_model(weights, expect=RUN_MODEL_SHAPE), weights
+
+
+def _tracks(mocap: MocapFrames, info: VideoInfo, persons: tuple[int, ...] | None) -> list[Track]:
+    """The people of the clip with stable ids, only those asked for."""
+    tracks = track(mocap, info.fps)
+    return tracks if persons is None else [t for t in tracks if t.id in persons]
+
+
+def _world_grid(tr: Track, info: VideoInfo, intr: Intrinsics, focal_known: bool) -> Resampled:
+    """Global translation in the camera frame, then the upright world, resampled at 25 fps."""
+    traj = trajectory_of(tr, info.fps, intr, focal_known)
+    pose_w, trans_w = camera_to_world(traj.pose_aa, traj.translation_m)
+    return resample_to(pose_w, trans_w, traj.times_s, FPS)
+
+
+def _predict_batched(
+    model: TwoChannelTransformer, observed: torch.Tensor, missing: torch.Tensor
+) -> tuple[np.ndarray, np.ndarray]:
+    """Forecasts and recovered observations (world frame, float64) of all windows, ``BATCH`` at a time."""
+    fut, obs = [], []
+    for i in range(0, len(observed), BATCH):
+        f, o = predict(model, observed[i : i + BATCH], missing[i : i + BATCH], "model")
+        fut.append(f)
+        obs.append(o)
+    return torch.cat(fut).double().numpy(), torch.cat(obs).double().numpy()
+
 
 def forecast_track(
     model: TwoChannelTransformer, tr: Track, info: VideoInfo, intr: Intrinsics, focal_known: bool
 ) -> PersonForecasts | None:
     """All forecasts of one track, in the camera frame; None if it never has 10 frames of history."""
     c = model.config
-    traj = trajectory_of(tr, info.fps, intr, focal_known)
-    pose_w, trans_w = camera_to_world(traj.pose_aa, traj.translation_m)
-    grid = resample_to(pose_w, trans_w, traj.times_s, FPS)
+    grid = _world_grid(tr, info, intr, focal_known)
     if len(grid.times_s) < c.n_observed:
         return None
     first_grid = int(round(grid.times_s[0] * FPS))
@@ -88,14 +154,8 @@ def forecast_track(
     ends = np.unique(g)
     idx = ends[:, None] - np.arange(c.n_observed - 1, -1, -1)[None, :]
     motion = torch.from_numpy(np.concatenate([grid.pose_aa, grid.translation_m], axis=1)).float()
-    observed = motion[torch.from_numpy(idx)]
     missing = torch.from_numpy(~grid.observed[idx])[..., None].expand(-1, -1, 75)
-    fut, obs = [], []
-    for i in range(0, len(observed), BATCH):
-        f, o = predict(model, observed[i : i + BATCH], missing[i : i + BATCH], "model")
-        fut.append(f)
-        obs.append(o)
-    fut_w, obs_w = torch.cat(fut).double().numpy(), torch.cat(obs).double().numpy()
+    fut_w, obs_w = _predict_batched(model, motion[torch.from_numpy(idx)], missing)
     fut_pose, fut_trans = world_to_camera(fut_w[..., :72].reshape(-1, 72), fut_w[..., 72:].reshape(-1, 3))
     obs_pose, obs_trans = world_to_camera(obs_w[..., :72].reshape(-1, 72), obs_w[..., 72:].reshape(-1, 3))
     joints = smpl.forward_kinematics_np(fut_pose, fut_trans).reshape(len(ends), c.n_future, 24, 3)
@@ -117,137 +177,87 @@ def forecast_track(
     )
 
 
-def _observed_joints(p: PersonForecasts, rows: list[int]) -> np.ndarray:
-    """(frames, len(rows), 24, 3) camera-frame joints of the observed frames drawn, all at once."""
-    n = len(p.frames)
-    pose = p.observed_pose_aa[:, rows].reshape(-1, 72)
-    trans = p.observed_translation_m[:, rows].reshape(-1, 3)
-    return smpl.forward_kinematics_np(pose, trans).reshape(n, len(rows), 24, 3)
+def _forecast_all(
+    model: TwoChannelTransformer, tracks: list[Track], info: VideoInfo, intr: Intrinsics, opts: RunOptions
+) -> tuple[list[PersonForecasts], list[str]]:
+    """Every track's forecasts, and a note for each track too short to forecast."""
+    persons, notes = [], []
+    for tr in tracks:
+        p = forecast_track(model, tr, info, intr, opts.focal_px is not None)
+        if p is None:
+            notes.append(f"person {tr.id} skipped: under {model.config.n_observed} frames of history at 25 fps")
+        else:
+            persons.append(p)
+    return persons, notes
 
 
-def render_video(
-    video: Path,
-    out: Path,
-    info: VideoInfo,
-    intr: Intrinsics,
-    persons: list[PersonForecasts],
-    every: int,
-    progress: Progress | None,
-    show_ids: bool = True,
+def _render(
+    video: Path, opts: RunOptions, info: VideoInfo, intr: Intrinsics, persons: list[PersonForecasts], console: Console
 ) -> None:
-    from vidforecast.outputs.overlap import WriteBehind, read_ahead
-    from vidforecast.outputs.render import OBSERVED_RGBA, SkeletonRenderer, composite, draw_label, forecast_colours
-    from vidforecast.video import VideoWriter
+    """The annotated video, with a progress bar unless ``quiet``."""
+    from vidforecast.outputs.overlay import render_video
 
-    n_obs, n_fut = persons[0].observed_pose_aa.shape[1] if persons else 10, 25
-    fut_rows = list(range(every - 1, n_fut, every)) or [n_fut - 1]
-    obs_rows = list(range(n_obs - 1, -1, -every))[::-1]
-    colours = forecast_colours(len(fut_rows))
-    by_frame = [{int(f): k for k, f in enumerate(p.frames)} for p in persons]
-    observed = [_observed_joints(p, obs_rows) for p in persons]
-    task = progress.add_task("render", total=info.n_frames) if progress else None
-    with (
-        SkeletonRenderer(intr, smpl.PARENTS) as renderer,
-        VideoWriter(out, info.fps, info.width, info.height) as writer,
-    ):
-        last_key, overlay = None, None
-        with WriteBehind(writer.write) as write:
-            for f, frame in enumerate(read_ahead(read_frames(video))):
-                shown = [(i, index[f]) for i, index in enumerate(by_frame) if f in index]
-                # Video frames between two 25 fps forecast times show the same forecasts: the
-                # same drawing (1 frame in 6 at 30 fps, every other one at 50 or 60 fps).
-                key = tuple((i, float(persons[i].forecast_time_s[k, 0])) for i, k in shown)
-                if key != last_key:
-                    skeletons = []
-                    for i, k in shown:
-                        skeletons += [(j, OBSERVED_RGBA) for j in observed[i][k]]
-                        skeletons += [(persons[i].joints_m[k, r], col) for r, col in zip(fut_rows, colours)]
-                    overlay = renderer.render_crop(skeletons) if skeletons else None
-                    last_key = key
-                out_frame = composite(frame, overlay) if overlay is not None else frame
-                if show_ids:
-                    for i, k in shown:  # above the head of the last observed skeleton
-                        head = observed[i][k][-1][HEAD_JOINT] + [0.0, -0.25, 0.0]
-                        draw_label(out_frame, f"id {persons[i].person_id}", tuple(project(head, intr)))
-                write.put(out_frame)
-                if task is not None:
-                    progress.advance(task)
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
+    with Progress(*columns, console=console, transient=True, disable=opts.quiet) as progress:
+        render_video(Path(video), Path(opts.out_video), info, intr, persons, opts.every, progress, opts.show_ids)
+
+
+def _write_json(
+    video: Path, opts: RunOptions, info: VideoInfo, intr: Intrinsics, weights: Path, persons: list[PersonForecasts]
+) -> None:
+    """The forecasts' JSON document, with what made them: the video, the camera and the model."""
+    from vidforecast.weights import sha256_of
+
+    doc = document(
+        video={
+            "path": str(video),
+            "fps": info.fps,
+            "width": info.width,
+            "height": info.height,
+            "frames": info.n_frames,
+        },
+        camera={
+            "fx": intr.fx,
+            "fy": intr.fy,
+            "cx": intr.cx,
+            "cy": intr.cy,
+            "focal_source": "--focal" if opts.focal_px else "default sqrt(W^2 + H^2)",
+        },
+        model={"name": "2CH-TR", "weights": str(weights), "sha256": sha256_of(weights)},
+        forecast_fps=FPS,
+        persons=persons,
+        every=opts.json_every,
+    )
+    write_document(Path(opts.json_out), doc)
 
 
 def run_clip(
     video: Path, opts: RunOptions, console: Console | None = None, model: TwoChannelTransformer | None = None
 ) -> ClipSummary:
     """Run every stage on one video; raises :class:`InputError` on bad input (nothing half-written)."""
-    from vidforecast.weights import DEFAULT_WEIGHTS, load_model, sha256_of
-
     console = console or Console(stderr=True)
     start = time.perf_counter()
     summary = ClipSummary(video=str(video))
-    stage = lambda name, t0: summary.stage_s.__setitem__(name, round(time.perf_counter() - t0, 3))  # noqa: E731
-    for out in (opts.out_video, opts.json_out):  # fail before the work, not after it
-        if out is not None:
-            ensure_writable_folder(Path(out))
-    t0 = time.perf_counter()
-    info = probe(video)
-    mocap = load_mocap(opts.mocap_dir or find_mocap_dir(Path(video)), info.n_frames)
+    _check_outputs(opts)
+    with summary.stage("load"):
+        info = probe(video)
+        model, weights = _load_model(opts, model)
+        mocap = load_mocap(opts.mocap_dir or find_mocap_dir(Path(video)), info.n_frames)
     summary.notes += [f"skipped {name}: {reason}" for name, reason in mocap.skipped]
-    stage("load", t0)
-    t0 = time.perf_counter()
-    intr = Intrinsics.default(info.width, info.height, opts.focal_px)
-    tracks = track(mocap, info.fps)
-    if opts.persons is not None:
-        tracks = [t for t in tracks if t.id in opts.persons]
-    stage("track", t0)
-    t0 = time.perf_counter()
-    weights = Path(opts.weights) if opts.weights else DEFAULT_WEIGHTS
-    model = model or load_model(weights)
-    persons = []
-    for tr in tracks:
-        p = forecast_track(model, tr, info, intr, opts.focal_px is not None)
-        if p is None:
-            summary.notes.append(f"person {tr.id} skipped: under {model.config.n_observed} frames of history at 25 fps")
-        else:
-            persons.append(p)
-    stage("forecast", t0)
+    with summary.stage("track"):
+        intr = Intrinsics.default(info.width, info.height, opts.focal_px)
+        tracks = _tracks(mocap, info, opts.persons)
+    with summary.stage("forecast"):
+        persons, notes = _forecast_all(model, tracks, info, intr, opts)
+    summary.notes += notes
     summary.persons = len(persons)
     summary.frames_forecast = int(sum(len(p.frames) for p in persons))
     summary.video_s = info.n_frames / info.fps
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        console=console,
-        transient=True,
-        disable=opts.quiet,
-    ) as progress:
-        if opts.out_video is not None:
-            t0 = time.perf_counter()
-            render_video(Path(video), Path(opts.out_video), info, intr, persons, opts.every, progress, opts.show_ids)
-            stage("render", t0)
+    if opts.out_video is not None:
+        with summary.stage("render"):
+            _render(video, opts, info, intr, persons, console)
     if opts.json_out is not None:
-        t0 = time.perf_counter()
-        doc = document(
-            video={
-                "path": str(video),
-                "fps": info.fps,
-                "width": info.width,
-                "height": info.height,
-                "frames": info.n_frames,
-            },
-            camera={
-                "fx": intr.fx,
-                "fy": intr.fy,
-                "cx": intr.cx,
-                "cy": intr.cy,
-                "focal_source": "--focal" if opts.focal_px else "default sqrt(W^2 + H^2)",
-            },
-            model={"name": "2CH-TR", "weights": str(weights), "sha256": sha256_of(weights)},
-            forecast_fps=FPS,
-            persons=persons,
-            every=opts.json_every,
-        )
-        write_document(Path(opts.json_out), doc)
-        stage("json", t0)
+        with summary.stage("json"):
+            _write_json(video, opts, info, intr, weights, persons)
     summary.wall_s = time.perf_counter() - start
     return summary

@@ -14,11 +14,12 @@ cost that mixes
 
 A track that misses frames keeps its prediction and may take a detection up to ``max_gap_s``
 after its last one; for such a track the distance is also measured to its last box (the
-person may have stopped while hidden), plus a penalty, and the smaller one counts. Pairs beyond the gates
-(distance, size change) or above ``max_cost`` are never linked; an unlinked detection starts a
-new track. Tracks with fewer than ``min_frames`` detections (a spurious one-frame detection)
-are dropped. Ids count from 0 in order of first appearance (frame, then FrankMocap's list
-order within the frame), after dropping.
+person may have stopped while hidden), plus a penalty, and the smaller one counts. Pairs beyond
+the gates (distance, size change; they widen with the time unseen, see :class:`TrackerConfig`)
+or above ``max_cost`` are never linked; an unlinked detection starts a new track. Tracks with
+fewer than ``min_frames`` detections (a spurious one-frame detection) are dropped. Ids count
+from 0 in order of first appearance (frame, then FrankMocap's list order within the frame),
+after dropping.
 """
 
 from __future__ import annotations
@@ -31,7 +32,47 @@ from scipy.optimize import linear_sum_assignment
 from vidforecast.inputs.frankmocap import Detection, MocapFrames
 from vidforecast.rotations import aa_to_matrix
 
+# cost of a pair that must never be linked (beyond a gate or above max_cost)
 _INFEASIBLE = 1e6
+# at most this many recent boxes feed a track's constant-velocity prediction
+_PREDICT_MAX_BOXES = 8
+# box sides are clamped to this (pixels) so that a degenerate box still has a size
+_MIN_BOX_SIDE_PX = 1.0
+# sizes are clamped to this before their log is taken (a predicted size is never 0)
+_MIN_LOG_SIZE = 1e-6
+# slack (frames) on the gap test, so that a gap of exactly max_gap_s frames stays open
+_FRAME_EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """The tracker's tunables, with the defaults :func:`track` uses.
+
+    The first eight are :func:`track`'s keyword arguments (see there). The gates widen with the
+    time a track has been unseen, because a hidden person goes on moving and its box on changing:
+
+    dist_gate: largest centre distance (in box sizes) from the prediction for a track seen in
+        the previous frame; a pair further apart is never linked.
+    dist_gate_per_s: how much ``dist_gate`` widens per second unseen.
+    size_ratio_gate: largest ratio between the box sizes of a pair when no frame was missed
+        (the detector's boxes of one person rarely jump by more between frames).
+    size_gate_per_s: how much the |log size ratio| gate widens per second unseen.
+    w_gap: cost per second unseen, so that a track seen just before wins over a long-hidden one.
+    """
+
+    max_gap_s: float = 1.0
+    min_frames: int = 3
+    max_cost: float = 2.0
+    history_s: float = 0.5
+    w_iou: float = 0.5
+    w_size: float = 0.5
+    w_pose: float = 0.5
+    stop_penalty: float = 0.25
+    dist_gate: float = 0.35
+    dist_gate_per_s: float = 1.0
+    size_ratio_gate: float = 1.4
+    size_gate_per_s: float = 0.5
+    w_gap: float = 0.2
 
 
 @dataclass
@@ -53,6 +94,8 @@ class Track:
 
 @dataclass
 class _Open:
+    """A track being built: its boxes feed the prediction, its last pose the pose term."""
+
     order: int  # creation order, for numbering
     frames: list[int] = field(default_factory=list)
     boxes: list[np.ndarray] = field(default_factory=list)  # (cx, cy, w, h)
@@ -60,6 +103,7 @@ class _Open:
     rotmats: np.ndarray | None = None  # (24, 3, 3) of the last detection
 
     def add(self, frame: int, det: Detection, box: np.ndarray, rotmats: np.ndarray) -> None:
+        """Extend the track by one detection (frames arrive in increasing order)."""
         self.frames.append(frame)
         self.boxes.append(box)
         self.detections.append(det)
@@ -67,13 +111,13 @@ class _Open:
 
     def predict(self, frame: int, fps: float, history_s: float) -> np.ndarray:
         """Box (cx, cy, w, h) at ``frame``: a line through the recent centres and log sizes."""
-        f = np.asarray(self.frames[-8:], dtype=np.float64)
+        f = np.asarray(self.frames[-_PREDICT_MAX_BOXES:], dtype=np.float64)
         keep = f >= f[-1] - history_s * fps
         f = f[keep]
-        boxes = np.asarray(self.boxes[-8:])[keep]
+        boxes = np.asarray(self.boxes[-_PREDICT_MAX_BOXES:])[keep]
         if len(f) < 2:
             return boxes[-1].copy()
-        y = np.c_[boxes[:, :2], np.log(np.maximum(boxes[:, 2:], 1e-6))]
+        y = np.c_[boxes[:, :2], np.log(np.maximum(boxes[:, 2:], _MIN_LOG_SIZE))]
         fm = f.mean()
         slope = ((f - fm)[:, None] * (y - y.mean(0))).sum(0) / ((f - fm) ** 2).sum()
         pred = y.mean(0) + slope * (frame - fm)
@@ -81,12 +125,14 @@ class _Open:
 
 
 def _box(det: Detection) -> np.ndarray:
+    """(cx, cy, w, h) of a detection's bbox: centres move smoothly, corners do not when the size changes."""
     x, y, w, h = np.asarray(det.bbox_xywh, dtype=np.float64)
-    w, h = max(w, 1.0), max(h, 1.0)
+    w, h = max(w, _MIN_BOX_SIDE_PX), max(h, _MIN_BOX_SIDE_PX)
     return np.array([x + w / 2, y + h / 2, w, h])
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    """Intersection over union of two (cx, cy, w, h) boxes, for the overlap term of the cost."""
     ax0, ay0, ax1, ay1 = a[0] - a[2] / 2, a[1] - a[3] / 2, a[0] + a[2] / 2, a[1] + a[3] / 2
     bx0, by0, bx1, by1 = b[0] - b[2] / 2, b[1] - b[3] / 2, b[0] + b[2] / 2, b[1] + b[3] / 2
     iw = max(0.0, min(ax1, bx1) - max(ax0, bx0))
@@ -102,20 +148,112 @@ def _pose_angle(r1: np.ndarray, r2: np.ndarray) -> float:
 
 
 def _size(box: np.ndarray) -> float:
+    """A box's size, its longer side: stable when a limb sticks out sideways or the person bends."""
     return float(max(box[2], box[3]))
+
+
+def _rotmats(det: Detection) -> np.ndarray:
+    """(24, 3, 3) joint rotations of a detection, for the pose term of the cost."""
+    return aa_to_matrix(np.asarray(det.pose_aa, dtype=np.float64).reshape(24, 3))
+
+
+def _close_stale(open_tracks: list[_Open], closed: list[_Open], frame: int, max_gap_frames: float) -> list[_Open]:
+    """The tracks still open at ``frame``; those unseen for longer than the gap go to ``closed``."""
+    still = []
+    for tr in open_tracks:
+        (still if frame - tr.frames[-1] <= max_gap_frames + _FRAME_EPS else closed).append(tr)
+    return still
+
+
+def _pair_cost(
+    tr: _Open, pred: np.ndarray, frame: int, gap_s: float, box: np.ndarray, rots: np.ndarray, cfg: TrackerConfig
+) -> float:
+    """Cost of linking the detection (``box``, ``rots``) to ``tr`` predicted at ``pred``.
+
+    :data:`_INFEASIBLE` for a pair beyond the gates or above ``max_cost``.
+    """
+    norm = 0.5 * (_size(pred) + _size(box))
+    dist = np.linalg.norm(box[:2] - pred[:2]) / norm
+    size_change = abs(np.log(_size(box) / _size(pred)))
+    if frame - tr.frames[-1] > 1:  # missed frames: maybe it stopped while hidden
+        last = tr.boxes[-1]
+        norm_last = 0.5 * (_size(last) + _size(box))
+        stopped = np.linalg.norm(box[:2] - last[:2]) / norm_last + cfg.stop_penalty
+        if stopped < dist:
+            dist = stopped
+            size_change = min(size_change, abs(np.log(_size(box) / _size(last))))
+    if (
+        dist > cfg.dist_gate + cfg.dist_gate_per_s * gap_s
+        or size_change > np.log(cfg.size_ratio_gate) + cfg.size_gate_per_s * gap_s
+    ):
+        return _INFEASIBLE
+    c = (
+        dist
+        + cfg.w_iou * (1.0 - _iou(pred, box))
+        + cfg.w_size * size_change
+        + cfg.w_pose * _pose_angle(tr.rotmats, rots)
+        + cfg.w_gap * gap_s
+    )
+    return c if c <= cfg.max_cost else _INFEASIBLE
+
+
+def _cost_matrix(
+    open_tracks: list[_Open],
+    frame: int,
+    boxes: list[np.ndarray],
+    rots: list[np.ndarray],
+    fps: float,
+    cfg: TrackerConfig,
+) -> np.ndarray:
+    """(open tracks, detections) link costs at ``frame``, :data:`_INFEASIBLE` where not allowed."""
+    cost = np.full((len(open_tracks), len(boxes)), _INFEASIBLE)
+    for i, tr in enumerate(open_tracks):
+        gap_s = (frame - tr.frames[-1]) / fps
+        pred = tr.predict(frame, fps, cfg.history_s)
+        for j, box in enumerate(boxes):
+            cost[i, j] = _pair_cost(tr, pred, frame, gap_s, box, rots[j], cfg)
+    return cost
+
+
+def _assign(
+    open_tracks: list[_Open],
+    cost: np.ndarray,
+    frame: int,
+    dets: list[Detection],
+    boxes: list[np.ndarray],
+    rots: list[np.ndarray],
+) -> set[int]:
+    """Extend the open tracks by the cheapest one-to-one links; the indices of the linked detections."""
+    taken: set[int] = set()
+    if open_tracks:
+        rows, cols = linear_sum_assignment(cost)
+        for i, j in zip(rows, cols):
+            if cost[i, j] < _INFEASIBLE:
+                open_tracks[i].add(frame, dets[j], boxes[j], rots[j])
+                taken.add(j)
+    return taken
+
+
+def _numbered(tracks: list[_Open], min_frames: int) -> list[Track]:
+    """The tracks long enough to keep, numbered by first appearance (frame, then creation order)."""
+    kept = sorted((t for t in tracks if len(t.frames) >= min_frames), key=lambda t: (t.frames[0], t.order))
+    return [
+        Track(id=k, frames=np.asarray(t.frames, dtype=np.int64), detections=list(t.detections))
+        for k, t in enumerate(kept)
+    ]
 
 
 def track(
     mocap: MocapFrames,
     fps: float,
-    max_gap_s: float = 1.0,
-    min_frames: int = 3,
-    max_cost: float = 2.0,
-    history_s: float = 0.5,
-    w_iou: float = 0.5,
-    w_size: float = 0.5,
-    w_pose: float = 0.5,
-    stop_penalty: float = 0.25,
+    max_gap_s: float = TrackerConfig.max_gap_s,
+    min_frames: int = TrackerConfig.min_frames,
+    max_cost: float = TrackerConfig.max_cost,
+    history_s: float = TrackerConfig.history_s,
+    w_iou: float = TrackerConfig.w_iou,
+    w_size: float = TrackerConfig.w_size,
+    w_pose: float = TrackerConfig.w_pose,
+    stop_penalty: float = TrackerConfig.stop_penalty,
 ) -> list[Track]:
     """Tracks of the people in ``mocap`` (see the module docstring for the method).
 
@@ -131,66 +269,35 @@ def track(
     stop_penalty: added to the distance from the last box (the "stopped while hidden"
         hypothesis) of a track that missed frames, so that the prediction wins ties (two people
         who cross while both are hidden).
+    The gates and the gap cost are :class:`TrackerConfig`'s defaults.
     """
     if not fps > 0:
         raise ValueError(f"fps must be positive, not {fps}")
-    max_gap_frames = max_gap_s * fps
+    cfg = TrackerConfig(
+        max_gap_s=max_gap_s,
+        min_frames=min_frames,
+        max_cost=max_cost,
+        history_s=history_s,
+        w_iou=w_iou,
+        w_size=w_size,
+        w_pose=w_pose,
+        stop_penalty=stop_penalty,
+    )
     open_tracks: list[_Open] = []
     closed: list[_Open] = []
     n_made = 0
     for frame in sorted(mocap.frames):
+        open_tracks = _close_stale(open_tracks, closed, frame, cfg.max_gap_s * fps)
         dets = mocap.frames[frame]
-        still = []
-        for tr in open_tracks:
-            (still if frame - tr.frames[-1] <= max_gap_frames + 1e-9 else closed).append(tr)
-        open_tracks = still
         if not dets:
             continue
         boxes = [_box(d) for d in dets]
-        rots = [aa_to_matrix(np.asarray(d.pose_aa, dtype=np.float64).reshape(24, 3)) for d in dets]
-        cost = np.full((len(open_tracks), len(dets)), _INFEASIBLE)
-        for i, tr in enumerate(open_tracks):
-            gap_s = (frame - tr.frames[-1]) / fps
-            pred = tr.predict(frame, fps, history_s)
-            last = tr.boxes[-1]
-            for j, box in enumerate(boxes):
-                norm = 0.5 * (_size(pred) + _size(box))
-                dist = np.linalg.norm(box[:2] - pred[:2]) / norm
-                size_change = abs(np.log(_size(box) / _size(pred)))
-                if frame - tr.frames[-1] > 1:  # missed frames: maybe it stopped while hidden
-                    norm_last = 0.5 * (_size(last) + _size(box))
-                    stopped = np.linalg.norm(box[:2] - last[:2]) / norm_last + stop_penalty
-                    if stopped < dist:
-                        dist = stopped
-                        size_change = min(size_change, abs(np.log(_size(box) / _size(last))))
-                if dist > 0.35 + 1.0 * gap_s or size_change > np.log(1.4) + 0.5 * gap_s:
-                    continue
-                c = (
-                    dist
-                    + w_iou * (1.0 - _iou(pred, box))
-                    + w_size * size_change
-                    + w_pose * _pose_angle(tr.rotmats, rots[j])
-                    + 0.2 * gap_s
-                )
-                if c <= max_cost:
-                    cost[i, j] = c
-        taken = set()
-        if open_tracks:
-            rows, cols = linear_sum_assignment(cost)
-            for i, j in zip(rows, cols):
-                if cost[i, j] < _INFEASIBLE:
-                    open_tracks[i].add(frame, dets[j], boxes[j], rots[j])
-                    taken.add(j)
+        rots = [_rotmats(d) for d in dets]
+        taken = _assign(open_tracks, _cost_matrix(open_tracks, frame, boxes, rots, fps, cfg), frame, dets, boxes, rots)
         for j, det in enumerate(dets):
             if j not in taken:
                 tr = _Open(order=n_made)
                 n_made += 1
                 tr.add(frame, det, boxes[j], rots[j])
                 open_tracks.append(tr)
-    kept = sorted(
-        (t for t in closed + open_tracks if len(t.frames) >= min_frames), key=lambda t: (t.frames[0], t.order)
-    )
-    return [
-        Track(id=k, frames=np.asarray(t.frames, dtype=np.int64), detections=list(t.detections))
-        for k, t in enumerate(kept)
-    ]
+    return _numbered(closed + open_tracks, cfg.min_frames)

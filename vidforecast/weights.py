@@ -11,7 +11,7 @@ from pathlib import Path
 from safetensors.torch import load_file, save_file
 
 from vidforecast.errors import InputError
-from vidforecast.io_utils import atomic_path
+from vidforecast.io_utils import atomic_path, write_text_atomic
 from vidforecast.model import ModelConfig, TwoChannelTransformer
 
 
@@ -96,3 +96,14 @@ def sha256_of(path: Path) -> str:
 def read_card(weights: Path) -> dict | None:
     p = card_path(weights)
     return json.loads(p.read_text()) if p.exists() else None
+
+
+def update_card(weights: Path, key: str, value: dict) -> None:
+    """Set one top-level entry of the model card beside ``weights`` (a new card if it has none).
+
+    ``evaluate`` and ``bench`` write their figures into the cards that ship, so the card is
+    replaced in one rename: an interrupted write leaves the old card, never half of one.
+    """
+    card = read_card(weights) or {}
+    card[key] = value
+    write_text_atomic(card_path(weights), json.dumps(card, indent=2) + "\n")

@@ -14,19 +14,18 @@ from pathlib import Path
 
 import numpy as np
 
+from vidforecast.camera import SMPL_PELVIS_REST_M
 from vidforecast.datasets.source import read_bytes, stem_without_xz
 from vidforecast.errors import InputError
 from vidforecast.motion import SmplMotion
 from vidforecast.rotations import aa_to_matrix, matrix_to_aa
 
-# Pelvis rest position J0 (metres, the body model's own y-up frame) of the mean (zero-beta)
-# body.  The reference npz ``smplh52_skeleton_hisrepitself_simlpe.npz`` cannot give it: its
-# ``p3d0`` is pelvis-relative (``p3d0[0, 0]`` is exactly 0).  These numbers are the first row of
-# ``smpl_offsets`` in Stanford-TML/EDGE's ``vis.py`` (MIT; derived from the SMPL mean shape);
-# public AMASS-processing code uses the same root offset for zero-beta SMPL-H (to 4e-7 m).
-# The true J0 moves with betas and gender by about a centimetre: a constant offset of the
-# whole trajectory, which the model's lack of a body-model file at runtime makes us accept.
-PELVIS_REST_M = np.array([-0.00179506, -0.22333345, 0.02821913])
+# The pelvis rest position J0 of the mean (zero-beta) body is camera.SMPL_PELVIS_REST_M (metres,
+# the body model's own y-up frame; see there for its source).  The reference npz
+# ``smplh52_skeleton_hisrepitself_simlpe.npz`` cannot give it: its ``p3d0`` is pelvis-relative
+# (``p3d0[0, 0]`` is exactly 0).  The true J0 moves with betas and gender by about a centimetre:
+# a constant offset of the whole trajectory, which the model's lack of a body-model file at
+# runtime makes us accept.
 
 # AMASS is z-up: a rotation of -90 degrees about x takes +z to +y (and +y to -z).
 Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
@@ -73,7 +72,7 @@ def read_amass(path: str | Path) -> SmplMotion:
     # Otherwise SMPL joints 22, 23 (hands) stay zero: SMPL-H and SMPL-X replace that single
     # hand joint with finger chains (and SMPL-X puts jaw/eyes at 22-24), so no value maps onto it.
     pose_aa[:, :3] = matrix_to_aa(Z_UP_TO_Y_UP @ aa_to_matrix(poses[:, :3]))
-    pelvis = (trans + PELVIS_REST_M) @ Z_UP_TO_Y_UP.T
+    pelvis = (trans + SMPL_PELVIS_REST_M) @ Z_UP_TO_Y_UP.T
     return SmplMotion(
         pose_aa=pose_aa.astype(np.float32), translation_m=pelvis.astype(np.float32), fps=fps, name=stem_without_xz(path)
     )

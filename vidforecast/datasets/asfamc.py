@@ -32,7 +32,13 @@ from vidforecast.datasets.source import SourceMotion, SourceSkeleton, open_text
 from vidforecast.errors import InputError
 
 INCH_M = 0.0254
+# CMU's ASF files say ``:units length 0.45``: one length unit is 1/0.45 inch (5.644 cm). Their
+# AMC root positions, BVH conversions and exp-map text files all keep that unit.
+CMU_LENGTH_SCALE = 0.45
+CMU_UNIT_M = INCH_M / CMU_LENGTH_SCALE
 CMU_FPS = 120.0  # the CMU database records at 120 fps; AMC files do not say
+# Acclaim's root channels; ``order`` lists them in the order of the AMC values
+_ROOT_CHANNELS = ("TX", "TY", "TZ", "RX", "RY", "RZ")
 
 
 @dataclass(frozen=True)
@@ -150,48 +156,10 @@ def read_asf(path: str | Path) -> AsfSkeleton:
     for needed in ("root", "bonedata", "hierarchy"):
         if needed not in sec:
             raise InputError(path, f"is not an ASF file: it has no :{needed} section")
-    units = {ln.split()[0].lower(): ln.split()[1] for _, ln in sec.get("units", []) if len(ln.split()) >= 2}
-    try:
-        mass, length_scale = float(units.get("mass", 1.0)), float(units.get("length", 1.0))
-    except ValueError:
-        raise InputError(path, "the :units section holds a value that is not a number") from None
-    angle_unit = units.get("angle", "deg").lower()[:3]
-    if angle_unit not in ("deg", "rad") or not length_scale > 0:
-        raise InputError(path, f"has unsupported units (angle {angle_unit!r}, length {length_scale})")
-
-    root = {ln.split()[0].lower(): (n, ln.split()[1:]) for n, ln in sec["root"]}
-    root_order = tuple(t.upper() for t in root.get("order", (0, ["TX", "TY", "TZ", "RX", "RY", "RZ"]))[1])
-    if any(t not in ("TX", "TY", "TZ", "RX", "RY", "RZ") for t in root_order):
-        raise InputError(path, f"unknown channel in the root order {' '.join(root_order)!r}")
-    root_axis = "".join(root.get("axis", (0, ["XYZ"]))[1]).upper()
-    root_position = _floats(path, *root.get("position", (0, ["0", "0", "0"])), "root position")
-    root_orientation = _floats(path, *root.get("orientation", (0, ["0", "0", "0"])), "root orientation")
-
-    bones = {}
-    block: list[tuple[int, str]] | None = None
-    for n, line in sec["bonedata"]:
-        if line.lower() == "begin":
-            block = []
-        elif line.lower() == "end":
-            if block is None:
-                raise InputError(path, f"line {n}: 'end' without 'begin' in :bonedata")
-            bone = _parse_bone(path, block)
-            bones[bone.name] = bone
-            block = None
-        elif block is not None:
-            block.append((n, line))
-    if block is not None:
-        raise InputError(path, "a :bonedata 'begin' block is never closed with 'end'")
-
-    children: dict[str, tuple[str, ...]] = {}
-    for n, line in sec["hierarchy"]:
-        if line.lower() in ("begin", "end"):
-            continue
-        parent, *kids = line.split()
-        for name in [parent, *kids]:
-            if name != "root" and name not in bones:
-                raise InputError(path, f"line {n}: hierarchy names unknown bone {name!r}")
-        children[parent] = children.get(parent, ()) + tuple(kids)
+    mass, length_scale, angle_unit = _units(path, sec.get("units", []))
+    root_order, root_axis, root_position, root_orientation = _root(path, sec["root"])
+    bones = _bonedata(path, sec["bonedata"])
+    children = _hierarchy(path, sec["hierarchy"], bones)
     name = sec.get("name", [(0, "")])[0][1] if sec.get("name") else ""
     skel = AsfSkeleton(
         name=name,
@@ -210,6 +178,65 @@ def read_asf(path: str | Path) -> AsfSkeleton:
     if unreached := [b for b in bones if b not in reached]:
         raise InputError(path, f"bones {', '.join(unreached)} are not reached from the root in :hierarchy")
     return skel
+
+
+def _units(path: str | Path, lines: list[tuple[int, str]]) -> tuple[float, float, str]:
+    """(mass, length scale, "deg" or "rad") of the ``:units`` section; Acclaim's defaults where absent."""
+    units = {ln.split()[0].lower(): ln.split()[1] for _, ln in lines if len(ln.split()) >= 2}
+    try:
+        mass, length_scale = float(units.get("mass", 1.0)), float(units.get("length", 1.0))
+    except ValueError:
+        raise InputError(path, "the :units section holds a value that is not a number") from None
+    angle_unit = units.get("angle", "deg").lower()[:3]
+    if angle_unit not in ("deg", "rad") or not length_scale > 0:
+        raise InputError(path, f"has unsupported units (angle {angle_unit!r}, length {length_scale})")
+    return mass, length_scale, angle_unit
+
+
+def _root(path: str | Path, lines: list[tuple[int, str]]) -> tuple[tuple[str, ...], str, np.ndarray, np.ndarray]:
+    """(channel order, axis order, position, orientation) of the ``:root`` section, with Acclaim's defaults."""
+    root = {ln.split()[0].lower(): (n, ln.split()[1:]) for n, ln in lines}
+    root_order = tuple(t.upper() for t in root.get("order", (0, list(_ROOT_CHANNELS)))[1])
+    if any(t not in _ROOT_CHANNELS for t in root_order):
+        raise InputError(path, f"unknown channel in the root order {' '.join(root_order)!r}")
+    root_axis = "".join(root.get("axis", (0, ["XYZ"]))[1]).upper()
+    root_position = _floats(path, *root.get("position", (0, ["0", "0", "0"])), "root position")
+    root_orientation = _floats(path, *root.get("orientation", (0, ["0", "0", "0"])), "root orientation")
+    return root_order, root_axis, root_position, root_orientation
+
+
+def _bonedata(path: str | Path, lines: list[tuple[int, str]]) -> dict[str, AsfBone]:
+    """The bones of the ``:bonedata`` section's ``begin`` ... ``end`` blocks, by name."""
+    bones = {}
+    block: list[tuple[int, str]] | None = None
+    for n, line in lines:
+        if line.lower() == "begin":
+            block = []
+        elif line.lower() == "end":
+            if block is None:
+                raise InputError(path, f"line {n}: 'end' without 'begin' in :bonedata")
+            bone = _parse_bone(path, block)
+            bones[bone.name] = bone
+            block = None
+        elif block is not None:
+            block.append((n, line))
+    if block is not None:
+        raise InputError(path, "a :bonedata 'begin' block is never closed with 'end'")
+    return bones
+
+
+def _hierarchy(path: str | Path, lines: list[tuple[int, str]], bones: dict[str, AsfBone]) -> dict[str, tuple[str, ...]]:
+    """The ``:hierarchy`` section, parent -> children; a parent may take several lines."""
+    children: dict[str, tuple[str, ...]] = {}
+    for n, line in lines:
+        if line.lower() in ("begin", "end"):
+            continue
+        parent, *kids = line.split()
+        for name in [parent, *kids]:
+            if name != "root" and name not in bones:
+                raise InputError(path, f"line {n}: hierarchy names unknown bone {name!r}")
+        children[parent] = children.get(parent, ()) + tuple(kids)
+    return children
 
 
 def _parse_bone(path, block: list[tuple[int, str]]) -> AsfBone:

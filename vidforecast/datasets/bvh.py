@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from vidforecast.datasets.asfamc import CMU_UNIT_M, INCH_M
 from vidforecast.datasets.source import SourceMotion, SourceSkeleton, open_text
 from vidforecast.errors import InputError
 
@@ -36,9 +37,9 @@ _CHANNELS = {
 
 # Metres per file unit that a BVH is likely to use, and the typical "diameter" of a human
 # skeleton (longest joint-to-joint path along the bones, foot tip to finger tip: about
-# 2.0-2.1 m for Bandai-Namco and CMU).  The 0.0254/0.45 unit is CMU's ASF length unit,
+# 2.0-2.1 m for Bandai-Namco and CMU).  CMU_UNIT_M (1/0.45 inch) is CMU's ASF length unit,
 # which CMU's BVH conversions (01_01.bvh) keep: its offsets equal the ASF bone vectors.
-_UNIT_CANDIDATES_M = (1.0, 0.01, 0.001, 0.0254, 0.0254 / 0.45)
+_UNIT_CANDIDATES_M = (1.0, 0.01, 0.001, INCH_M, CMU_UNIT_M)
 _HUMAN_DIAMETER_M = 2.0
 # A non-root joint whose position channels move by more than this fraction of the skeleton
 # diameter is animated (it carries the trajectory), not a fixed bone offset.
@@ -120,85 +121,116 @@ def _parse_hierarchy(path: str | Path, lines: list[str]) -> list[_Joint]:
     toks = _tokens(lines)
     if not toks or toks[0][0].upper() != "HIERARCHY":
         raise InputError(path, "is not a BVH file: it does not start with HIERARCHY")
-    joints: list[_Joint] = []
-    stack: list[int] = []  # indices of the joints whose braces are open
-    i = 1
-
-    def need(k: int) -> tuple[str, int]:
-        if k >= len(toks):
-            raise InputError(path, "the HIERARCHY section ends in the middle of a joint")
-        return toks[k]
-
-    def number(k: int, what: str) -> float:
-        tok, ln = need(k)
-        try:
-            return float(tok)
-        except ValueError:
-            raise InputError(path, f"line {ln}: {what} expects a number, not {tok!r}") from None
-
-    while i < len(toks):
-        tok, ln = toks[i]
-        key = tok.upper()
-        if key in ("ROOT", "JOINT", "END"):
-            if key == "ROOT" and joints:
-                raise InputError(path, f"line {ln}: a second ROOT; only one skeleton per file is supported")
-            if key != "ROOT" and not stack:
-                raise InputError(path, f"line {ln}: {tok} outside any joint's braces (unbalanced braces)")
-            i += 1
-            name_parts = []
-            while need(i)[0] != "{":
-                name_parts.append(need(i)[0])
-                i += 1
-            if key == "END":
-                parent = joints[stack[-1]].name
-                name = f"{parent}_end"
-                while name in (j.name for j in joints):
-                    name += "_"
-            else:
-                name = " ".join(name_parts)
-                if not name:
-                    raise InputError(path, f"line {ln}: {tok} has no name")
-                if name in (j.name for j in joints):
-                    raise InputError(path, f"line {ln}: joint name {name!r} appears twice")
-            joints.append(_Joint(name=name, parent=stack[-1] if stack else -1, line=ln))
-            stack.append(len(joints) - 1)
-            i += 1  # past "{"
-        elif tok == "}":
-            if not stack:
-                raise InputError(path, f"line {ln}: '}}' without a matching '{{' (unbalanced braces)")
-            joint = joints[stack.pop()]
-            if joint.offset is None:
-                raise InputError(path, f"joint {joint.name} (line {joint.line}) has no OFFSET")
-            i += 1
-        elif key == "OFFSET" and stack:
-            joints[stack[-1]].offset = np.array([number(i + k, "OFFSET") for k in (1, 2, 3)])
-            i += 4
-        elif key == "CHANNELS" and stack:
-            count_tok, _ = need(i + 1)
-            if not count_tok.isdigit():
-                raise InputError(path, f"line {ln}: CHANNELS expects a count, not {count_tok!r}")
-            channels = []
-            for k in range(int(count_tok)):
-                ch, ch_ln = need(i + 2 + k)
-                if ch.lower() not in _CHANNELS:
-                    raise InputError(path, f"line {ch_ln}: unknown channel name {ch!r}")
-                channels.append(_CHANNELS[ch.lower()])
-            joints[stack[-1]].channels = channels
-            i += 2 + int(count_tok)
-        else:
-            raise InputError(path, f"line {ln}: unexpected {tok!r} in the HIERARCHY section")
-    if stack:
-        joint = joints[stack[-1]]
-        raise InputError(
-            path, f"unbalanced braces: the block of {joint.name} opened at line {joint.line} is never closed"
-        )
-    if not joints:
-        raise InputError(path, "has no ROOT joint")
+    joints = _HierarchyParser(path, toks).parse()
     column = 0
     for joint in joints:
         joint.first_column = column
         column += len(joint.channels)
     return joints
+
+
+@dataclass
+class _HierarchyParser:
+    """A cursor over the HIERARCHY tokens and the joints read so far, one method per keyword.
+
+    The cursor ``i`` starts past the ``HIERARCHY`` token; ``stack`` holds the indices of the
+    joints whose braces are open (the last one is the joint an OFFSET or CHANNELS belongs to).
+    """
+
+    path: str | Path
+    toks: list[tuple[str, int]]
+    joints: list[_Joint] = field(default_factory=list)
+    stack: list[int] = field(default_factory=list)
+    i: int = 1
+
+    def need(self, k: int) -> tuple[str, int]:
+        """Token ``k``; a file that ends inside a joint is refused rather than read half."""
+        if k >= len(self.toks):
+            raise InputError(self.path, "the HIERARCHY section ends in the middle of a joint")
+        return self.toks[k]
+
+    def number(self, k: int, what: str) -> float:
+        """Token ``k`` as a number, or an error naming its line."""
+        tok, ln = self.need(k)
+        try:
+            return float(tok)
+        except ValueError:
+            raise InputError(self.path, f"line {ln}: {what} expects a number, not {tok!r}") from None
+
+    def parse(self) -> list[_Joint]:
+        """All joints, checking that every brace is closed and that there is a ROOT."""
+        while self.i < len(self.toks):
+            tok, ln = self.toks[self.i]
+            key = tok.upper()
+            if key in ("ROOT", "JOINT", "END"):
+                self.open_joint(tok, ln)
+            elif tok == "}":
+                self.close_joint(ln)
+            elif key == "OFFSET" and self.stack:
+                self.joints[self.stack[-1]].offset = np.array([self.number(self.i + k, "OFFSET") for k in (1, 2, 3)])
+                self.i += 4
+            elif key == "CHANNELS" and self.stack:
+                self.read_channels(ln)
+            else:
+                raise InputError(self.path, f"line {ln}: unexpected {tok!r} in the HIERARCHY section")
+        if self.stack:
+            joint = self.joints[self.stack[-1]]
+            raise InputError(
+                self.path, f"unbalanced braces: the block of {joint.name} opened at line {joint.line} is never closed"
+            )
+        if not self.joints:
+            raise InputError(self.path, "has no ROOT joint")
+        return self.joints
+
+    def open_joint(self, tok: str, ln: int) -> None:
+        """``ROOT name {``, ``JOINT name {`` or ``End Site {``: a new joint under the open one."""
+        key = tok.upper()
+        if key == "ROOT" and self.joints:
+            raise InputError(self.path, f"line {ln}: a second ROOT; only one skeleton per file is supported")
+        if key != "ROOT" and not self.stack:
+            raise InputError(self.path, f"line {ln}: {tok} outside any joint's braces (unbalanced braces)")
+        self.i += 1
+        name_parts = []
+        while self.need(self.i)[0] != "{":
+            name_parts.append(self.need(self.i)[0])
+            self.i += 1
+        names = [j.name for j in self.joints]
+        if key == "END":  # End Sites are nameless; name them after their parent, unique
+            name = f"{self.joints[self.stack[-1]].name}_end"
+            while name in names:
+                name += "_"
+        else:
+            name = " ".join(name_parts)
+            if not name:
+                raise InputError(self.path, f"line {ln}: {tok} has no name")
+            if name in names:
+                raise InputError(self.path, f"line {ln}: joint name {name!r} appears twice")
+        self.joints.append(_Joint(name=name, parent=self.stack[-1] if self.stack else -1, line=ln))
+        self.stack.append(len(self.joints) - 1)
+        self.i += 1  # past "{"
+
+    def close_joint(self, ln: int) -> None:
+        """``}``: the open joint is complete, and must have had its OFFSET."""
+        if not self.stack:
+            raise InputError(self.path, f"line {ln}: '}}' without a matching '{{' (unbalanced braces)")
+        joint = self.joints[self.stack.pop()]
+        if joint.offset is None:
+            raise InputError(self.path, f"joint {joint.name} (line {joint.line}) has no OFFSET")
+        self.i += 1
+
+    def read_channels(self, ln: int) -> None:
+        """``CHANNELS n name...``: the open joint's channels, in the order of the MOTION columns."""
+        count_tok, _ = self.need(self.i + 1)
+        if not count_tok.isdigit():
+            raise InputError(self.path, f"line {ln}: CHANNELS expects a count, not {count_tok!r}")
+        channels = []
+        for k in range(int(count_tok)):
+            ch, ch_ln = self.need(self.i + 2 + k)
+            if ch.lower() not in _CHANNELS:
+                raise InputError(self.path, f"line {ch_ln}: unknown channel name {ch!r}")
+            channels.append(_CHANNELS[ch.lower()])
+        self.joints[self.stack[-1]].channels = channels
+        self.i += 2 + int(count_tok)
 
 
 def _parse_motion(path: str | Path, lines: list[str], motion_at: int, joints: list[_Joint]) -> tuple[float, np.ndarray]:

@@ -21,6 +21,7 @@ from vidforecast.datasets.catalog import DatasetSpec, dataset_by_name
 from vidforecast.datasets.retarget import retarget
 from vidforecast.errors import InputError
 from vidforecast.motion import FPS, SmplMotion
+from vidforecast.rotations import aa_to_matrix, matrix_to_aa, resample_linear, resample_rotations
 
 
 @dataclass
@@ -57,19 +58,26 @@ def default_cache_dir() -> Path:
     return Path(env) if env else Path.home() / ".cache" / "vidforecast" / "retargeted"
 
 
+def resample_motion(motion: SmplMotion, fps: float) -> SmplMotion:
+    """The motion at ``fps`` (float32): rotations by slerp per joint, translation linearly.
+
+    On :mod:`vidforecast.rotations`' time grid, which never runs past the last frame. Resamples
+    even at the motion's own rate (the slerp round trip also canonicalises the axis-angles).
+    """
+    rot = aa_to_matrix(np.asarray(motion.pose_aa, dtype=np.float64).reshape(-1, 24, 3))
+    rot = resample_rotations(rot, motion.fps, fps)
+    trans = resample_linear(np.asarray(motion.translation_m, dtype=np.float64), motion.fps, fps)
+    return SmplMotion(
+        matrix_to_aa(rot).reshape(-1, 72).astype(np.float32), trans.astype(np.float32), float(fps), motion.name
+    )
+
+
 def convert_file(spec: DatasetSpec, path: Path) -> ClipResult:
     """Read and retarget one file (raises :class:`InputError` on bad input)."""
     source = spec.read(path)
     if isinstance(source, SmplMotion):
-        from vidforecast.rotations import aa_to_matrix, matrix_to_aa, resample_linear, resample_rotations
-
-        rot = resample_rotations(aa_to_matrix(source.pose_aa.reshape(-1, 24, 3)), source.fps, FPS)
-        motion = SmplMotion(
-            matrix_to_aa(rot).reshape(-1, 72).astype(np.float32),
-            resample_linear(source.translation_m, source.fps, FPS).astype(np.float32),
-            FPS,
-            str(path),
-        )
+        motion = resample_motion(source, FPS)
+        motion.name = str(path)
         return ClipResult(str(path), spec.split_of(path), motion, np.zeros(0), 0.0)
     if source.n_frames < 2:
         raise InputError(path, "holds fewer than 2 frames of motion")

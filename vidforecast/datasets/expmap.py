@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vidforecast.datasets.asfamc import CMU_FPS, CMU_UNIT_M
 from vidforecast.datasets.source import (
     SourceMotion,
     SourceSkeleton,
@@ -32,12 +33,12 @@ from vidforecast.rotations import aa_to_matrix, rotation_between
 H36M_FPS = 50.0
 # Checked on the data: one step (ankle-separation period) takes 28-40 frames in the walking
 # clips of S1-S11, i.e. 0.56-0.8 s, a normal cadence only at 50 fps.
-CMU_FPS = 120.0
-# Checked on the data: walking steps take 64-73 frames (100-110 steps/min at 120 fps), and the
-# root then moves 1.0-1.4 m/s, the normal walking speed for these units.
-CMU_UNIT_M = 0.0254 / 0.45
-# The ASF length unit: ``:units length 0.45`` means 1/0.45 inch = 5.644 cm. Both the root
-# position column and the skeleton table below are in it (a stance foot stays put only then).
+# CMU_FPS (120, from asfamc): checked on the data, walking steps take 64-73 frames (100-110
+# steps/min at 120 fps), and the root then moves 1.0-1.4 m/s, the normal walking speed for
+# these units.
+# CMU_UNIT_M (from asfamc): the ASF length unit, ``:units length 0.45``, i.e. 1/0.45 inch =
+# 5.644 cm. Both the root position column and the skeleton table below are in it (a stance foot
+# stays put only then).
 
 # Human3.6M 32-joint tree. Parents and offsets (mm, in the parent's frame, rest pose y-up and
 # facing +z) from una-dinosauria/human-motion-prediction, src/forward_kinematics.py,

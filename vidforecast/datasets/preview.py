@@ -8,6 +8,7 @@ import cv2
 import numpy as np
 
 from vidforecast import skeleton as smpl
+from vidforecast.canonical import heading_of
 from vidforecast.datasets.catalog import spec_for_file
 from vidforecast.datasets.retarget import retarget
 from vidforecast.datasets.source import SourceMotion, source_forward_kinematics
@@ -54,8 +55,7 @@ def render_retarget_strip(motion_file: Path, out: Path, n_frames: int = 6) -> Pa
     canvas = np.full((h + 30, w, 3), 255, np.uint8)
     for col, f in enumerate(picks):
         # turn both so the body faces the viewer (+z), whatever its heading in the world
-        fwd = aa_to_matrix(result.pose_aa_source_fps[f, :3])[:, 2]
-        face = axis_rotation("y", -np.arctan2(fwd[0], fwd[2]))
+        face = axis_rotation("y", -heading_of(aa_to_matrix(result.pose_aa_source_fps[f, :3])))
         for row, view in enumerate(("front", "side")):
             for k, (pos, parents, color, left) in enumerate(
                 (

@@ -1,1 +1,10 @@
-"""Held-out evaluation: the SMPL protocol, the Human3.6M protocols, baselines and their tables."""
+"""Held-out evaluation: the SMPL protocol, the Human3.6M protocols, baselines and their tables.
+
+- ``horizons``: the future frames (and milliseconds) every table reports;
+- ``baselines``: zero-velocity and damped constant velocity, the reference forecasters;
+- ``evaluate`` and ``report``: the SMPL held-out splits (``--protocol smpl``) and their tables;
+- ``protocols``: the Human3.6M benchmark protocols (``h36m-euler``, ``h36m-3d``): registry,
+  forecasters, runner and table, on
+  ``h36m_data`` (subject folder, seeded test windows), ``h36m_angles`` (Euler-angle error) and
+  ``h36m_positions`` (32-joint forward kinematics, MPJPE).
+"""

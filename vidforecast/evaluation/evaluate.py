@@ -2,7 +2,7 @@
 
 Protocol (SMPL + translation, 25 fps): windows of N = 10 observed + T' = 25 future frames,
 every ``STRIDE`` frames of every held-out clip (at most ``MAX_WINDOWS`` per split, evenly
-spread). At 80/160/320/400/560/1000 ms (future frames 2, 4, 8, 10, 14, 25):
+spread). At 80/160/320/400/560/1000 ms (future frames 2, 4, 8, 10, 14, 25, :mod:`.horizons`):
 - MPJPE: mean over the 24 SMPL joints of the distance between predicted and true joints,
   both relative to their own pelvis (mean-shape skeleton), millimetres;
 - root: distance between predicted and true pelvis translation, millimetres;
@@ -23,22 +23,26 @@ import torch
 from torch import Tensor
 
 from vidforecast import skeleton as smpl
+from vidforecast.canonical import POSE_DIMS
 from vidforecast.datasets.convert import default_cache_dir
 from vidforecast.errors import InputError
 from vidforecast.evaluation.baselines import damped_constant_velocity, zero_velocity
-from vidforecast.forecast import predict
+from vidforecast.evaluation.horizons import HORIZON_INDICES, HORIZONS_MS
+from vidforecast.forecast import Recovery, predict
 from vidforecast.model import TwoChannelTransformer
 from vidforecast.torch_rotations import aa_to_matrix, rotation_angle
 from vidforecast.training.data import load_windows
 from vidforecast.training.masks import expand_mask, time_consistent_mask
 
-HORIZON_FRAMES = (2, 4, 8, 10, 14, 25)
-HORIZONS_MS = tuple(f * 40 for f in HORIZON_FRAMES)
 STRIDE = 10
 MAX_WINDOWS = 3000
 OCCLUSION_RATIOS = (0.4, 0.8)
 OCCLUSION_SEED = 1234
 TEST_SPLITS = ("h36m", "bandai_namco", "cmu_expmap")
+BATCH = 512  # windows per forward pass
+POSE, TRANS = slice(0, POSE_DIMS), slice(POSE_DIMS, POSE_DIMS + 3)  # a frame: 24 axis-angles, then the pelvis
+MM_PER_M = 1000.0
+DECIMALS = 2  # the tables' precision: finer differences are noise at these window counts
 
 
 @dataclass
@@ -50,24 +54,39 @@ class Errors:
     orient_deg: list[float]
 
 
+def _rounded(values: Tensor) -> list[float]:
+    return [round(float(v), DECIMALS) for v in values]
+
+
 def errors(pred: Tensor, truth: Tensor) -> Errors:
-    """pred, truth: (B, T', 75) world-frame forecasts."""
-    idx = [f - 1 for f in HORIZON_FRAMES]
+    """pred, truth: (B, T', 75) world-frame forecasts -> the three errors at each horizon."""
+    idx = list(HORIZON_INDICES)
     p, t = pred[:, idx].double(), truth[:, idx].double()
-    jp = smpl.forward_kinematics(p[..., :72]).joints_m
-    jt = smpl.forward_kinematics(t[..., :72]).joints_m
-    mpjpe = (jp - jt).norm(dim=-1).mean(dim=(0, 2)) * 1000
-    root = (p[..., 72:] - t[..., 72:]).norm(dim=-1).mean(0) * 1000
+    jp = smpl.forward_kinematics(p[..., POSE]).joints_m
+    jt = smpl.forward_kinematics(t[..., POSE]).joints_m
+    mpjpe = (jp - jt).norm(dim=-1).mean(dim=(0, 2)) * MM_PER_M
+    root = (p[..., TRANS] - t[..., TRANS]).norm(dim=-1).mean(0) * MM_PER_M
     orient = torch.rad2deg(rotation_angle(aa_to_matrix(p[..., :3]), aa_to_matrix(t[..., :3]))).mean(0)
-    r = lambda x: [round(float(v), 2) for v in x]  # noqa: E731
-    return Errors(r(mpjpe), r(root), r(orient))
+    return Errors(_rounded(mpjpe), _rounded(root), _rounded(orient))
 
 
-def _batched(fn: Callable[[Tensor], Tensor], x: Tensor, size: int = 512) -> Tensor:
+def _batched(fn: Callable[[Tensor], Tensor], x: Tensor, size: int = BATCH) -> Tensor:
+    """Bounded memory on the CPU: the splits hold up to MAX_WINDOWS windows."""
     return torch.cat([fn(x[i : i + size]) for i in range(0, len(x), size)])
 
 
-def evaluate_split(model: TwoChannelTransformer, windows: Tensor) -> dict[str, dict]:
+def _occluded_forecast(model: TwoChannelTransformer, recovery: Recovery) -> Callable[[Tensor], Tensor]:
+    """(B, N, 2 P) observed values and their missing mask side by side -> the forecast, so that
+    :func:`_batched` slices both together."""
+
+    def forecast(both: Tensor) -> Tensor:
+        n_values = both.shape[-1] // 2
+        return predict(model, both[..., :n_values], both[..., n_values:] > 0.5, recovery)[0]
+
+    return forecast
+
+
+def evaluate_split(model: TwoChannelTransformer, windows: Tensor) -> dict[str, dict[str, Errors]]:
     """All tables for one split's windows (B, N + T', 75)."""
     c = model.config
     obs, fut = windows[:, : c.n_observed], windows[:, c.n_observed :]
@@ -82,15 +101,15 @@ def evaluate_split(model: TwoChannelTransformer, windows: Tensor) -> dict[str, d
     for ratio in OCCLUSION_RATIOS:
         missing = expand_mask(torch.from_numpy(time_consistent_mask(len(obs), c.n_observed, ratio, rng)))
         both = torch.cat([obs, missing.to(obs.dtype)], dim=-1)
-        split = lambda rec: lambda ob: predict(model, ob[..., :75], ob[..., 75:] > 0.5, rec)[0]  # noqa: E731
         tables[f"occluded{int(ratio * 100)}"] = {
-            "2CH-TR (model recovery)": errors(_batched(split("model"), both), fut),
-            "2CH-TR (linear interpolation)": errors(_batched(split("linear"), both), fut),
+            "2CH-TR (model recovery)": errors(_batched(_occluded_forecast(model, "model"), both), fut),
+            "2CH-TR (linear interpolation)": errors(_batched(_occluded_forecast(model, "linear"), both), fut),
         }
     return tables
 
 
-def test_windows(name: str, cache_dir: Path, window: int) -> Tensor | None:
+def split_windows(name: str, cache_dir: Path, window: int) -> Tensor | None:
+    """The held-out windows of one cached data set (``<name>_test.npz``), None if it is not cached."""
     path = cache_dir / f"{name}_test.npz"
     if not path.exists():
         return None
@@ -101,16 +120,20 @@ def test_windows(name: str, cache_dir: Path, window: int) -> Tensor | None:
     return torch.from_numpy(ws.gather(starts))
 
 
+@torch.no_grad()
 def evaluate(
     model: TwoChannelTransformer, cache_dir: Path | None = None, splits: tuple[str, ...] = TEST_SPLITS
 ) -> dict:
     """``{"splits": {NAME: {"horizons_ms", "windows", "models": {MODEL: {metric: [...]}}}}}``; occluded
-    variants are splits named ``NAME@occluded40`` / ``NAME@occluded80``."""
+    variants are splits named ``NAME@occluded40`` / ``NAME@occluded80``.
+
+    No gradients are kept (evaluation only), inside this call alone: the caller's grad mode is
+    left as it was.
+    """
     cache_dir = cache_dir or default_cache_dir()
     out: dict = {"protocol": "smpl-trans-25fps", "horizons_ms": list(HORIZONS_MS), "splits": {}}
-    torch.set_grad_enabled(False)
     for name in splits:
-        windows = test_windows(name, cache_dir, model.config.n_frames)
+        windows = split_windows(name, cache_dir, model.config.n_frames)
         if windows is None:
             continue
         for table, models in evaluate_split(model, windows).items():

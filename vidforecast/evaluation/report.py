@@ -2,14 +2,8 @@
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 from rich.console import Console
 from rich.table import Table
-
-from vidforecast.io_utils import write_text_atomic
-from vidforecast.weights import card_path
 
 METRICS = (("mpjpe_mm", "MPJPE mm"), ("root_mm", "root mm"), ("orient_deg", "orient deg"))
 
@@ -26,10 +20,3 @@ def print_tables(result: dict, console: Console | None = None) -> None:
             for key, label in METRICS:
                 table.add_row(model, label, *(f"{v:.1f}" if "mm" in key else f"{v:.2f}" for v in metrics[key]))
         console.print(table)
-
-
-def store_in_card(weights: Path, result: dict, key: str = "evaluation") -> None:
-    path = card_path(weights)
-    card = json.loads(path.read_text()) if path.exists() else {}
-    card[key] = result
-    write_text_atomic(path, json.dumps(card, indent=2) + "\n")

@@ -250,12 +250,32 @@ def load_mocap(folder: Path, n_video_frames: int | None = None) -> MocapFrames:
     body-demo and frank-demo outputs mixed in one folder; two files for one frame.
     """
     folder = Path(folder)
+    files = _prediction_files(folder)
+    indices, from_names = _frame_indices(files)
+    _check_indices(files, indices, from_names, n_video_frames)
+    read = _read_files(files, indices)
+    _check_usable(folder, files, read)
+    return MocapFrames(
+        folder=folder,
+        n_frames_hint=n_video_frames,
+        frames=read.frames,
+        skipped=read.skipped,
+        demo_type=next(iter(read.types)),
+    )
+
+
+def _prediction_files(folder: Path) -> list[Path]:
+    """The folder's ``*_prediction_result.pkl`` files, sorted; hidden files (``._*`` of macOS) are not ours."""
     if not folder.is_dir():
         raise InputError(folder, "is not a folder" if folder.exists() else "does not exist")
     files = sorted(p for p in folder.iterdir() if p.name.endswith(SUFFIX) and not p.name.startswith("."))
     if not files:
         raise InputError(folder, f"holds no FrankMocap *{SUFFIX} files")
-    indices, from_names = _frame_indices(files)
+    return files
+
+
+def _check_indices(files: list[Path], indices: dict[Path, int], from_names: bool, n_video_frames: int | None) -> None:
+    """Refuse two files for one frame, and frames the video does not have (the wrong video's outputs)."""
     seen: dict[int, Path] = {}
     for f in files:
         if indices[f] in seen:
@@ -269,43 +289,56 @@ def load_mocap(folder: Path, n_video_frames: int | None = None) -> MocapFrames:
                     f, f"is for {what}, but the video has only {n_video_frames} frames (0 to {n_video_frames - 1})"
                 )
 
-    frames: dict[int, list[Detection]] = {}
-    skipped: list[tuple[str, str]] = []
-    types: dict[str, Path] = {}
-    hand_files: list[Path] = []
+
+@dataclass
+class _FolderRead:
+    """What reading a folder's files gave, kept together so the folder-level checks can see it all.
+
+    frames: frame index -> detections of the readable files. skipped: (file name, reason) of the
+    others, first_error the first of them. types: demo type -> the first file of that type.
+    hand_files: the files refused as hand-demo outputs.
+    """
+
+    frames: dict[int, list[Detection]] = field(default_factory=dict)
+    skipped: list[tuple[str, str]] = field(default_factory=list)
+    types: dict[str, Path] = field(default_factory=dict)
+    hand_files: list[Path] = field(default_factory=list)
     first_error: tuple[str, str] | None = None
+
+
+def _read_files(files: list[Path], indices: dict[Path, int]) -> _FolderRead:
+    """Read every file in frame order; an unusable one is skipped with its reason, not fatal."""
+    read = _FolderRead()
     for f in sorted(files, key=lambda p: indices[p]):
         try:
             demo_type, detections = read_frame_file(f)
         except InputError as err:
             if err.problem == HAND_PROBLEM:
-                hand_files.append(f)
-            skipped.append((f.name, err.problem))
-            first_error = first_error or skipped[-1]
+                read.hand_files.append(f)
+            read.skipped.append((f.name, err.problem))
+            read.first_error = read.first_error or read.skipped[-1]
             continue
-        types.setdefault(demo_type, f)
-        frames[indices[f]] = detections
-    if not frames:
-        if hand_files and len(hand_files) == len(files):
+        read.types.setdefault(demo_type, f)
+        read.frames[indices[f]] = detections
+    return read
+
+
+def _check_usable(folder: Path, files: list[Path], read: _FolderRead) -> None:
+    """Refuse a folder with no readable file, or with the outputs of two different demos."""
+    if not read.frames:
+        if read.hand_files and len(read.hand_files) == len(files):
             raise InputError(
-                folder, f"holds FrankMocap hand-demo outputs only (e.g. {hand_files[0].name}); {NEEDS_BODY}"
+                folder, f"holds FrankMocap hand-demo outputs only (e.g. {read.hand_files[0].name}); {NEEDS_BODY}"
             )
-        assert first_error is not None
+        assert read.first_error is not None
         raise InputError(
             folder,
             f"has no readable FrankMocap prediction file: all {len(files)} failed "
-            f"(first: {first_error[0]} {first_error[1]})",
+            f"(first: {read.first_error[0]} {read.first_error[1]})",
         )
-    if len(types) > 1:
+    if len(read.types) > 1:
         raise InputError(
             folder,
-            f"mixes FrankMocap body-demo and frank-demo outputs ({types['body'].name} is "
-            f"'body', {types['frank'].name} is 'frank'); keep one run per folder",
+            f"mixes FrankMocap body-demo and frank-demo outputs ({read.types['body'].name} is "
+            f"'body', {read.types['frank'].name} is 'frank'); keep one run per folder",
         )
-    return MocapFrames(
-        folder=folder,
-        n_frames_hint=n_video_frames,
-        frames=frames,
-        skipped=skipped,
-        demo_type=next(iter(types)),
-    )

@@ -1,10 +1,17 @@
-"""Write FrankMocap-format prediction pickles (for tests and the synthetic demo sample).
+"""Write FrankMocap-format prediction pickles (tests, the synthetic demo sample, pose estimators).
 
 The layout follows FrankMocap's ``mocap_utils/demo_utils.py`` ``save_pred_to_pkl`` with the
 per-person dicts of ``bodymocap/body_mocap_api.py`` ``BodyMocap.regress`` (body demo) and
 ``integration/copy_and_paste.py`` ``integration_copy_paste`` (frank demo); see
 ``docs/frankmocap_format.md``. Nothing here comes from a real output: the mesh topology
 (``faces``) and the image crop are generated placeholders, never SMPL's.
+
+Anything that has a person in the camera frame (SMPL pose with a camera-frame global
+orientation, camera-frame joints, a detector box) and must write it the way FrankMocap would
+finds the conversions here: the crop of a box (:func:`crop_of_bbox`, :func:`crop_window`), the
+body space FrankMocap's camera maps (:func:`body_space`), the weak-perspective camera of the crop
+(:func:`fit_weak_perspective`), the crop-relative global orientation (:func:`orientation_in_crop`)
+and the 49 image joints (:data:`JOINTS49_FROM_SMPL`).
 """
 
 from __future__ import annotations
@@ -12,14 +19,37 @@ from __future__ import annotations
 import pickle
 from collections import OrderedDict
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
+from vidforecast.camera import (
+    IMG_RES,
+    SMPL_PELVIS_REST_M,
+    SMPL_TO_JOINTS49,
+    Intrinsics,
+    crop_geometry,
+    crop_ray_rotation,
+)
 from vidforecast.io_utils import atomic_path
-from vidforecast.rotations import aa_to_matrix
+from vidforecast.rotations import aa_to_matrix, matrix_to_aa
 
-IMG_RES = 224
+# For each of FrankMocap's 49 joints (docs/frankmocap_format.md, "Joints"): the SMPL joint whose
+# projection stands for it, HEAD_TOP (one past SMPL's 24) for the top of the head. Exact for the
+# 14 of camera.SMPL_TO_JOINTS49 (checked below), the nearest SMPL joint for the others.
+HEAD_TOP = 24
+JOINTS49_FROM_SMPL = np.array(
+    [15, 12, 17, 19, 21, 16, 18, 20, 0, 2, 5, 8, 1, 4, 7]  # 0-14 OpenPose: nose .. LAnkle
+    + [15, 15, 15, 15]  # 15-18 eyes, ears
+    + [10, 10, 7, 11, 11, 8]  # 19-24 toes, heels
+    + [8, 5, 2, 1, 4, 7, 21, 19, 17, 16, 18, 20]  # 25-36 LSP limbs
+    + [12, HEAD_TOP, 0, 9, 6, 15, 15]  # 37-43 neck, head top, pelvis, thorax, spine, jaw, head
+    + [15, 15, 15, 15, 15]  # 44-48 nose, eyes, ears
+)
+assert len(JOINTS49_FROM_SMPL) == 49
+assert all(JOINTS49_FROM_SMPL[k] == j for j, k in SMPL_TO_JOINTS49.items())
+
 N_FACES = {"smpl": 13776, "smplx": 20908}
 N_VERTS = {"smpl": 6890, "smplx": 10475}
 # the private key person_from_params uses to carry the detector's bbox to body_bbox_list
@@ -39,6 +69,66 @@ def crop_of_bbox(bbox_xywh: np.ndarray, res: int = IMG_RES) -> tuple[np.ndarray,
     bottom_right = np.trunc(centre + side / 2).astype(np.int64)
     crop_side = int(bottom_right[1] - top_left[1])
     return top_left, res / max(crop_side, 1)
+
+
+def crop_window(bbox_xywh: np.ndarray) -> tuple[np.ndarray, float]:
+    """(crop centre (2,) px, crop side px) of a bbox's crop, exactly as a reader of the file finds them.
+
+    The crop of :func:`crop_of_bbox` read back through :func:`vidforecast.camera.crop_geometry`, so
+    a weak camera fitted in this window is the one the reader applies.
+    """
+    top_left, ratio = crop_of_bbox(bbox_xywh)
+    return crop_geometry(SimpleNamespace(bbox_top_left=top_left, bbox_scale_ratio=ratio))
+
+
+def body_space(joints_cam: np.ndarray) -> np.ndarray:
+    """(J, 3) camera-frame joints (SMPL order, pelvis first) -> FrankMocap's body space.
+
+    SMPL's model space as FrankMocap's camera maps it: the pelvis sits at
+    ``camera.SMPL_PELVIS_REST_M`` (J0), not at the origin (see :mod:`vidforecast.camera`).
+    """
+    joints = np.asarray(joints_cam, dtype=np.float64)
+    return joints - joints[0] + SMPL_PELVIS_REST_M
+
+
+def fit_weak_perspective(
+    joints_rel_cam: np.ndarray, joints_px: np.ndarray, crop_centre: np.ndarray, crop_side: float
+) -> np.ndarray:
+    """Least-squares weak-perspective camera ``[s, tx, ty]`` of a crop, FrankMocap's convention.
+
+    Finds s, tx, ty minimising the pixel error of ``u = c + (b/2) (s X[:2] + [tx, ty])`` over the
+    joints: joints_rel_cam (J, 3) body-space points (metres, camera axes; only x and y enter),
+    joints_px (J, 2) their observed pixels, crop_centre c (2,), crop_side b (pixels). Joints with
+    a non-finite value are ignored; at least two must remain, not all at one point. Exact (to
+    rounding) when the pixels are such a projection; for a perspective image it gives the weak
+    camera closest to it.
+    """
+    X = np.asarray(joints_rel_cam, dtype=np.float64)
+    u = np.asarray(joints_px, dtype=np.float64)
+    if X.ndim != 2 or X.shape[1] != 3 or u.shape != (X.shape[0], 2):
+        raise ValueError(f"joints_rel_cam must be (J, 3) and joints_px (J, 2), got {X.shape} and {u.shape}")
+    half = 0.5 * float(crop_side)
+    if not half > 0:
+        raise ValueError(f"crop_side must be positive, not {crop_side}")
+    ok = np.isfinite(X).all(axis=1) & np.isfinite(u).all(axis=1)
+    X, q = X[ok, :2], (u[ok] - np.asarray(crop_centre, dtype=np.float64).reshape(1, 2)) / half
+    if len(X) < 2 or np.ptp(X, axis=0).max() <= 0:
+        raise ValueError("need at least two distinct finite joints to fit a weak-perspective camera")
+    # q = s X + t: centre both sides, s from the centred parts, t from the means
+    xm, qm = X.mean(axis=0), q.mean(axis=0)
+    s = float(np.sum((X - xm) * (q - qm)) / np.sum((X - xm) ** 2))
+    t = qm - s * xm
+    return np.array([s, t[0], t[1]])
+
+
+def orientation_in_crop(global_orient_aa: np.ndarray, crop_centre: np.ndarray, intr: Intrinsics) -> np.ndarray:
+    """(3,) camera-frame global orientation -> as FrankMocap's regressor gives it, seen through the crop.
+
+    ``R_ray.T @ R_cam`` with ``R_ray = camera.crop_ray_rotation(crop centre)``: the regressor saw
+    only the crop, and the reader (``trajectory_of``) applies ``R_ray @`` to get ``R_cam`` back.
+    """
+    r_ray = crop_ray_rotation(crop_centre, intr)
+    return matrix_to_aa(r_ray.T @ aa_to_matrix(global_orient_aa))
 
 
 def person_from_params(

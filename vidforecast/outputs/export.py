@@ -7,11 +7,14 @@ schema`` prints it). Arrays are rounded (metres to 0.1 mm, radians to 1e-5, pixe
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:  # the forecaster's output; imported for types only, so `vidforecast schema` loads no torch
+    from vidforecast.forecast import PersonForecasts
 
 SCHEMA_VERSION = "1.0"
 
@@ -25,29 +28,6 @@ def validate(doc: dict) -> None:
     import jsonschema
 
     jsonschema.validate(doc, schema())
-
-
-@dataclass
-class PersonForecasts:
-    """All forecasts of one tracked person (camera frame, OpenCV axes, metres, radians).
-
-    frames: (K,) video frame index each forecast is made at; time_s: (K,)
-    observed_pose_aa: (K, 10, 72); observed_translation_m: (K, 10, 3); observed_filled: (K, 10) bool
-    forecast_time_s: (K, 25) absolute times; pose_aa: (K, 25, 72); translation_m: (K, 25, 3)
-    joints_m: (K, 25, 24, 3); joints_px: (K, 25, 24, 2)
-    """
-
-    person_id: int
-    frames: np.ndarray
-    time_s: np.ndarray
-    observed_pose_aa: np.ndarray
-    observed_translation_m: np.ndarray
-    observed_filled: np.ndarray
-    forecast_time_s: np.ndarray
-    pose_aa: np.ndarray
-    translation_m: np.ndarray
-    joints_m: np.ndarray
-    joints_px: np.ndarray
 
 
 def _r(a: np.ndarray, decimals: int) -> list:

@@ -1,9 +1,9 @@
-"""Offscreen 3D skeletons over video frames: joints as spheres, bones as cylinders.
+"""The offscreen OpenGL renderer: skeletons drawn into an RGBA overlay with pyrender on OSMesa.
 
-Rendering uses pyrender on OSMesa (software OpenGL, no display or GPU needed). All skeletons
-of a frame become one vertex/index array built with numpy (a unit sphere and a unit cylinder,
-instanced by numpy transforms), lit per vertex in numpy (:func:`shade`) and drawn as one unlit
-pyrender mesh with per-vertex colours: one draw call per frame, however many skeletons.
+Rendering uses pyrender on OSMesa (software OpenGL, no display or GPU needed). The skeletons of
+a frame arrive as one mesh with per-vertex colours (:mod:`vidforecast.outputs.mesh` builds and
+lights it in numpy) and are drawn unlit: one draw call per frame, however many skeletons. The
+overlay is composited onto the frame by :mod:`vidforecast.outputs.composite`.
 
 Coordinates: joints are given in the camera frame with OpenCV axes (x right, y down, z
 forward), metres; :class:`Camera` is the matching pinhole. pyrender uses OpenGL axes (y up, z
@@ -20,12 +20,15 @@ import ctypes
 import functools
 import os
 import re
-from dataclasses import dataclass
+from collections.abc import Hashable
+from types import ModuleType
+from typing import Any
 
-import cv2
 import numpy as np
 
 from vidforecast.camera import Intrinsics
+from vidforecast.outputs.composite import OverlayCrop
+from vidforecast.outputs.mesh import SkeletonStyle, shade, skeleton_geometry
 
 # pyrender picks its OpenGL platform from this variable, and PyOpenGL reads it once, on its
 # first import: it must be set before anything imports OpenGL. A user's own choice (e.g. "egl"
@@ -34,219 +37,13 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 
 RGBA = tuple[float, float, float, float]
 
-OBSERVED_RGBA: RGBA = (0.90, 0.08, 0.08, 1.0)
-# forecast skeletons: light green at the first shown future step -> dark green at the last (1 s)
-FORECAST_LIGHT_RGBA: RGBA = (0.55, 1.00, 0.45, 1.0)
-FORECAST_DARK_RGBA: RGBA = (0.00, 0.42, 0.05, 1.0)
-
-# vertex lighting (see shade()): a light above, left of and behind the camera, OpenCV axes
-LIGHT_DIR_CV = np.array([-0.35, -0.6, -0.72]) / np.linalg.norm([-0.35, -0.6, -0.72])  # towards the light
-AMBIENT, DIFFUSE, SPECULAR = 0.45, 0.7, 0.25
 # OpenCV camera axes -> OpenGL camera axes (a rotation: triangle winding is kept)
 CV_TO_GL = np.array([1.0, -1.0, -1.0])
 Z_NEAR_M, Z_FAR_M = 0.05, 200.0
 Camera = Intrinsics  # the renderer draws with the same pinhole the translation stage uses
 
 
-@dataclass
-class SkeletonStyle:
-    joint_radius_m: float = 0.025
-    bone_radius_m: float = 0.012
-    # icosphere: 42 vertices per joint; at 720p a joint is ~15 px across, and 2 (162
-    # vertices) looks the same while costing ~1.7x the frame time under software OpenGL
-    sphere_subdivisions: int = 1
-    cylinder_sections: int = 12
-
-
-def forecast_colours(n_future_shown: int) -> list[RGBA]:
-    """Colours for the forecast skeletons shown, nearest future first: light green -> dark green.
-
-    The observed past is drawn in :data:`OBSERVED_RGBA` (red).
-    """
-    if n_future_shown <= 0:
-        return []
-    light, dark = np.array(FORECAST_LIGHT_RGBA), np.array(FORECAST_DARK_RGBA)
-    if n_future_shown == 1:
-        return [tuple(float(x) for x in dark)]
-    t = np.linspace(0.0, 1.0, n_future_shown)[:, None]
-    return [tuple(float(x) for x in row) for row in (1 - t) * light + t * dark]
-
-
-@dataclass
-class OverlayCrop:
-    """The part of an RGBA overlay that can hold drawing: ``rgba`` (h, w, 4) uint8 whose top-left
-    pixel is at column ``x0``, row ``y0`` of the frame. Everything outside it is transparent."""
-
-    x0: int
-    y0: int
-    rgba: np.ndarray
-
-    def full(self, width: int, height: int) -> np.ndarray:
-        """The whole overlay, (height, width, 4) uint8."""
-        out = np.zeros((height, width, 4), np.uint8)
-        h, w = self.rgba.shape[:2]
-        out[self.y0 : self.y0 + h, self.x0 : self.x0 + w] = self.rgba
-        return out
-
-
-def composite(frame_bgr: np.ndarray, overlay: np.ndarray | OverlayCrop) -> np.ndarray:
-    """Alpha-composite an RGBA uint8 overlay (the frame's size, or an :class:`OverlayCrop` inside
-    it) onto a BGR uint8 frame; returns a new BGR uint8 frame."""
-    frame = np.asarray(frame_bgr)
-    crop = overlay if isinstance(overlay, OverlayCrop) else OverlayCrop(0, 0, np.asarray(overlay))
-    over = crop.rgba
-    if frame.ndim != 3 or frame.shape[2] != 3 or over.ndim != 3 or over.shape[2] != 4:
-        raise ValueError(f"frame must be (H, W, 3) and overlay (h, w, 4), got {frame.shape} and {over.shape}")
-    if not isinstance(overlay, OverlayCrop) and over.shape[:2] != frame.shape[:2]:
-        raise ValueError(f"a full overlay must have the frame's size, got {frame.shape} and {over.shape}")
-    if (
-        crop.x0 < 0
-        or crop.y0 < 0
-        or crop.y0 + over.shape[0] > frame.shape[0]
-        or crop.x0 + over.shape[1] > frame.shape[1]
-    ):
-        raise ValueError(
-            f"overlay crop {over.shape[1]}x{over.shape[0]} at ({crop.x0}, {crop.y0}) does not fit a frame of {frame.shape[1]}x{frame.shape[0]}"
-        )
-    if frame.dtype != np.uint8 or over.dtype != np.uint8:
-        raise ValueError(f"frame and overlay must be uint8, got {frame.dtype} and {over.dtype}")
-    out = frame.copy()
-    alpha = np.ascontiguousarray(over[..., 3])
-    bx, by, bw, bh = cv2.boundingRect(alpha)  # of the pixels drawn on
-    if bw == 0 or bh == 0:
-        return out
-    a = alpha[by : by + bh, bx : bx + bw]
-    fg = cv2.cvtColor(np.ascontiguousarray(over[by : by + bh, bx : bx + bw]), cv2.COLOR_RGBA2BGR)
-    box = np.s_[crop.y0 + by : crop.y0 + by + bh, crop.x0 + bx : crop.x0 + bx + bw]
-    if cv2.countNonZero(cv2.inRange(a, 1, 254)) == 0:  # opaque skeletons (the usual case): a masked copy
-        out[box] = cv2.copyTo(fg, a, out[box])
-        return out
-    a16 = a[..., None].astype(np.uint16)
-    out[box] = ((fg.astype(np.uint16) * a16 + frame[box].astype(np.uint16) * (255 - a16) + 127) // 255).astype(np.uint8)
-    return out
-
-
-def draw_label(frame_bgr: np.ndarray, text: str, centre_px: tuple[float, float]) -> None:
-    """Write ``text`` in white with a dark outline, centred on a pixel, in place; kept inside the
-    frame, skipped if the pixel is not finite."""
-    if not np.all(np.isfinite(centre_px)):
-        return
-    h, w = frame_bgr.shape[:2]
-    font, scale = cv2.FONT_HERSHEY_SIMPLEX, max(0.45, h / 900)
-    thick = max(1, int(round(scale * 2)))
-    (tw, th), _ = cv2.getTextSize(text, font, scale, thick)
-    x = int(np.clip(centre_px[0] - tw / 2, 2, max(2, w - tw - 2)))
-    y = int(np.clip(centre_px[1] + th / 2, th + 2, h - 3))
-    cv2.putText(frame_bgr, text, (x, y), font, scale, (20, 20, 20), thick + 2, cv2.LINE_AA)
-    cv2.putText(frame_bgr, text, (x, y), font, scale, (255, 255, 255), thick, cv2.LINE_AA)
-
-
-# ---------------------------------------------------------------------------------------------
-# geometry: unit templates, instanced with numpy
-
-
-@functools.lru_cache(maxsize=8)
-def _unit_sphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
-    """(V, 3) vertices on the unit sphere (also its normals) and (F, 3) outward-wound faces."""
-    import trimesh
-
-    s = trimesh.creation.icosphere(subdivisions=subdivisions, radius=1.0)
-    v = np.asarray(s.vertices, dtype=np.float64)
-    return v / np.linalg.norm(v, axis=1, keepdims=True), np.asarray(s.faces, dtype=np.int64)
-
-
-@functools.lru_cache(maxsize=8)
-def _unit_cylinder(sections: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Open tube of radius 1 from z=0 to z=1: vertices (2n, 3), radial normals (2n, 3), faces (2n, 3).
-
-    No caps: the joint spheres cover the ends.
-    """
-    ang = np.linspace(0.0, 2 * np.pi, sections, endpoint=False)
-    ring = np.stack([np.cos(ang), np.sin(ang), np.zeros(sections)], axis=1)
-    verts = np.concatenate([ring, ring + [0.0, 0.0, 1.0]])
-    normals = np.concatenate([ring, ring])
-    i = np.arange(sections)
-    j = (i + 1) % sections
-    # counter-clockwise seen from outside
-    faces = np.concatenate([np.stack([i, j, j + sections], 1), np.stack([i, j + sections, i + sections], 1)])
-    return verts, normals, faces
-
-
-def skeleton_geometry(
-    joints: np.ndarray, parents: np.ndarray, style: SkeletonStyle
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Spheres at joints and cylinders along bones for (S, J, 3) skeletons, as one mesh.
-
-    Returns positions (V, 3) and unit normals (V, 3) float32 in the input's frame, faces
-    (F, 3) uint32, and owner (V,) int64: the skeleton each vertex belongs to. Joints that are
-    not finite are left out, with the bones that touch them.
-    """
-    parents = np.asarray(parents)
-    joints = np.asarray(joints, dtype=np.float64).reshape(-1, len(parents), 3)
-    n_skel = joints.shape[0]
-    sv, sf = _unit_sphere(style.sphere_subdivisions)
-    cv, cn, cf = _unit_cylinder(style.cylinder_sections)
-
-    centres = joints.reshape(-1, 3)
-    ok = np.isfinite(centres).all(axis=1)
-    centres = centres[ok]
-    sph_owner = np.repeat(np.repeat(np.arange(n_skel), len(parents))[ok], len(sv))
-    sph_pos = (centres[:, None, :] + style.joint_radius_m * sv[None]).reshape(-1, 3)
-    sph_nrm = np.broadcast_to(sv[None], (len(centres),) + sv.shape).reshape(-1, 3)
-    sph_faces = (sf[None] + (np.arange(len(centres)) * len(sv))[:, None, None]).reshape(-1, 3)
-
-    child = np.flatnonzero(parents >= 0)
-    a = joints[:, parents[child]].reshape(-1, 3)
-    d = joints[:, child].reshape(-1, 3) - a
-    length = np.linalg.norm(d, axis=1)
-    keep = np.isfinite(d).all(axis=1) & (length > 1e-9)
-    bone_owner = np.repeat(np.repeat(np.arange(n_skel), len(child))[keep], len(cv))
-    a, d, length = a[keep], d[keep], length[keep]
-    u = d / length[:, None]
-    # any vector not parallel to the bone, then an orthonormal frame (e1, e2, u)
-    helper = np.where((np.abs(u[:, 0]) < 0.9)[:, None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
-    e1 = np.cross(u, helper)
-    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
-    e2 = np.cross(u, e1)
-    rot = np.stack([e1, e2, u], axis=2)  # (B, 3, 3): columns are the tube's x, y, z axes
-    r = style.bone_radius_m
-    scale = np.stack([np.full_like(length, r), np.full_like(length, r), length], axis=1)
-    rot_t = rot.transpose(0, 2, 1)  # row vectors: v @ R^T (matmul is ~5x faster than einsum here)
-    cyl_pos = (a[:, None, :] + (cv[None] * scale[:, None, :]) @ rot_t).reshape(-1, 3)
-    cyl_nrm = (cn[None] @ rot_t).reshape(-1, 3)
-    cyl_faces = (cf[None] + (len(sph_pos) + np.arange(len(a)) * len(cv))[:, None, None]).reshape(-1, 3)
-
-    positions = np.concatenate([sph_pos, cyl_pos]).astype(np.float32)
-    normals = np.concatenate([sph_nrm, cyl_nrm]).astype(np.float32)
-    faces = np.concatenate([sph_faces, cyl_faces]).astype(np.uint32)
-    return positions, normals, faces, np.concatenate([sph_owner, bone_owner])
-
-
-def shade(normals: np.ndarray, positions: np.ndarray, rgb: np.ndarray) -> np.ndarray:
-    """Per-vertex Lambert + a soft highlight, in display (sRGB) values; all in OpenCV camera axes.
-
-    Lighting is computed here, per vertex, and the mesh is drawn unlit (pyrender's FLAT
-    shader interpolates the vertex colours): under software OpenGL pyrender's per-pixel PBR
-    shader costs ~3x more per frame, and skeletons need no more than this.
-    """
-    # float32 throughout, and squared norms by einsum: 3x faster than float64 with np.linalg.norm
-    n = np.asarray(normals, np.float32)
-    pos = np.asarray(positions, np.float32)
-    light = LIGHT_DIR_CV.astype(np.float32)
-    view = -pos / np.maximum(np.sqrt(np.einsum("vi,vi->v", pos, pos)), 1e-9)[:, None]  # towards the camera
-    ndl = np.clip(n @ light, 0.0, 1.0)
-    half = light[None] + view
-    half /= np.maximum(np.sqrt(np.einsum("vi,vi->v", half, half)), 1e-9)[:, None]
-    spec = np.clip(np.einsum("vi,vi->v", n, half), 0.0, 1.0) ** 24
-    out = np.asarray(rgb, np.float32) * (AMBIENT + DIFFUSE * ndl)[:, None] + (SPECULAR * spec)[:, None]
-    return np.clip(out, 0.0, 1.0)
-
-
-# ---------------------------------------------------------------------------------------------
-# pyrender
-
-
-def _import_pyrender():
+def _import_pyrender() -> ModuleType:
     import numpy
 
     # pyrender 0.1.45 (its last release) still uses np.infty, which numpy 2 removed
@@ -258,7 +55,7 @@ def _import_pyrender():
     return pyrender
 
 
-def _context_key():
+def _context_key() -> Hashable:
     """A hashable, comparable id of the current OpenGL context."""
     import OpenGL.contextdata
 
@@ -269,7 +66,7 @@ def _context_key():
         return ctx  # already a plain value (an int on some platforms)
 
 
-def _make_program_cache(pyrender):
+def _make_program_cache(pyrender: ModuleType) -> Any:
     """pyrender's ShaderProgramCache, keyed on the context's address instead of its handle object.
 
     Why: ``ShaderProgramCache.get_program`` keys programs on ``OpenGL.contextdata.getContext()``.
@@ -323,7 +120,7 @@ class SkeletonRenderer:
         style: SkeletonStyle | None = None,
         *,
         fix_shader_cache: bool = True,
-    ):
+    ) -> None:
         pyrender = _import_pyrender()
         self._pyrender = pyrender
         self.camera = camera
@@ -408,7 +205,7 @@ class SkeletonRenderer:
     def _draw(self, x0: int, y0: int, x1: int, y1: int) -> OverlayCrop:
         flags = self._pyrender.RenderFlags.RGBA | self._pyrender.RenderFlags.FLAT
         r = self._r
-        h, w = int(self.camera.height), int(self.camera.width)
+        h = int(self.camera.height)
         if r._platform.supports_framebuffers():  # EGL / pyglet: pyrender reads RGBA itself
             color, _ = r.render(self._scene, flags=flags)
             return OverlayCrop(x0, y0, np.ascontiguousarray(color[y0:y1, x0:x1]))
@@ -435,7 +232,7 @@ class SkeletonRenderer:
     def __enter__(self) -> SkeletonRenderer:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 

@@ -6,7 +6,7 @@ import math
 import os
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +20,7 @@ from vidforecast.model import CONFIGS, ModelConfig, TwoChannelTransformer, pad_o
 from vidforecast.training.data import WindowSet
 from vidforecast.training.masks import expand_mask, time_consistent_mask, whole_prefix_mask
 
-TASK_PARAMS = {"smpl": 75, "h36m-expmap": 99}
+TASK_PARAMS = {"smpl": 75, "h36m-expmap": 99}  # the tasks and the values a frame each forecasts
 
 
 @dataclass
@@ -48,11 +48,31 @@ class TrainConfig:
     checkpoint_every: int = 1000
     threads: int = 0  # 0: all cores
 
+    def __post_init__(self) -> None:
+        """Catch a wrong model or task name when the recipe is made, not later as a KeyError; both
+        are kept as plain strings (an Enum member is accepted), so the card's recipe reads as before."""
+        self.model = str(getattr(self.model, "value", self.model))
+        self.task = str(getattr(self.task, "value", self.task))
+        if self.model not in CONFIGS:
+            raise ValueError(f"unknown model configuration '{self.model}': use {', '.join(CONFIGS)}")
+        if self.task not in TASK_PARAMS:
+            raise ValueError(f"unknown task '{self.task}': use {', '.join(TASK_PARAMS)}")
+
     def model_config(self) -> ModelConfig:
         return replace(CONFIGS[self.model], n_params=TASK_PARAMS[self.task])
 
 
+def task_recipe(cfg: TrainConfig) -> TrainConfig:
+    """The recipe as the task uses it. Exp-map windows are never occluded (``make_expmap_batch``)
+    and come from Human3.6M alone, so their card records no occlusion and no batch shares."""
+    if cfg.task == "h36m-expmap":
+        return replace(cfg, occlusion_share=0.0, shares={})
+    return cfg
+
+
 def lr_at(step: int, cfg: TrainConfig) -> float:
+    """Linear warm-up, then cosine decay reaching zero at ``cfg.steps``: the schedule spans the run
+    exactly, so a step count fitted to ``--minutes`` or extended on resume re-spans it."""
     if step < cfg.warmup:
         return cfg.lr * (step + 1) / cfg.warmup
     progress = (step - cfg.warmup) / max(1, cfg.steps - cfg.warmup)
@@ -70,7 +90,7 @@ def make_batch(
     mc: ModelConfig,
     rng: np.random.Generator,
     model: TwoChannelTransformer | None = None,
-):
+) -> tuple[Tensor, Tensor, Tensor]:
     """Model input (B, T, 75), target (B, T, 75), both canonical, and the prefix's missing values
     (B, N, 75); the prefix occluded on a share of samples, some of them recovered by ``model``."""
     world = torch.from_numpy(windows.sample(cfg.batch, rng, cfg.mirror))
@@ -101,7 +121,9 @@ def make_batch(
     return prep.x, target, missing
 
 
-def make_expmap_batch(windows: WindowSet, cfg: TrainConfig, mc: ModelConfig, rng: np.random.Generator):
+def make_expmap_batch(
+    windows: WindowSet, cfg: TrainConfig, mc: ModelConfig, rng: np.random.Generator
+) -> tuple[Tensor, Tensor, None]:
     """Human3.6M exp-map windows as they are (the root channels are already per-frame increments),
     half of them mirrored with ``cfg.mirror``."""
     x = torch.from_numpy(windows.sample(cfg.batch, rng, cfg.mirror))
@@ -132,10 +154,14 @@ def loss_fn(pred: Tensor, target: Tensor, cfg: TrainConfig, n_observed: int, mis
 
 @dataclass
 class TrainState:
+    """Progress of a run; ``config`` is the recipe actually followed (``train`` fits or extends the
+    step count on a copy, never on its caller's config), which is what the model card records."""
+
     step: int = 0
     losses: list[float] = field(default_factory=list)
     seconds: float = 0.0
     resumed_at_step: int | None = None  # the step the latest --resume started from
+    config: TrainConfig | None = None
 
 
 def train(
@@ -143,7 +169,7 @@ def train(
     cfg: TrainConfig,
     checkpoint: Path | None = None,
     resume: bool = False,
-    on_step: Callable[[int, float], None] | None = None,
+    on_step: Callable[[TrainState], None] | None = None,
     device: str | None = None,
     budget_s: float | None = None,
     extend_to: int | None = None,
@@ -154,7 +180,7 @@ def train(
     (the learning-rate schedule then spans exactly the steps that fit). ``extend_to`` (with
     ``resume``) continues a run to that many steps in all: the cosine schedule is re-spanned
     over the new total, a warm restart when the old run had finished, so training can go on
-    across sessions.
+    across sessions. ``cfg`` is not changed: the effective recipe is ``state.config``.
     """
     device = device or ("cuda" if torch.cuda.is_available() else "cpu")
     torch.set_num_threads(cfg.threads or os.cpu_count() or 1)
@@ -162,53 +188,92 @@ def train(
     mc = cfg.model_config()
     model = TwoChannelTransformer(mc).to(device)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    state = TrainState()
     rng = np.random.default_rng(cfg.seed)
+    state = TrainState(config=cfg)
     if resume and checkpoint is not None and checkpoint.exists():
-        saved = torch.load(checkpoint, map_location=device, weights_only=False)  # our own file
-        model.load_state_dict(saved["model"])
-        opt.load_state_dict(saved["optimizer"])
-        state = replace(TrainState(**saved["state"]), resumed_at_step=saved["state"]["step"])
-        rng.bit_generator.state = saved["rng"]
-        cfg.steps = max(saved["config"]["steps"], extend_to or 0)
-        budget_s = None
+        state = _resume(checkpoint, model, opt, rng, cfg, device, extend_to)
+        cfg, budget_s = state.config, None
     model.train()
     start = time.perf_counter() - state.seconds
     while state.step < cfg.steps:
-        for group in opt.param_groups:
-            group["lr"] = lr_at(state.step, cfg)
-        if cfg.task == "h36m-expmap":
-            x, target, missing = make_expmap_batch(windows, cfg, mc, rng)
-        else:
-            x, target, missing = make_batch(windows, cfg, mc, rng, model)
-        loss = loss_fn(
-            model(x.to(device)), target.to(device), cfg, mc.n_observed, None if missing is None else missing.to(device)
-        )
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-        opt.step()
+        state.losses.append(_step(state.step, model, opt, windows, cfg, mc, rng, device))
         state.step += 1
-        state.losses.append(float(loss.detach()))
         state.seconds = time.perf_counter() - start
         if budget_s is not None and state.step == 50:
-            cfg.steps = max(51, min(cfg.steps, int(budget_s * 50 / state.seconds)))
+            state.config = cfg = replace(cfg, steps=max(51, min(cfg.steps, int(budget_s * 50 / state.seconds))))
         if on_step:
-            on_step(state.step, state.losses[-1])
+            on_step(state)
         if checkpoint is not None and (state.step % cfg.checkpoint_every == 0 or state.step == cfg.steps):
             _save_checkpoint(checkpoint, model, opt, state, rng, cfg)
     model.eval()
     return model, state
 
 
-def _save_checkpoint(path: Path, model, opt, state: TrainState, rng, cfg: TrainConfig) -> None:
+def _step(
+    step: int,
+    model: TwoChannelTransformer,
+    opt: torch.optim.Optimizer,
+    windows: WindowSet,
+    cfg: TrainConfig,
+    mc: ModelConfig,
+    rng: np.random.Generator,
+    device: str,
+) -> float:
+    """One optimiser step at the scheduled learning rate (gradients clipped to norm 1); its loss."""
+    for group in opt.param_groups:
+        group["lr"] = lr_at(step, cfg)
+    if cfg.task == "h36m-expmap":
+        x, target, missing = make_expmap_batch(windows, cfg, mc, rng)
+    else:
+        x, target, missing = make_batch(windows, cfg, mc, rng, model)
+    loss = loss_fn(
+        model(x.to(device)), target.to(device), cfg, mc.n_observed, None if missing is None else missing.to(device)
+    )
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+    opt.step()
+    return float(loss.detach())
+
+
+def _resume(
+    path: Path,
+    model: TwoChannelTransformer,
+    opt: torch.optim.Optimizer,
+    rng: np.random.Generator,
+    cfg: TrainConfig,
+    device: str,
+    extend_to: int | None,
+) -> TrainState:
+    """Restore weights, optimiser, sampling state and progress from a checkpoint. The run goes on to
+    the checkpoint's step count (or ``extend_to``), whatever ``cfg.steps`` says, so a resumed run
+    keeps the schedule it started with."""
+    saved = torch.load(path, map_location=device, weights_only=False)  # our own file
+    model.load_state_dict(saved["model"])
+    opt.load_state_dict(saved["optimizer"])
+    rng.bit_generator.state = saved["rng"]
+    progress = {k: v for k, v in saved["state"].items() if k != "config"}
+    steps = max(saved["config"]["steps"], extend_to or 0)
+    return replace(TrainState(**progress), resumed_at_step=progress["step"], config=replace(cfg, steps=steps))
+
+
+def _save_checkpoint(
+    path: Path,
+    model: TwoChannelTransformer,
+    opt: torch.optim.Optimizer,
+    state: TrainState,
+    rng: np.random.Generator,
+    cfg: TrainConfig,
+) -> None:
+    """Write to a temporary file, then rename: a run killed mid-write still has its last checkpoint."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
+    progress = {f.name: getattr(state, f.name) for f in fields(state) if f.name != "config"}
     torch.save(
         {
             "model": model.state_dict(),
             "optimizer": opt.state_dict(),
-            "state": asdict(state),
+            "state": progress,
             "rng": rng.bit_generator.state,
             "config": asdict(cfg),
         },

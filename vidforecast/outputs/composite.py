@@ -1,0 +1,88 @@
+"""Putting a drawn overlay onto a video frame: alpha compositing and text labels, with OpenCV.
+
+Kept apart from the renderer: compositing works on plain uint8 arrays and needs no OpenGL, so
+frames can be composited (and tested) where pyrender is not installed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass
+class OverlayCrop:
+    """The part of an RGBA overlay that can hold drawing: ``rgba`` (h, w, 4) uint8 whose top-left
+    pixel is at column ``x0``, row ``y0`` of the frame. Everything outside it is transparent."""
+
+    x0: int
+    y0: int
+    rgba: np.ndarray
+
+    def full(self, width: int, height: int) -> np.ndarray:
+        """The whole overlay, (height, width, 4) uint8."""
+        out = np.zeros((height, width, 4), np.uint8)
+        h, w = self.rgba.shape[:2]
+        out[self.y0 : self.y0 + h, self.x0 : self.x0 + w] = self.rgba
+        return out
+
+
+def _check_fits(frame: np.ndarray, crop: OverlayCrop, is_crop: bool) -> None:
+    """Raise ValueError unless ``crop`` is an RGBA uint8 overlay inside the BGR uint8 ``frame``."""
+    over = crop.rgba
+    if frame.ndim != 3 or frame.shape[2] != 3 or over.ndim != 3 or over.shape[2] != 4:
+        raise ValueError(f"frame must be (H, W, 3) and overlay (h, w, 4), got {frame.shape} and {over.shape}")
+    if not is_crop and over.shape[:2] != frame.shape[:2]:
+        raise ValueError(f"a full overlay must have the frame's size, got {frame.shape} and {over.shape}")
+    if (
+        crop.x0 < 0
+        or crop.y0 < 0
+        or crop.y0 + over.shape[0] > frame.shape[0]
+        or crop.x0 + over.shape[1] > frame.shape[1]
+    ):
+        raise ValueError(
+            f"overlay crop {over.shape[1]}x{over.shape[0]} at ({crop.x0}, {crop.y0}) "
+            f"does not fit a frame of {frame.shape[1]}x{frame.shape[0]}"
+        )
+    if frame.dtype != np.uint8 or over.dtype != np.uint8:
+        raise ValueError(f"frame and overlay must be uint8, got {frame.dtype} and {over.dtype}")
+
+
+def composite(frame_bgr: np.ndarray, overlay: np.ndarray | OverlayCrop) -> np.ndarray:
+    """Alpha-composite an RGBA uint8 overlay (the frame's size, or an :class:`OverlayCrop` inside
+    it) onto a BGR uint8 frame; returns a new BGR uint8 frame."""
+    frame = np.asarray(frame_bgr)
+    crop = overlay if isinstance(overlay, OverlayCrop) else OverlayCrop(0, 0, np.asarray(overlay))
+    over = crop.rgba
+    _check_fits(frame, crop, isinstance(overlay, OverlayCrop))
+    out = frame.copy()
+    alpha = np.ascontiguousarray(over[..., 3])
+    bx, by, bw, bh = cv2.boundingRect(alpha)  # of the pixels drawn on
+    if bw == 0 or bh == 0:
+        return out
+    a = alpha[by : by + bh, bx : bx + bw]
+    fg = cv2.cvtColor(np.ascontiguousarray(over[by : by + bh, bx : bx + bw]), cv2.COLOR_RGBA2BGR)
+    box = np.s_[crop.y0 + by : crop.y0 + by + bh, crop.x0 + bx : crop.x0 + bx + bw]
+    if cv2.countNonZero(cv2.inRange(a, 1, 254)) == 0:  # opaque skeletons (the usual case): a masked copy
+        out[box] = cv2.copyTo(fg, a, out[box])
+        return out
+    a16 = a[..., None].astype(np.uint16)
+    out[box] = ((fg.astype(np.uint16) * a16 + frame[box].astype(np.uint16) * (255 - a16) + 127) // 255).astype(np.uint8)
+    return out
+
+
+def draw_label(frame_bgr: np.ndarray, text: str, centre_px: tuple[float, float]) -> None:
+    """Write ``text`` in white with a dark outline, centred on a pixel, in place; kept inside the
+    frame, skipped if the pixel is not finite."""
+    if not np.all(np.isfinite(centre_px)):
+        return
+    h, w = frame_bgr.shape[:2]
+    font, scale = cv2.FONT_HERSHEY_SIMPLEX, max(0.45, h / 900)
+    thick = max(1, int(round(scale * 2)))
+    (tw, th), _ = cv2.getTextSize(text, font, scale, thick)
+    x = int(np.clip(centre_px[0] - tw / 2, 2, max(2, w - tw - 2)))
+    y = int(np.clip(centre_px[1] + th / 2, th + 2, h - 3))
+    cv2.putText(frame_bgr, text, (x, y), font, scale, (20, 20, 20), thick + 2, cv2.LINE_AA)
+    cv2.putText(frame_bgr, text, (x, y), font, scale, (255, 255, 255), thick, cv2.LINE_AA)

@@ -1,0 +1,155 @@
+"""From forecasts to drawn frames: the observed past in red, the forecast second in graded green.
+
+What ``run`` draws over each video frame, for every person with a forecast there: the last
+observed 400 ms (every ``every``-th frame) in red, the forecast 1 s (every ``every``-th step)
+from light to dark green, and the person's track id above the head of the newest observed
+skeleton. The skeletons are drawn by :class:`~vidforecast.outputs.render.SkeletonRenderer` and
+composited with :func:`~vidforecast.outputs.composite.composite`; decoding and encoding overlap
+the drawing (:mod:`vidforecast.outputs.overlap`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from vidforecast import skeleton as smpl
+from vidforecast.camera import Intrinsics, project
+from vidforecast.errors import InputError
+from vidforecast.outputs.composite import composite, draw_label
+from vidforecast.outputs.render import RGBA, SkeletonRenderer, renderer_available
+
+if TYPE_CHECKING:  # types only: this module draws, it loads no model
+    from rich.progress import Progress
+
+    from vidforecast.forecast import PersonForecasts
+    from vidforecast.outputs.composite import OverlayCrop
+    from vidforecast.video import VideoInfo
+
+OBSERVED_RGBA: RGBA = (0.90, 0.08, 0.08, 1.0)
+# forecast skeletons: light green at the first shown future step -> dark green at the last (1 s)
+FORECAST_LIGHT_RGBA: RGBA = (0.55, 1.00, 0.45, 1.0)
+FORECAST_DARK_RGBA: RGBA = (0.00, 0.42, 0.05, 1.0)
+HEAD_JOINT = smpl.JOINT_NAMES.index("head")
+LABEL_ABOVE_HEAD_M = np.array([0.0, -0.25, 0.0])  # camera y is down: 25 cm above the head joint
+N_OBSERVED, N_FUTURE = 10, 25  # the forecasts' window (the schema's); observed falls back to it with no person
+
+
+def require_renderer(advice: str) -> None:
+    """Raise :class:`InputError` unless offscreen rendering works here, before any work is done:
+    without this, a missing pyrender or OSMesa shows up as a traceback after the forecasts."""
+    ok, reason = renderer_available()
+    if not ok:
+        raise InputError(None, f"no working renderer to draw the video ({reason}); {advice}")
+
+
+def forecast_colours(n_future_shown: int) -> list[RGBA]:
+    """Colours for the forecast skeletons shown, nearest future first: light green -> dark green.
+
+    The observed past is drawn in :data:`OBSERVED_RGBA` (red).
+    """
+    if n_future_shown <= 0:
+        return []
+    light, dark = np.array(FORECAST_LIGHT_RGBA), np.array(FORECAST_DARK_RGBA)
+    if n_future_shown == 1:
+        return [tuple(float(x) for x in dark)]
+    t = np.linspace(0.0, 1.0, n_future_shown)[:, None]
+    return [tuple(float(x) for x in row) for row in (1 - t) * light + t * dark]
+
+
+@dataclass(frozen=True)
+class DrawnSteps:
+    """Which steps of each forecast are drawn (every ``every``-th, ending on the newest observed
+    frame and on the last forecast step where possible), and the forecast steps' colours."""
+
+    observed: list[int]
+    future: list[int]
+    colours: list[RGBA]
+
+    @classmethod
+    def every(cls, k: int, n_observed: int = N_OBSERVED, n_future: int = N_FUTURE) -> DrawnSteps:
+        future = list(range(k - 1, n_future, k)) or [n_future - 1]
+        observed = list(range(n_observed - 1, -1, -k))[::-1]
+        return cls(observed, future, forecast_colours(len(future)))
+
+
+def _observed_joints(p: PersonForecasts, rows: list[int]) -> np.ndarray:
+    """(frames, len(rows), 24, 3) camera-frame joints of the observed frames drawn, all at once."""
+    n = len(p.frames)
+    pose = p.observed_pose_aa[:, rows].reshape(-1, 72)
+    trans = p.observed_translation_m[:, rows].reshape(-1, 3)
+    return smpl.forward_kinematics_np(pose, trans).reshape(n, len(rows), 24, 3)
+
+
+@dataclass
+class FrameDrawer:
+    """Draws the forecasts shown at each video frame; the per-person lookups are built once."""
+
+    persons: list[PersonForecasts]
+    steps: DrawnSteps
+    intr: Intrinsics
+    show_ids: bool = True
+    by_frame: list[dict[int, int]] = field(init=False)
+    observed: list[np.ndarray] = field(init=False)
+    _last_key: tuple | None = field(init=False, default=None)
+    _overlay: OverlayCrop | None = field(init=False, default=None)
+
+    def __post_init__(self) -> None:
+        self.by_frame = [{int(f): k for k, f in enumerate(p.frames)} for p in self.persons]
+        self.observed = [_observed_joints(p, self.steps.observed) for p in self.persons]
+
+    def _skeletons(self, shown: list[tuple[int, int]]) -> list[tuple[np.ndarray, RGBA]]:
+        """Each shown (person, forecast row)'s observed skeletons in red, then its forecast in greens."""
+        skeletons: list[tuple[np.ndarray, RGBA]] = []
+        for i, k in shown:
+            skeletons += [(j, OBSERVED_RGBA) for j in self.observed[i][k]]
+            skeletons += [(self.persons[i].joints_m[k, r], c) for r, c in zip(self.steps.future, self.steps.colours)]
+        return skeletons
+
+    def draw(self, f: int, frame: np.ndarray, renderer: SkeletonRenderer) -> np.ndarray:
+        """Video frame ``f`` with the skeletons (and ids) of every person forecast there."""
+        shown = [(i, index[f]) for i, index in enumerate(self.by_frame) if f in index]
+        # Video frames between two 25 fps forecast times show the same forecasts: the
+        # same drawing (1 frame in 6 at 30 fps, every other one at 50 or 60 fps).
+        key = tuple((i, float(self.persons[i].forecast_time_s[k, 0])) for i, k in shown)
+        if key != self._last_key:
+            skeletons = self._skeletons(shown)
+            self._overlay = renderer.render_crop(skeletons) if skeletons else None
+            self._last_key = key
+        out = composite(frame, self._overlay) if self._overlay is not None else frame
+        if self.show_ids:
+            for i, k in shown:  # above the head of the last observed skeleton
+                head = self.observed[i][k][-1][HEAD_JOINT] + LABEL_ABOVE_HEAD_M
+                draw_label(out, f"id {self.persons[i].person_id}", tuple(project(head, self.intr)))
+        return out
+
+
+def render_video(
+    video: Path,
+    out: Path,
+    info: VideoInfo,
+    intr: Intrinsics,
+    persons: list[PersonForecasts],
+    every: int,
+    progress: Progress | None,
+    show_ids: bool = True,
+) -> None:
+    """Write ``out``: every frame of ``video`` with the forecasts shown at it drawn over it."""
+    from vidforecast.outputs.overlap import WriteBehind, read_ahead
+    from vidforecast.video import VideoWriter, read_frames
+
+    n_observed = persons[0].observed_pose_aa.shape[1] if persons else N_OBSERVED
+    drawer = FrameDrawer(persons, DrawnSteps.every(every, n_observed), intr, show_ids)
+    task = progress.add_task("render", total=info.n_frames) if progress else None
+    with (
+        SkeletonRenderer(intr, smpl.PARENTS) as renderer,
+        VideoWriter(out, info.fps, info.width, info.height) as writer,
+        WriteBehind(writer.write) as write,
+    ):
+        for f, frame in enumerate(read_ahead(read_frames(video))):
+            write.put(drawer.draw(f, frame, renderer))
+            if task is not None:
+                progress.advance(task)
