@@ -63,7 +63,7 @@ def test_run_draws_green_forecasts_where_they_project_and_writes_valid_json(clip
     out, js = tmp_path / "annotated.mp4", tmp_path / "forecasts.json"
     result = _run(clip / "walk.mp4", "--out", out, "--json", js, "--weights", clip / "tiny.safetensors")
     assert result.exit_code == 0, result.output
-    assert "1 persons tracked" in result.output
+    assert "1 persons tracked" in result.output and "person 0: 45 frames tracked, 28 forecasts" in result.output
     doc = json.loads(js.read_text())
     jsonschema.validate(doc, schema())
     person = doc["persons"][0]
@@ -71,8 +71,8 @@ def test_run_draws_green_forecasts_where_they_project_and_writes_valid_json(clip
     frames_in = list(read_frames(clip / "walk.mp4"))
     frames_out = list(read_frames(out))
     assert len(frames_out) == len(frames_in) == doc["video"]["frames"]
-    fc = person["forecasts"][-1]
-    img = frames_out[fc["frame"]].astype(int)
+    fc = [f for f in person["forecasts"] if f["frames"]][-1]
+    img = frames_out[fc["frames"][-1]].astype(int)
     b, g, r = img[..., 0], img[..., 1], img[..., 2]
     green = (g > r + 40) & (g > b + 40)
     hits = 0
@@ -91,9 +91,30 @@ def test_no_video_mode_and_thinned_json(clip, tmp_path):
         clip / "walk.mp4", "--no-video", "--json", js, "--json-every", "4", "--weights", clip / "tiny.safetensors"
     )
     assert result.exit_code == 0, result.output
-    full = len(range(9 * 30 // 25, 45))  # frames with 10 samples of 25 fps history
-    assert abs(len(json.loads(js.read_text())["persons"][0]["forecasts"]) - (full + 3) // 4) <= 1
+    # 1.5 s at 30 fps: grid steps 0 .. 36 at 25 fps, a forecast at each of steps 9 .. 36; every 4th kept
+    forecasts = json.loads(js.read_text())["persons"][0]["forecasts"]
+    assert [f["id"] for f in forecasts] == list(range(9, 37, 4))
     assert not list(tmp_path.glob("*.mp4"))
+
+
+def test_json_v2_stores_each_forecast_once_and_every_frame_refers_to_one(clip, tmp_path):
+    js = tmp_path / "f.json"
+    result = _run(clip / "walk.mp4", "--no-video", "--json", js, "--weights", clip / "tiny.safetensors")
+    assert result.exit_code == 0, result.output
+    doc = json.loads(js.read_text())
+    jsonschema.validate(doc, schema())  # every entry
+    assert doc["schema_version"] == "2.0"
+    fcs = doc["persons"][0]["forecasts"]
+    ids = [f["id"] for f in fcs]
+    assert ids == sorted(set(ids)) and len({tuple(f["forecast"]["time_s"]) for f in fcs}) == len(fcs)
+    shown = [frame for f in fcs for frame in f["frames"]]
+    assert len(shown) == len(set(shown)) and set(shown) == set(range(11, 45))  # frames from 0.36 s: each once
+    for f in fcs:
+        assert np.isclose(f["time_s"], f["id"] / 25) and np.isclose(f["observed"]["time_s"][-1], f["time_s"])
+        assert all(f["time_s"] <= frame / 30 + 1e-6 < f["time_s"] + 0.04 for frame in f["frames"])
+        obs = np.array(f["observed"]["joints_m"])
+        assert obs.shape == (10, 24, 3) and np.allclose(obs[:, 0], f["observed"]["translation_m"], atol=2e-4)
+        assert np.array(f["observed"]["joints_px"]).shape == (10, 24, 2)
 
 
 def test_bad_inputs_get_one_sentence_and_a_nonzero_exit(clip, tmp_path):

@@ -46,15 +46,16 @@ def _up_to_date(video: Path, outs: list[Path]) -> bool:
     return min(o.stat().st_mtime for o in outs) > max(inputs)
 
 
-def _one(args: tuple[str, str, bool, str | None, bool]) -> BatchRow:
+def _one(args: tuple[str, str, bool, str | None, bool, str]) -> BatchRow:
     """Run one clip (in a worker process when ``--jobs`` > 1): plain arguments, so they pickle."""
-    video, out_dir, json_out, weights, quiet = args
+    video, out_dir, json_out, weights, quiet, estimator = args
     outs = _outputs(Path(video), Path(out_dir), json_out)
     opts = RunOptions(
         out_video=outs[0],
         json_out=outs[1] if json_out else None,
         weights=Path(weights) if weights else None,
         quiet=quiet,
+        estimator=estimator,
     )
     try:
         s = run_clip(Path(video), opts, Console(stderr=True, quiet=quiet))
@@ -74,6 +75,7 @@ def run_batch(
     weights: Path | None = None,
     quiet: bool = False,
     console: Console | None = None,
+    estimator: str = "auto",
 ) -> list[BatchRow]:
     """One row per video of ``in_dir``, in name order; clips whose outputs are newer than their
     inputs are skipped unless ``force``, and a failing clip is a row, not the end of the batch."""
@@ -91,7 +93,9 @@ def run_batch(
         if not force and _up_to_date(v, _outputs(v, out_dir, json_out)):
             rows[v.name] = BatchRow(v.name, "skipped", reason="outputs newer than inputs (use --force)")
         else:
-            todo.append((str(v), str(out_dir), json_out, str(weights) if weights else None, quiet or jobs > 1))
+            todo.append(
+                (str(v), str(out_dir), json_out, str(weights) if weights else None, quiet or jobs > 1, estimator)
+            )
     if jobs > 1 and len(todo) > 1:
         with ProcessPoolExecutor(jobs) as pool:
             for row in pool.map(_one, todo):

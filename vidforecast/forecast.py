@@ -7,7 +7,7 @@ translation in metres, in the y-up world, at 25 fps.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 import torch
@@ -24,23 +24,62 @@ class PersonForecasts:
     """All forecasts of one tracked person (camera frame, OpenCV axes, metres, radians): what
     the forecaster makes of a track, and what the renderer draws and the exporter writes.
 
-    frames: (K,) video frame index each forecast is made at; time_s: (K,)
-    observed_pose_aa: (K, 10, 72); observed_translation_m: (K, 10, 3); observed_filled: (K, 10) bool
+    Each distinct forecast is stored once: one per 25 fps grid time with 10 samples of history.
+    K forecasts, F video frames:
+
+    frames: (F,) video frames that show a forecast; frame_forecast: (F,) the row of the forecast
+    each one shows (the one made at the last grid time at or before the frame's time)
+    steps: (K,) the grid step of each forecast's last observed frame (time = step / 25 fps);
+    time_s: (K,) that time
+    observed_time_s: (K, 10); observed_pose_aa: (K, 10, 72); observed_translation_m: (K, 10, 3);
+    observed_filled: (K, 10) bool; observed_joints_m: (K, 10, 24, 3); observed_joints_px: (K, 10, 24, 2)
     forecast_time_s: (K, 25) absolute times; pose_aa: (K, 25, 72); translation_m: (K, 25, 3)
     joints_m: (K, 25, 24, 3); joints_px: (K, 25, 24, 2)
     """
 
     person_id: int
     frames: np.ndarray
+    frame_forecast: np.ndarray
+    steps: np.ndarray
     time_s: np.ndarray
+    observed_time_s: np.ndarray
     observed_pose_aa: np.ndarray
     observed_translation_m: np.ndarray
     observed_filled: np.ndarray
+    observed_joints_m: np.ndarray
+    observed_joints_px: np.ndarray
     forecast_time_s: np.ndarray
     pose_aa: np.ndarray
     translation_m: np.ndarray
     joints_m: np.ndarray
     joints_px: np.ndarray
+
+    PER_FORECAST: ClassVar[tuple[str, ...]] = (
+        "steps",
+        "time_s",
+        "observed_time_s",
+        "observed_pose_aa",
+        "observed_translation_m",
+        "observed_filled",
+        "observed_joints_m",
+        "observed_joints_px",
+        "forecast_time_s",
+        "pose_aa",
+        "translation_m",
+        "joints_m",
+        "joints_px",
+    )
+
+    @property
+    def n_forecasts(self) -> int:
+        return int(len(self.steps))
+
+    def per_frame(self) -> PersonForecasts:
+        """The same forecasts with one row per video frame (row k is the one ``frames[k]`` shows),
+        the layout the renderer indexes by frame."""
+        rows = np.asarray(self.frame_forecast, dtype=np.int64)
+        arrays = {name: np.asarray(getattr(self, name))[rows] for name in self.PER_FORECAST}
+        return PersonForecasts(self.person_id, self.frames, np.arange(len(rows)), **arrays)
 
 
 def hold_fill(x: Tensor, missing: Tensor) -> Tensor:

@@ -1,8 +1,9 @@
 """``vidforecast run``: the mission sentence, in order.
 
 read the video -> load its FrankMocap outputs -> track people -> global translation (camera
-frame) -> upright world at 25 fps -> 2CH-TR forecast at every video frame -> render the
-observed (red) and forecast (green) skeletons over the frames -> annotated video and JSON.
+frame) -> upright world at 25 fps -> 2CH-TR forecast at every grid time with 400 ms of history
+-> render the observed (red) and forecast (green) skeletons over the frames -> annotated video
+and JSON.
 
 Everything the user gave is checked first (output folders, the renderer, the video, the
 weights), so a bad input is one sentence before any work, never a failure after it.
@@ -28,7 +29,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from vidforecast import skeleton as smpl
 from vidforecast.camera import Intrinsics, project
 from vidforecast.forecast import PersonForecasts, predict
-from vidforecast.inputs.frankmocap import MocapFrames, find_mocap_dir, load_mocap
+from vidforecast.inputs.frankmocap import MocapFrames, load_mocap
 from vidforecast.io_utils import ensure_writable_folder
 from vidforecast.model import ModelConfig, TwoChannelTransformer
 from vidforecast.motion import FPS
@@ -45,7 +46,7 @@ RUN_MODEL_SHAPE = ModelConfig()
 @dataclass
 class RunOptions:
     """What ``run`` makes. ``every``: draw every k-th observed/forecast frame; ``json_every``: keep
-    every k-th forecast in the JSON."""
+    every k-th distinct forecast in the JSON."""
 
     out_video: Path | None = None
     json_out: Path | None = None
@@ -57,6 +58,16 @@ class RunOptions:
     json_every: int = 1
     show_ids: bool = True
     quiet: bool = False
+    estimator: str = "auto"  # where detections come from without --mocap: auto | frankmocap | mediapipe
+
+
+@dataclass
+class PersonSummary:
+    """One tracked person of a run: its track id, the video frames its track holds, its distinct forecasts."""
+
+    id: int
+    frames_tracked: int
+    forecasts: int
 
 
 @dataclass
@@ -70,6 +81,7 @@ class ClipSummary:
     wall_s: float = 0.0
     notes: list[str] = field(default_factory=list)
     stage_s: dict[str, float] = field(default_factory=dict)
+    people: list[PersonSummary] = field(default_factory=list)
 
     @property
     def realtime_factor(self) -> float:
@@ -81,6 +93,18 @@ class ClipSummary:
         t0 = time.perf_counter()
         yield
         self.stage_s[name] = round(time.perf_counter() - t0, 3)
+
+    def lines(self, wrote: list[Path]) -> list[str]:
+        """What ``run`` prints (rich markup): the notes, one line per person, the totals."""
+        out = [f"[yellow]note[/yellow] {note}" for note in self.notes]
+        out += [f"person {p.id}: {p.frames_tracked} frames tracked, {p.forecasts} forecasts" for p in self.people]
+        written = ", ".join(str(p) for p in wrote)
+        out.append(
+            f"{self.persons} persons tracked, {self.frames_forecast} frames forecast, {self.wall_s:.1f} s wall for "
+            f"{self.video_s:.1f} s of video (real-time factor {self.realtime_factor:.2f})"
+            + (f"; wrote {written}" if written else "")
+        )
+        return out
 
 
 def default_output(video: Path, out_dir: Path | None = None, suffix: str = ".mp4") -> Path:
@@ -111,6 +135,13 @@ def _load_model(opts: RunOptions, model: TwoChannelTransformer | None) -> tuple[
     return model or load_model(weights, expect=RUN_MODEL_SHAPE), weights
 
 
+def _find_or_estimate(video: Path, opts: RunOptions, console: Console) -> Path:
+    """FrankMocap's outputs beside the video, or the CPU estimator's (made now if needed)."""
+    from vidforecast.inputs.estimate import mocap_folder
+
+    return mocap_folder(video, opts.estimator, console, opts.quiet)
+
+
 def _tracks(mocap: MocapFrames, info: VideoInfo, persons: tuple[int, ...] | None) -> list[Track]:
     """The people of the clip with stable ids, only those asked for."""
     tracks = track(mocap, info.fps)
@@ -136,44 +167,71 @@ def _predict_batched(
     return torch.cat(fut).double().numpy(), torch.cat(obs).double().numpy()
 
 
+@dataclass
+class Windows:
+    """The forecast windows of one track on its 25 fps grid: ``ends`` (K,) the grid index of each
+    window's last sample (every one with 10 samples of history), ``idx`` (K, 10) the grid indices of
+    each window, ``frames`` (F,) the video frames that show a forecast and ``row`` (F,) which one."""
+
+    ends: np.ndarray
+    idx: np.ndarray
+    frames: np.ndarray
+    row: np.ndarray
+
+
+def _windows(tr: Track, grid: Resampled, video_fps: float, n_observed: int) -> Windows:
+    """One window per grid time with ``n_observed`` samples of history; each video frame of the
+    track shows the one ending at the last grid time at or before it."""
+    first_grid = int(round(grid.times_s[0] * FPS))
+    frames = np.arange(tr.frames[0], tr.frames[-1] + 1)
+    g = np.floor(frames / video_fps * FPS + 1e-6).astype(int) - first_grid
+    ok = (g >= n_observed - 1) & (g < len(grid.times_s))
+    ends = np.arange(n_observed - 1, len(grid.times_s))
+    idx = ends[:, None] - np.arange(n_observed - 1, -1, -1)[None, :]
+    return Windows(ends, idx, frames[ok], g[ok] - (n_observed - 1))
+
+
+def _to_camera(motion_w: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, ...]:
+    """World-frame (K, n, 75) motion -> camera-frame pose (K, n, 72), translation (K, n, 3),
+    joints (K, n, 24, 3) and their pixels (K, n, 24, 2)."""
+    k, n = motion_w.shape[:2]
+    pose, trans = world_to_camera(motion_w[..., :72].reshape(-1, 72), motion_w[..., 72:].reshape(-1, 3))
+    joints = smpl.forward_kinematics_np(pose, trans).reshape(k, n, 24, 3)
+    return pose.reshape(k, n, 72), trans.reshape(k, n, 3), joints, project(joints, intr)
+
+
 def forecast_track(
     model: TwoChannelTransformer, tr: Track, info: VideoInfo, intr: Intrinsics, focal_known: bool
 ) -> PersonForecasts | None:
-    """All forecasts of one track, in the camera frame; None if it never has 10 frames of history."""
+    """All distinct forecasts of one track, in the camera frame; None if it never has 10 frames of history."""
     c = model.config
     grid = _world_grid(tr, info, intr, focal_known)
     if len(grid.times_s) < c.n_observed:
         return None
-    first_grid = int(round(grid.times_s[0] * FPS))
-    frames = np.arange(tr.frames[0], tr.frames[-1] + 1)
-    g = np.floor(frames / info.fps * FPS + 1e-6).astype(int) - first_grid
-    ok = (g >= c.n_observed - 1) & (g < len(grid.times_s))
-    frames, g = frames[ok], g[ok]
-    if not len(frames):
-        return None
-    ends = np.unique(g)
-    idx = ends[:, None] - np.arange(c.n_observed - 1, -1, -1)[None, :]
+    w = _windows(tr, grid, info.fps, c.n_observed)
     motion = torch.from_numpy(np.concatenate([grid.pose_aa, grid.translation_m], axis=1)).float()
-    missing = torch.from_numpy(~grid.observed[idx])[..., None].expand(-1, -1, 75)
-    fut_w, obs_w = _predict_batched(model, motion[torch.from_numpy(idx)], missing)
-    fut_pose, fut_trans = world_to_camera(fut_w[..., :72].reshape(-1, 72), fut_w[..., 72:].reshape(-1, 3))
-    obs_pose, obs_trans = world_to_camera(obs_w[..., :72].reshape(-1, 72), obs_w[..., 72:].reshape(-1, 3))
-    joints = smpl.forward_kinematics_np(fut_pose, fut_trans).reshape(len(ends), c.n_future, 24, 3)
-    row = np.searchsorted(ends, g)  # the forecast each video frame shows
-    end_t = grid.times_s[ends]
-    n = len(ends)
+    missing = torch.from_numpy(~grid.observed[w.idx])[..., None].expand(-1, -1, 75)
+    fut_w, obs_w = _predict_batched(model, motion[torch.from_numpy(w.idx)], missing)
+    obs_pose, obs_trans, obs_joints, obs_px = _to_camera(obs_w, intr)
+    pose, trans, joints, px = _to_camera(fut_w, intr)
+    steps = int(round(grid.times_s[0] * FPS)) + w.ends
     return PersonForecasts(
         person_id=tr.id,
-        frames=frames,
-        time_s=frames / info.fps,
-        observed_pose_aa=obs_pose.reshape(n, c.n_observed, 72)[row],
-        observed_translation_m=obs_trans.reshape(n, c.n_observed, 3)[row],
-        observed_filled=(~grid.observed[idx])[row],
-        forecast_time_s=(end_t[:, None] + np.arange(1, c.n_future + 1) / FPS)[row],
-        pose_aa=fut_pose.reshape(n, c.n_future, 72)[row],
-        translation_m=fut_trans.reshape(n, c.n_future, 3)[row],
-        joints_m=joints[row],
-        joints_px=project(joints, intr)[row],
+        frames=w.frames,
+        frame_forecast=w.row,
+        steps=steps,
+        time_s=steps / FPS,
+        observed_time_s=(steps[:, None] + np.arange(1 - c.n_observed, 1)) / FPS,
+        observed_pose_aa=obs_pose,
+        observed_translation_m=obs_trans,
+        observed_filled=~grid.observed[w.idx],
+        observed_joints_m=obs_joints,
+        observed_joints_px=obs_px,
+        forecast_time_s=(steps[:, None] + np.arange(1, c.n_future + 1)) / FPS,
+        pose_aa=pose,
+        translation_m=trans,
+        joints_m=joints,
+        joints_px=px,
     )
 
 
@@ -199,7 +257,8 @@ def _render(
 
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
     with Progress(*columns, console=console, transient=True, disable=opts.quiet) as progress:
-        render_video(Path(video), Path(opts.out_video), info, intr, persons, opts.every, progress, opts.show_ids)
+        by_frame = [p.per_frame() for p in persons]  # the renderer indexes forecasts by video frame
+        render_video(Path(video), Path(opts.out_video), info, intr, by_frame, opts.every, progress, opts.show_ids)
 
 
 def _write_json(
@@ -242,7 +301,7 @@ def run_clip(
     with summary.stage("load"):
         info = probe(video)
         model, weights = _load_model(opts, model)
-        mocap = load_mocap(opts.mocap_dir or find_mocap_dir(Path(video)), info.n_frames)
+        mocap = load_mocap(opts.mocap_dir or _find_or_estimate(Path(video), opts, console), info.n_frames)
     summary.notes += [f"skipped {name}: {reason}" for name, reason in mocap.skipped]
     with summary.stage("track"):
         intr = Intrinsics.default(info.width, info.height, opts.focal_px)
@@ -250,6 +309,8 @@ def run_clip(
     with summary.stage("forecast"):
         persons, notes = _forecast_all(model, tracks, info, intr, opts)
     summary.notes += notes
+    forecasts = {p.person_id: p.n_forecasts for p in persons}
+    summary.people = [PersonSummary(t.id, len(t.frames), forecasts.get(t.id, 0)) for t in tracks]
     summary.persons = len(persons)
     summary.frames_forecast = int(sum(len(p.frames) for p in persons))
     summary.video_s = info.n_frames / info.fps

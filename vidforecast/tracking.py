@@ -110,18 +110,21 @@ class _Open:
         self.rotmats = rotmats
 
     def predict(self, frame: int, fps: float, history_s: float) -> np.ndarray:
-        """Box (cx, cy, w, h) at ``frame``: a line through the recent centres and log sizes."""
+        """Box (cx, cy, w, h) at ``frame``: a line through the recent centres, the last size held.
+
+        The size is not extrapolated: a few noisy boxes of a small false detection would otherwise
+        predict it grown to a person's size after a gap, and a real person could then take over
+        its track (seen: a 54 -> 69 px box predicted at 164 px after 7 frames).
+        """
         f = np.asarray(self.frames[-_PREDICT_MAX_BOXES:], dtype=np.float64)
         keep = f >= f[-1] - history_s * fps
         f = f[keep]
         boxes = np.asarray(self.boxes[-_PREDICT_MAX_BOXES:])[keep]
         if len(f) < 2:
             return boxes[-1].copy()
-        y = np.c_[boxes[:, :2], np.log(np.maximum(boxes[:, 2:], _MIN_LOG_SIZE))]
         fm = f.mean()
-        slope = ((f - fm)[:, None] * (y - y.mean(0))).sum(0) / ((f - fm) ** 2).sum()
-        pred = y.mean(0) + slope * (frame - fm)
-        return np.r_[pred[:2], np.exp(pred[2:])]
+        slope = ((f - fm)[:, None] * (boxes[:, :2] - boxes[:, :2].mean(0))).sum(0) / ((f - fm) ** 2).sum()
+        return np.r_[boxes[:, :2].mean(0) + slope * (frame - fm), boxes[-1, 2:]]
 
 
 def _box(det: Detection) -> np.ndarray:

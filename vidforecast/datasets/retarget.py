@@ -137,16 +137,48 @@ def _about(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return Rotation.from_rotvec(axis * angle[:, None]).as_matrix()
 
 
-def retarget(motion: SourceMotion, joint_map: JointMap, fps_out: float = FPS) -> RetargetResult:
-    """Retarget ``motion`` to SMPL; see the module docstring for the method."""
-    names = smpl.JOINT_NAMES
-    src_pos, _ = source_forward_kinematics(motion)
-    src_index = {names.index(k): motion.skeleton.index(v) for k, v in joint_map.joints.items()}
+@dataclass
+class PositionPose:
+    """SMPL rotations solved from joint positions (any frame, any units: only directions count).
+
+    local_rotations: (F, 24, 3, 3) parent-relative, the global orientation in the positions' frame;
+    bone_angle_deg: (F, S) angle between each target segment in SMPL FK and in the positions.
+    """
+
+    local_rotations: np.ndarray
+    segments: list[Segment]
+    bone_angle_deg: np.ndarray
+
+    @property
+    def pose_aa(self) -> np.ndarray:
+        """(F, 72) axis-angle, global orientation first."""
+        return matrix_to_aa(self.local_rotations).reshape(len(self.local_rotations), 72)
+
+
+def with_virtual_joints(
+    positions: np.ndarray, names: list[str], weights: np.ndarray, virtual_names: list[str]
+) -> tuple[np.ndarray, list[str]]:
+    """Append joints a skeleton lacks as weighted means of its own (e.g. a mid-hip pelvis).
+
+    positions (..., J, C); weights (V, J), each row summing to 1. Returns (..., J + V, C) and the names.
+    """
+    extra = np.einsum("vj,...jc->...vc", np.asarray(weights, dtype=np.float64), positions)
+    return np.concatenate([positions, extra], axis=-2), [*names, *virtual_names]
+
+
+def pose_from_positions(positions: np.ndarray, names: list[str], joint_map: JointMap) -> PositionPose:
+    """SMPL's 24 local rotations whose bones point as the mapped joints' do, frame by frame.
+
+    positions (F, J, 3) with ``names`` (J,); ``joint_map`` names, for each SMPL joint it has, the
+    column standing for it. The core of every retargeting: from a source's forward kinematics
+    (:func:`retarget`) or from an estimator's landmarks.
+    """
+    smpl_names = smpl.JOINT_NAMES
+    column = {smpl_names.index(k): names.index(v) for k, v in joint_map.joints.items()}
     segments = plan_segments(joint_map)
-    n_frames = src_pos.shape[0]
 
     def src_dir(a: int, b: int) -> np.ndarray:
-        return _unit(src_pos[:, src_index[b]] - src_pos[:, src_index[a]])
+        return _unit(positions[:, column[b]] - positions[:, column[a]])
 
     glob: dict[int, np.ndarray] = {}
     by_driver: dict[int, list[Segment]] = {}
@@ -166,23 +198,28 @@ def retarget(motion: SourceMotion, joint_map: JointMap, fps_out: float = FPS) ->
         p = src_dir(seg.a, seg.b)
         g0 = rotation_between(ref @ seg.rest_local, p) @ ref
         glob[j] = _twist_by_bend(j, seg, g0, p, src_dir, by_driver) @ g0
-    local = _local_rotations(glob, {names.index(n) for n in joint_map.interpolate})
-    pose_src = matrix_to_aa(local).reshape(n_frames, 72)
-
-    scale = smpl.LEG_LENGTH_M / _source_leg_length(motion, joint_map)
-    pelvis = src_pos[:, src_index[0]] * scale
-    joints = smpl.forward_kinematics_np(pose_src, pelvis)
-    floor = np.percentile(joints[:, FOOT_JOINTS, 1].min(axis=1), 5)
-    pelvis[:, 1] -= floor
-    joints[..., 1] -= floor
-
+    local = _local_rotations(glob, {smpl_names.index(n) for n in joint_map.interpolate})
+    joints = smpl.forward_kinematics_np(matrix_to_aa(local).reshape(len(local), 72), np.zeros((len(local), 3)))
     angles = []
     for s in segments:
         smpl_dir = _unit(joints[:, s.b] - joints[:, s.a])
         cos = np.clip(np.sum(smpl_dir * src_dir(s.a, s.b), axis=-1), -1.0, 1.0)
         angles.append(np.degrees(np.arccos(cos)))
+    return PositionPose(local, segments, np.stack(angles, axis=1))
 
-    local_25 = resample_rotations(local, motion.fps, fps_out)
+
+def retarget(motion: SourceMotion, joint_map: JointMap, fps_out: float = FPS) -> RetargetResult:
+    """Retarget ``motion`` to SMPL; see the module docstring for the method."""
+    src_pos, _ = source_forward_kinematics(motion)
+    solved = pose_from_positions(src_pos, list(motion.skeleton.joint_names), joint_map)
+    pose_src = solved.pose_aa
+    scale = smpl.LEG_LENGTH_M / _source_leg_length(motion, joint_map)
+    pelvis = src_pos[:, motion.skeleton.index(joint_map.joints["pelvis"])] * scale
+    joints = smpl.forward_kinematics_np(pose_src, pelvis)
+    floor = np.percentile(joints[:, FOOT_JOINTS, 1].min(axis=1), 5)
+    pelvis[:, 1] -= floor
+    joints[..., 1] -= floor
+    local_25 = resample_rotations(solved.local_rotations, motion.fps, fps_out)
     pelvis_25 = resample_linear(pelvis, motion.fps, fps_out)
     out = SmplMotion(
         pose_aa=matrix_to_aa(local_25).reshape(-1, 72).astype(np.float32),
@@ -190,7 +227,8 @@ def retarget(motion: SourceMotion, joint_map: JointMap, fps_out: float = FPS) ->
         fps=fps_out,
         name=motion.source_path,
     )
-    return RetargetResult(out, pose_src, pelvis, np.stack(angles, axis=1), segments, _foot_drift(joints, motion.fps))
+    drift = _foot_drift(joints, motion.fps)
+    return RetargetResult(out, pose_src, pelvis, solved.bone_angle_deg, solved.segments, drift)
 
 
 def _solved_ancestor(j: int, glob: dict[int, np.ndarray]) -> np.ndarray:

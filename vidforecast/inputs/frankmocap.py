@@ -12,6 +12,8 @@ position in its frame's list is not an identity.
 
 from __future__ import annotations
 
+import hashlib
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -78,6 +80,16 @@ class MocapFrames:
     demo_type: str = "body"
 
 
+def user_mocap_cache(video: Path) -> Path:
+    """Where estimated outputs go when the video's own folder is not writable: the user's cache
+    (``$VIDFORECAST_CACHE/mocap/`` or ``~/.cache/vidforecast/mocap/``), one folder per video path."""
+    video = Path(video)
+    env = os.environ.get("VIDFORECAST_CACHE")
+    root = Path(env) if env else Path.home() / ".cache" / "vidforecast"
+    key = hashlib.sha1(str(video.resolve()).encode("utf-8", "surrogateescape")).hexdigest()[:12]
+    return root / "mocap" / f"{video.stem}-{key}" / "mocap"
+
+
 def mocap_dir_candidates(video: Path) -> list[Path]:
     """Where :func:`find_mocap_dir` looks, in order."""
     video = Path(video)
@@ -86,6 +98,7 @@ def mocap_dir_candidates(video: Path) -> list[Path]:
         video.parent / "mocap_output" / "mocap",
         video.parent / f"{video.stem}_mocap",
         video.parent / "mocap",
+        user_mocap_cache(video),
     ]
 
 
@@ -104,9 +117,10 @@ def find_mocap_dir(video: Path) -> Path:
     1. ``<video dir>/<video stem>/mocap/`` (FrankMocap run with ``--out_dir <video dir>/<stem>``);
     2. ``<video dir>/mocap_output/mocap/`` (``--out_dir ./mocap_output``, as in FrankMocap's README);
     3. ``<video dir>/<video stem>_mocap/`` (the ``mocap`` folder renamed after the video);
-    4. ``<video dir>/mocap/`` (``--out_dir <video dir>``).
+    4. ``<video dir>/mocap/`` (``--out_dir <video dir>``);
+    5. :func:`user_mocap_cache` (where ``vidforecast estimate`` writes when the video's folder is read-only).
 
-    Raises :class:`InputError` naming the video and all four places if none has outputs.
+    Raises :class:`InputError` naming the video and all the places if none has outputs.
     """
     video = Path(video)
     candidates = mocap_dir_candidates(video)

@@ -239,6 +239,7 @@ def write_frame(
     protocol: int = 4,
     save_mesh: bool = False,
     placeholders: bool = True,
+    extra: dict | None = None,
 ) -> Path:
     """Write one frame's ``<name>_prediction_result.pkl`` into ``folder`` (atomically).
 
@@ -248,7 +249,8 @@ def write_frame(
     top-level ``OrderedDict`` has save_pred_to_pkl's keys in its order. ``image_path`` is stored
     as given (FrankMocap stores the absolute path of the frame on its machine).
     ``placeholders=False`` leaves out ``img_cropped`` and ``faces`` (about 0.3 MB a person),
-    which no reader here needs; FrankMocap itself always writes them.
+    which no reader here needs; FrankMocap itself always writes them. ``extra``: more top-level
+    keys (e.g. which estimator wrote the file); FrankMocap's readers ignore keys they do not know.
     """
     if demo_type not in ("body", "frank"):
         raise ValueError(f"demo_type must be 'body' or 'frank', not {demo_type!r}")
@@ -271,6 +273,7 @@ def write_frame(
     data["hand_bbox_list"] = hand_bbox_list
     data["save_mesh"] = bool(save_mesh)
     data["pred_output_list"] = pred_output_list
+    data.update(extra or {})
     target = Path(folder) / frame_file_name(frame_index)
     with atomic_path(target) as tmp, open(tmp, "wb") as f:
         pickle.dump(data, f, protocol=protocol)

@@ -1,0 +1,218 @@
+"""`vidforecast score`: a run's forecasts against what the same run observed later."""
+
+import json
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from vidforecast.camera import Intrinsics, project
+from vidforecast.cli import app
+from vidforecast.evaluation.score import HORIZONS_S, MEASURES, MODELS, score_file
+from vidforecast.forecast import PersonForecasts
+from vidforecast.outputs.export import document, schema
+
+SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
+INTR = Intrinsics(fx=500.0, fy=500.0, cx=320.0, cy=240.0, width=640, height=480)
+META = {
+    "video": {"path": "v.mp4", "fps": 25.0, "width": 640, "height": 480, "frames": 60},
+    "camera": {"fx": 500.0, "fy": 500.0, "cx": 320.0, "cy": 240.0},
+    "model": {"name": "2CH-TR", "weights": "w", "sha256": "0" * 64},
+    "forecast_fps": 25.0,
+}
+
+
+@pytest.fixture(scope="module")
+def sample_json(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("score") / "s.json"
+    r = CliRunner().invoke(app, ["run", str(SAMPLE), "--no-video", "--json", str(out), "--quiet"])
+    assert r.exit_code == 0, r.output
+    return out
+
+
+@pytest.fixture(scope="module")
+def sample_score(sample_json) -> dict:
+    return score_file(sample_json)
+
+
+def _independent(doc: dict, model: str) -> dict[str, list[tuple[float, float]]]:
+    """(median, p90) per horizon of one measure set, recomputed here from the JSON alone: the target at
+    t + h is the last observed frame of the forecast made at t + h, where it was seen."""
+    errs = {k: [[] for _ in HORIZONS_S] for k in MEASURES}
+    for person in doc["persons"]:
+        by_id = {f["id"]: f for f in person["forecasts"]}
+        for f in person["forecasts"]:
+            for i, h in enumerate(HORIZONS_S):
+                later = by_id.get(f["id"] + round(h * 25))
+                if later is None or later["observed"]["filled"][-1]:
+                    continue
+                tm, tpx = np.array(later["observed"]["joints_m"][-1]), np.array(later["observed"]["joints_px"][-1])
+                src = f["observed"] if model == "zero-velocity" else f["forecast"]
+                row = -1 if model == "zero-velocity" else round(h * 25) - 1
+                pm, ppx = np.array(src["joints_m"][row]), np.array(src["joints_px"][row])
+                box_h = tpx[:, 1].max() - tpx[:, 1].min()
+                errs["joints_2d_pct_bbox"][i].append(100 * np.linalg.norm(ppx - tpx, axis=1).mean() / box_h)
+                d = pm[0] - tm[0]
+                errs["pelvis_3d_m"][i].append(np.linalg.norm(d))
+                errs["pelvis_lateral_m"][i].append(np.hypot(d[0], d[1]))
+                errs["pelvis_depth_m"][i].append(abs(d[2]))
+                rr = np.linalg.norm((pm - pm[0]) - (tm - tm[0]), axis=1).mean() * 1000
+                errs["root_relative_mm"][i].append(rr)
+    return {k: [(np.median(v), np.percentile(v, 90)) for v in per_h] for k, per_h in errs.items()}
+
+
+@pytest.mark.parametrize("model", ["zero-velocity", "2CH-TR"])
+def test_sample_scores_match_an_independent_recomputation(sample_json, sample_score, model):
+    doc = json.loads(sample_json.read_text())
+    mine = _independent(doc, model)
+    for key in MEASURES:
+        got = sample_score["models"][model][key]
+        want = mine[key]
+        assert np.allclose(got["median"], [m for m, _ in want], rtol=1e-4, atol=1e-5), key
+        assert np.allclose(got["p90"], [p for _, p in want], rtol=1e-4, atol=1e-5), key
+
+
+def test_sample_score_json_layout_and_the_model_beats_the_baselines(sample_json, sample_score, tmp_path):
+    out = tmp_path / "score.json"
+    r = CliRunner().invoke(app, ["score", str(sample_json), "--json", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "2CH-TR" in r.output and "damped-const-velocity" in r.output and "first-frame jump" in r.output
+    res = json.loads(out.read_text())
+    assert res["horizons_s"] == [0.2, 0.4, 0.6, 0.8, 1.0] and set(res["models"]) == set(MODELS)
+    for model in MODELS:
+        assert set(res["models"][model]) == set(MEASURES)
+        assert all(len(res["models"][model][k][s]) == 5 for k in MEASURES for s in ("median", "p90"))
+    assert set(res["first_frame_jump"]) >= {"median_mm", "observed_step_median_mm"}
+    assert [p["id"] for p in res["persons"]] == [0, 1] and all(p["forecasts"] > 100 for p in res["persons"])
+    assert set(res["persons"][0]["models"]) == set(MODELS)
+    tr, zv = res["models"]["2CH-TR"]["pelvis_3d_m"]["median"], res["models"]["zero-velocity"]["pelvis_3d_m"]["median"]
+    assert tr[-1] < zv[-1]  # people walk: holding still is the worse guess a second ahead
+
+
+def test_sample_export_is_v2_with_unique_forecasts_and_frames_that_refer_to_them(sample_json):
+    doc = json.loads(sample_json.read_text())
+    assert doc["schema_version"] == "2.0"
+    # the whole file takes a minute to validate: every 10th forecast of each person, all of its fields
+    jsonschema.validate(
+        {**doc, "persons": [{**p, "forecasts": p["forecasts"][::10]} for p in doc["persons"]]}, schema()
+    )
+    fps = doc["video"]["fps"]
+    for person in doc["persons"]:
+        ids = [f["id"] for f in person["forecasts"]]
+        assert ids == list(range(ids[0], ids[0] + len(ids)))  # one per grid step, each once
+        shown = [frame for f in person["forecasts"] for frame in f["frames"]]
+        assert len(shown) == len(set(shown)) and set(shown) == set(range(shown[0], shown[-1] + 1))
+        for f in person["forecasts"]:
+            assert all(f["time_s"] - 1e-6 <= frame / fps < f["time_s"] + 0.04 for frame in f["frames"])
+            assert len(f["observed"]["joints_m"]) == 10 and len(f["observed"]["time_s"]) == 10
+
+
+def _still_or_moving(velocity: np.ndarray, exact: bool, n_steps: int = 60, filled_steps=()) -> dict:
+    """A person whose 24 joints move at ``velocity`` m per 40 ms (the limbs wobbling unless it is 0);
+    every grid step a forecast, which, when ``exact``, is what was observed later, else the last frame held."""
+    rng = np.random.default_rng(0)
+    base = np.array([0.0, 0.0, 4.0]) + rng.normal(0, 0.3, (24, 3)) * [1, 3, 0.3]
+    t = np.arange(n_steps + 26)
+    wobble = 0.02 * np.any(velocity) * np.sin(t / 3)[:, None, None] * (np.arange(24) > 0)[None, :, None]
+    joints = base[None] + t[:, None, None] * velocity + wobble  # (T, 24, 3), camera frame
+    steps = np.arange(9, n_steps)
+    obs = steps[:, None] + np.arange(-9, 1)
+    fut = steps[:, None] + np.arange(1, 26) if exact else np.repeat(steps[:, None], 25, 1)
+    k = len(steps)
+    p = PersonForecasts(
+        person_id=0,
+        frames=steps,
+        frame_forecast=np.arange(k),
+        steps=steps,
+        time_s=steps / 25,
+        observed_time_s=obs / 25,
+        observed_pose_aa=np.zeros((k, 10, 72)),
+        observed_translation_m=joints[obs][:, :, 0],
+        observed_filled=np.isin(obs, filled_steps),
+        observed_joints_m=joints[obs],
+        observed_joints_px=project(joints[obs], INTR),
+        forecast_time_s=(steps[:, None] + np.arange(1, 26)) / 25,
+        pose_aa=np.zeros((k, 25, 72)),
+        translation_m=joints[fut][:, :, 0],
+        joints_m=joints[fut],
+        joints_px=project(joints[fut], INTR),
+    )
+    return document(**META, persons=[p])
+
+
+def _score(tmp_path, doc) -> dict:
+    path = tmp_path / "f.json"
+    path.write_text(json.dumps(doc))
+    return score_file(path)
+
+
+def _zero(res, model, atol):
+    for key in MEASURES:
+        for stat in ("median", "p90"):
+            assert np.allclose(res["models"][model][key][stat], 0, atol=atol), (model, key, stat)
+
+
+def test_a_forecast_that_is_what_was_observed_later_scores_zero(tmp_path):
+    res = _score(tmp_path, _still_or_moving(np.array([0.03, 0.0, 0.01]), exact=True))
+    _zero(res, "2CH-TR", atol=1e-3)  # the JSON's rounding: 0.1 mm, 0.01 px
+    assert res["models"]["zero-velocity"]["pelvis_3d_m"]["median"][-1] > 0.7  # 25 x 3.2 cm
+    assert res["compared"] == [46, 41, 36, 31, 26]  # forecasts at steps 9..59, targets up to 59
+    jump = res["first_frame_jump"]  # the exact forecast steps on as the observation did
+    assert jump["median_mm"] == pytest.approx(jump["observed_step_median_mm"], abs=0.2)
+
+
+def test_a_person_standing_still_scores_zero_for_the_baselines(tmp_path):
+    res = _score(tmp_path, _still_or_moving(np.zeros(3), exact=False))
+    for model in MODELS:  # the forecast held the last frame too
+        _zero(res, model, atol=1e-3)
+
+
+def test_filled_targets_are_not_compared_and_a_thinned_file_still_scores(tmp_path):
+    moving = np.array([0.03, 0.0, 0.01])
+    res = _score(tmp_path, _still_or_moving(moving, exact=True, filled_steps=(30, 31)))
+    assert res["compared"] == [44, 39, 34, 29, 26]  # steps 30 and 31 are no target (at 1 s none would be)
+    thinned = _still_or_moving(moving, exact=True)
+    thinned["persons"][0]["forecasts"] = thinned["persons"][0]["forecasts"][::3]  # as --json-every 3
+    res = _score(tmp_path, thinned)
+    assert all(n > 0 for n in res["compared"])  # targets found in later forecasts' observed windows
+    _zero(res, "2CH-TR", atol=1e-3)
+
+
+def _v2(tmp_path) -> dict:
+    return _still_or_moving(np.zeros(3), exact=False, n_steps=12)
+
+
+@pytest.mark.parametrize(
+    ("make", "said"),
+    [
+        (lambda doc: "{not json", "is not JSON"),
+        (lambda doc: json.dumps([1, 2]), "is not a vidforecast forecast JSON"),
+        (lambda doc: json.dumps({**doc, "schema_version": "1.0"}), "re-run `vidforecast run"),
+        (lambda doc: json.dumps({**doc, "schema_version": "7.1"}), "schema_version '7.1'"),
+        (lambda doc: json.dumps({**doc, "persons": "nobody"}), "does not follow the forecast schema"),
+        (lambda doc: json.dumps(_drop_observed(doc, 0)), "does not follow the forecast schema"),
+        (lambda doc: json.dumps(_drop_observed(doc, 2)), "observed.joints_m"),  # past the sampled first entry
+    ],
+    ids=["not-json", "a-list", "version-1.0", "other-version", "persons-not-a-list", "first-entry", "later-entry"],
+)
+def test_a_file_that_is_not_a_forecast_json_is_one_sentence_and_exit_1(tmp_path, make, said):
+    path = tmp_path / "bad.json"
+    path.write_text(make(_v2(tmp_path)))
+    r = CliRunner().invoke(app, ["score", str(path)])
+    assert r.exit_code == 1, r.output
+    message = r.output.strip()
+    assert message.startswith("error:") and "bad.json" in message and said in message, message
+    assert len(message.splitlines()) == 1 and "Traceback" not in message
+
+
+def test_a_missing_file_is_one_sentence(tmp_path):
+    r = CliRunner().invoke(app, ["score", str(tmp_path / "absent.json")])
+    assert r.exit_code == 1 and "absent.json: does not exist." in r.output
+
+
+def _drop_observed(doc: dict, k: int) -> dict:
+    doc = json.loads(json.dumps(doc))
+    del doc["persons"][0]["forecasts"][k]["observed"]["joints_m"]
+    return doc

@@ -1,0 +1,29 @@
+"""What every command shares: the error console, the one-sentence failure, tables, JSON files."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import typer
+from rich.console import Console
+
+console = Console(stderr=True)
+
+
+def tables_console() -> Console:
+    """Console for result tables: full width even when the output is a file or a pipe."""
+    return Console() if sys.stdout.isatty() else Console(width=160)
+
+
+def fail(message: str) -> None:
+    """Print ``error: message`` (one sentence naming the file and the problem) and exit 1."""
+    console.print(f"[red]error:[/red] {message}", highlight=False, soft_wrap=True)
+    raise typer.Exit(1)
+
+
+def write_json_atomic(path: Path, doc: dict) -> None:
+    from vidforecast.io_utils import write_text_atomic
+
+    write_text_atomic(path, json.dumps(doc, indent=2) + "\n")

@@ -1,0 +1,279 @@
+"""The model and data commands: ``data check|build|show``, ``train``, ``evaluate``, ``bench``, ``results``.
+
+Registered on the main app by :func:`register`; like every command, each one's work lives in its module
+and is imported when the command runs.
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+from pathlib import Path
+
+import typer
+
+from vidforecast.cli_common import console, fail, tables_console, write_json_atomic
+from vidforecast.errors import InputError
+
+data_app = typer.Typer(no_args_is_help=True, help="Motion data: check, convert to the training cache, look at it.")
+
+
+def _convert(
+    data_dir: Path, json_out: Path | None, limit: int, workers: int, cache_dir: Path | None, write: bool
+) -> None:
+    from vidforecast.datasets.check import run_check
+
+    try:
+        reports = run_check(
+            data_dir, limit=limit, workers=workers or None, console=console, cache_dir=cache_dir, write=write
+        )
+    except InputError as err:
+        fail(str(err))
+    if json_out:
+        write_json_atomic(json_out, {"datasets": [r.as_json() for r in reports]})
+    if any(r.failed for r in reports):
+        raise typer.Exit(1)
+
+
+DATA_DIR_ARG = typer.Argument(..., help="The shared data folder, or one data set's folder (e.g. .../h36m).")
+JSON_OPT = typer.Option(None, "--json", help="Also write the table as JSON here.")
+WORKERS_OPT = typer.Option(0, help="Worker processes (0: all CPU cores).")
+
+
+@data_app.command("check")
+def data_check(
+    data_dir: Path = DATA_DIR_ARG,
+    json_out: Path | None = JSON_OPT,
+    limit: int = typer.Option(0, help="Use at most this many files per data set (0: all)."),
+    workers: int = WORKERS_OPT,
+) -> None:
+    """Retarget every data set found in DATA_DIR to SMPL and report its size and retargeting error."""
+    _convert(data_dir, json_out, limit, workers, None, write=False)
+
+
+@data_app.command("build")
+def data_build(
+    data_dir: Path = DATA_DIR_ARG,
+    cache_dir: Path | None = typer.Option(
+        None, help="Where the cache goes (default $VIDFORECAST_CACHE or ~/.cache/vidforecast/retargeted)."
+    ),
+    json_out: Path | None = JSON_OPT,
+    workers: int = WORKERS_OPT,
+) -> None:
+    """Convert every data set in DATA_DIR into the 25 fps SMPL training cache (one .npz per split)."""
+    _convert(data_dir, json_out, 0, workers, cache_dir, write=True)
+
+
+@data_app.command("show")
+def data_show(
+    motion_file: Path = typer.Argument(
+        ..., help="A motion file (BVH, H3.6M/CMU exp-map text, AMC, AMASS npz; .xz too)."
+    ),
+    out: Path = typer.Option(Path("retarget.png"), "--out", help="PNG strip to write."),
+    frames: int = typer.Option(6, help="How many frames to show."),
+) -> None:
+    """Draw the source skeleton beside its SMPL retargeting, a few frames side by side, as a PNG."""
+    from vidforecast.datasets.preview import render_retarget_strip
+
+    try:
+        render_retarget_strip(motion_file, out, n_frames=frames)
+    except InputError as err:
+        fail(str(err))
+    console.print(f"wrote {out}")
+
+
+class TrainModel(str, Enum):
+    """``train --config``: the keys of ``vidforecast.model.CONFIGS``, listed rather than imported so
+    that the command line starts without torch (tests/test_training_run.py checks that they agree)."""
+
+    PAPER = "paper"
+    SMALL = "small"
+    TINY = "tiny"
+
+
+class TrainTask(str, Enum):
+    """``train --task``: the keys of ``vidforecast.training.train.TASK_PARAMS`` (checked by the same test)."""
+
+    SMPL = "smpl"
+    H36M_EXPMAP = "h36m-expmap"
+
+
+def train(
+    config: TrainModel = typer.Option(TrainModel.SMALL, help="Model configuration (see `vidforecast info`)."),
+    steps: int = typer.Option(20000, help="Optimizer steps (an upper bound when --minutes is given)."),
+    minutes: float | None = typer.Option(None, help="Fit the number of steps to this time budget."),
+    batch: int = typer.Option(256, help="Windows per step."),
+    lr: float = typer.Option(1e-3, help="Peak learning rate (warm-up, then cosine decay)."),
+    seed: int = typer.Option(0, help="Random seed (data sampling, occlusions, initialisation)."),
+    cache_dir: Path | None = typer.Option(None, help="The retargeted cache (`vidforecast data build`)."),
+    datasets: str = typer.Option(
+        "h36m,bandai_namco,cmu_expmap,cmu_asfamc", help="Cached data sets to train on (their train splits)."
+    ),
+    out: Path = typer.Option(Path("runs/2chtr_smpl_trans.safetensors"), help="Where the trained weights go."),
+    checkpoint: Path = typer.Option(Path("runs/train_checkpoint.pt"), help="Periodic checkpoint for --resume."),
+    resume: bool = typer.Option(False, help="Continue from --checkpoint."),
+    extend_to: int | None = typer.Option(
+        None,
+        help="With --resume: go on to this many steps in all "
+        "(the schedule re-spans them; a warm restart if the run had finished).",
+    ),
+    quiet: bool = typer.Option(False, help="No progress bar."),
+    task: TrainTask = typer.Option(
+        TrainTask.SMPL, help="smpl (SMPL pose + translation, P = 75) or h36m-expmap (Human3.6M's raw 99 values)."
+    ),
+    h36m: Path | None = typer.Option(None, help="Human3.6M folder (S1 ... S9) for --task h36m-expmap."),
+    share: list[str] = typer.Option(
+        [],
+        help="NAME=FRACTION: draw this share of each batch from one data set (repeatable); "
+        "the rest in proportion to size.",
+    ),
+    mirror: bool = typer.Option(True, help="Mirror half of the training windows left <-> right."),
+) -> None:
+    """Train the 2CH-TR on the retargeted cache or on Human3.6M exp-maps (CUDA when present, else all CPU cores)."""
+    from vidforecast.training.run import TrainRun, parse_shares, run_training
+    from vidforecast.training.train import TrainConfig
+
+    try:
+        recipe = TrainConfig(
+            model=config.value,
+            task=task.value,
+            steps=steps,
+            batch=batch,
+            lr=lr,
+            seed=seed,
+            mirror=mirror,
+            shares=parse_shares(share),
+        )
+        where = TrainRun(
+            cache_dir=cache_dir,
+            datasets=tuple(d for d in datasets.split(",") if d),
+            out=out,
+            checkpoint=checkpoint,
+            resume=resume,
+            minutes=minutes,
+            extend_to=extend_to,
+            h36m_dir=h36m,
+            quiet=quiet,
+        )
+        run_training(recipe, where, console)
+    except InputError as err:
+        fail(str(err))
+
+
+class EvalProtocol(str, Enum):
+    """``evaluate --protocol``: "smpl" and the keys of ``vidforecast.evaluation.protocols.PROTOCOLS``, listed
+    rather than imported so that the command line starts without loading the evaluation (or numpy and torch);
+    tests/test_evaluate.py checks that they agree."""
+
+    SMPL = "smpl"
+    H36M_EULER = "h36m-euler"
+    H36M_3D = "h36m-3d"
+
+
+def evaluate(
+    weights: Path | None = typer.Option(
+        None, help="Weights file (default: the shipped weights of the protocol's model)."
+    ),
+    json_out: Path | None = typer.Option(None, "--json", help="Also write the tables as JSON here."),
+    cache_dir: Path | None = typer.Option(
+        None, help="The retargeted cache holding the held-out *_test.npz splits (smpl protocol)."
+    ),
+    update_card: bool = typer.Option(False, help="Write the tables into the weights' model card."),
+    protocol: EvalProtocol = typer.Option(
+        EvalProtocol.SMPL, help="smpl (held-out SMPL + translation splits), h36m-euler or h36m-3d."
+    ),
+    data: Path | None = typer.Option(None, help="Human3.6M subject folder for the h36m protocols (e.g. .../h36m/S11)."),
+) -> None:
+    """Held-out errors of 2CH-TR against zero-velocity (and damped constant velocity), clean and occluded;
+    or the Human3.6M benchmark protocols on one subject."""
+    from vidforecast.weights import DEFAULT_WEIGHTS, H36M_WEIGHTS, load_model
+
+    if protocol is not EvalProtocol.SMPL:
+        from vidforecast.evaluation import protocols as h36m
+
+        if data is None:
+            fail(f"--protocol {protocol.value} needs --data SUBJECT_DIR (a folder of <action>_<1,2>.txt files)")
+        forecasters = {"zero-velocity": h36m.zero_velocity_forecaster}
+        path = weights or H36M_WEIGHTS
+        try:
+            if weights is not None or H36M_WEIGHTS.exists():
+                forecasters = {"2CH-TR": h36m.load_forecaster(path), **forecasters}
+            else:
+                console.print(
+                    f"[yellow]note[/yellow] {H36M_WEIGHTS} is not there yet: zero-velocity only", soft_wrap=True
+                )
+            result = h36m.evaluate_protocol(protocol.value, data, forecasters)
+        except InputError as err:
+            fail(str(err))
+        h36m.print_table(result, tables_console())
+    else:
+        from vidforecast.evaluation.evaluate import evaluate as run_eval
+        from vidforecast.evaluation.report import print_tables
+
+        path = weights or DEFAULT_WEIGHTS
+        try:
+            result = run_eval(load_model(path), cache_dir)
+        except InputError as err:
+            fail(str(err))
+        print_tables(result, tables_console())
+    if json_out:
+        write_json_atomic(json_out, result)
+    if update_card:
+        from vidforecast.weights import update_card as set_card_entry
+
+        key = "evaluation" if protocol is EvalProtocol.SMPL else f"evaluation_{protocol.value}"
+        set_card_entry(path, key, result)
+
+
+def bench(
+    json_out: Path | None = typer.Option(None, "--json", help="Also write the figures as JSON here."),
+    repeats: int = typer.Option(300, help="Timed forecasts per measurement."),
+    pipeline: bool = typer.Option(True, help="Also time `run` on a generated 720p, 30 fps clip with two people."),
+    weights: Path | None = typer.Option(None, help="Weights for the pipeline timing (default: the shipped weights)."),
+    update_card: bool = typer.Option(False, help="Write the figures into the weights' model card."),
+) -> None:
+    """Latency (batch 1, one thread and all threads) and batch-256 throughput of every configuration,
+    and the real-time factor of `run` with and without rendering."""
+    from vidforecast.bench import bench_all, bench_pipeline, print_bench_tables
+
+    result = bench_all(repeats)
+    print_bench_tables(result, tables_console())  # the configurations first: the pipeline timing takes a minute more
+    if pipeline:
+        try:
+            result["pipeline"] = bench_pipeline(weights=weights)
+        except InputError as err:
+            fail(str(err))
+        print_bench_tables({"pipeline": result["pipeline"]}, tables_console())
+    if json_out:
+        write_json_atomic(json_out, result)
+    if update_card:
+        from vidforecast.weights import DEFAULT_WEIGHTS
+        from vidforecast.weights import update_card as set_card_entry
+
+        set_card_entry(weights or DEFAULT_WEIGHTS, "benchmark", result)
+
+
+def results(
+    out: list[Path] | None = typer.Option(
+        None, "--out", help="Page to fill (repeatable; default: docs/results.md, docs/performance.md, README.md)."
+    ),
+    weights_dir: Path | None = typer.Option(None, help="Folder of the model cards (default: the shipped weights)."),
+) -> None:
+    """Write the docs' results tables from the model cards (inside their <!-- results:NAME --> markers)."""
+    from vidforecast.results import DEFAULT_PAGES, write_results
+    from vidforecast.weights import WEIGHTS_DIR
+
+    try:
+        pages = write_results(list(out or DEFAULT_PAGES), weights_dir or WEIGHTS_DIR)
+    except InputError as err:
+        fail(str(err))
+    for page, changed in pages:
+        console.print(f"{page}: {'updated' if changed else 'unchanged'}", highlight=False)
+
+
+def register(app: typer.Typer) -> None:
+    """Add these commands to ``app``."""
+    app.add_typer(data_app, name="data")
+    app.command()(train)
+    app.command()(evaluate)
+    app.command()(bench)
+    app.command()(results)

@@ -1,0 +1,128 @@
+"""Reading a forecast JSON of ``vidforecast run --json`` (schema 2.0) back into arrays, for ``score``.
+
+Any file that is not one (not JSON, another ``schema_version``, not following the schema) is an
+:class:`~vidforecast.errors.InputError`: one sentence naming the file. The schema check covers
+the document with each person's first forecast (checking every entry with jsonschema takes about
+a minute for 8 s of video); every entry's arrays are then checked for their shapes.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from vidforecast.errors import InputError
+from vidforecast.outputs.export import SCHEMA_VERSION, schema
+
+N_OBSERVED, N_FUTURE = 10, 25  # the schema's window
+
+
+@dataclass
+class PersonRun:
+    """One person's distinct forecasts, in grid-step order (camera frame, metres, pixels).
+
+    steps: (K,) grid step of each forecast's last observed frame; filled: (K, 10) bool
+    observed_m: (K, 10, 24, 3); observed_px: (K, 10, 24, 2)
+    forecast_m: (K, 25, 24, 3); forecast_px: (K, 25, 24, 2)
+    """
+
+    id: int
+    steps: np.ndarray
+    filled: np.ndarray
+    observed_m: np.ndarray
+    observed_px: np.ndarray
+    forecast_m: np.ndarray
+    forecast_px: np.ndarray
+
+
+@dataclass
+class RunForecasts:
+    """The forecasts of one run: its file, the grid rate and every person's forecasts."""
+
+    path: str
+    forecast_fps: float
+    persons: list[PersonRun]
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError as err:
+        raise InputError(path, "does not exist") from err
+    except (OSError, UnicodeDecodeError) as err:
+        raise InputError(path, f"cannot be read as text ({err})") from err
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise InputError(path, f"is not JSON ({err.msg} at line {err.lineno}, column {err.colno})") from err
+    if not isinstance(doc, dict) or "schema_version" not in doc:
+        raise InputError(path, "is not a vidforecast forecast JSON (it has no schema_version)")
+    return doc
+
+
+def _check_version_and_schema(path: Path, doc: dict) -> None:
+    import jsonschema
+
+    version = doc["schema_version"]
+    if version == "1.0":
+        raise InputError(
+            path, "is a schema 1.0 forecast JSON, which score cannot read; re-run `vidforecast run VIDEO --json FILE`"
+        )
+    if version != SCHEMA_VERSION:
+        raise InputError(path, f"has schema_version {version!r}, not the {SCHEMA_VERSION} that score reads")
+    sample = doc
+    persons = doc.get("persons")
+    if isinstance(persons, list) and all(isinstance(p, dict) and isinstance(p.get("forecasts"), list) for p in persons):
+        sample = {**doc, "persons": [{**p, "forecasts": p["forecasts"][:1]} for p in persons]}
+    try:
+        jsonschema.validate(sample, schema())
+    except jsonschema.ValidationError as err:
+        where = "/".join(str(k) for k in err.absolute_path) or "the top level"
+        message = err.message if len(err.message) <= 120 else err.message[:117] + "..."
+        raise InputError(
+            path, f"does not follow the forecast schema {SCHEMA_VERSION} (at {where}: {message})"
+        ) from None
+
+
+def _stack(path: Path, person: int, entries: list[dict], keys: tuple[str, str], shape: tuple[int, ...]) -> np.ndarray:
+    """One array over every forecast entry, e.g. ("observed", "joints_m") -> (K, 10, 24, 3)."""
+    problem = f"does not follow the forecast schema (person {person}: a forecast's {'.'.join(keys)} is missing"
+    problem += f", not numbers or not of shape {shape})"
+    try:
+        a = np.asarray([e[keys[0]][keys[1]] for e in entries], dtype=np.float64)
+    except (KeyError, TypeError, ValueError):
+        raise InputError(path, problem) from None
+    if a.shape != (len(entries), *shape) or not np.isfinite(a).all():
+        raise InputError(path, problem)
+    return a
+
+
+def _person(path: Path, p: dict) -> PersonRun:
+    entries = p["forecasts"]
+    try:
+        steps = np.asarray([int(e["id"]) for e in entries], dtype=np.int64)
+    except (KeyError, TypeError, ValueError):
+        raise InputError(
+            path, f"does not follow the forecast schema (person {p['id']}: a forecast lacks its id)"
+        ) from None
+    if len(np.unique(steps)) != len(steps):
+        raise InputError(path, f"holds two forecasts of person {p['id']} with the same id")
+    order = np.argsort(steps)
+    filled = _stack(path, p["id"], entries, ("observed", "filled"), (N_OBSERVED,)).astype(bool)
+    arrays = [
+        _stack(path, p["id"], entries, ("observed", "joints_m"), (N_OBSERVED, 24, 3)),
+        _stack(path, p["id"], entries, ("observed", "joints_px"), (N_OBSERVED, 24, 2)),
+        _stack(path, p["id"], entries, ("forecast", "joints_m"), (N_FUTURE, 24, 3)),
+        _stack(path, p["id"], entries, ("forecast", "joints_px"), (N_FUTURE, 24, 2)),
+    ]
+    return PersonRun(int(p["id"]), steps[order], filled[order], *(a[order] for a in arrays))
+
+
+def load_run(path: Path) -> RunForecasts:
+    """The forecasts of ``path``; :class:`InputError` if it is not a schema 2.0 forecast JSON."""
+    doc = _read_json(path)
+    _check_version_and_schema(path, doc)
+    return RunForecasts(str(path), float(doc["forecast_fps"]), [_person(path, p) for p in doc["persons"]])

@@ -1,0 +1,250 @@
+"""``vidforecast score``: a run's forecasts against what the same run observed later (no ground truth).
+
+The forecast made at grid time t (its last observed frame) is compared at t + h, h in
+:data:`HORIZONS_S`, with the same person's observation at that grid time: the last observed frame
+of the forecast made at t + h (or, where the JSON was thinned with ``--json-every``, that frame
+in any later forecast's observed window). Only targets that were seen, not ``filled``, count.
+
+Measures, per forecast and horizon:
+
+- ``joints_2d_pct_bbox``: mean over the 24 joints of the pixel distance, in % of the person's box
+  height, taken from the target frame's observed ``joints_px`` (max - min of v over the 24 joints);
+- ``pelvis_3d_m``: the pelvis (joint 0 = ``translation_m``) distance, metres; ``pelvis_lateral_m``
+  its lateral/vertical part (camera x, y); ``pelvis_depth_m`` its depth part (|z|);
+- ``root_relative_mm``: mean over the 24 joints of the distance between the joints relative to
+  their own pelvis (the pelvis adds 0, as in ``evaluate``'s MPJPE), millimetres.
+
+Beside 2CH-TR, on the same windows and targets: zero-velocity and damped constant velocity
+(:mod:`vidforecast.evaluation.baselines`, the same functions), applied directly to the observed
+joint positions, in metres for the 3D measures and in pixels for the 2D one. Each measure is
+summarised by its median and 90th percentile over the forecasts, per person and overall.
+
+First-frame jump: the median over forecasts of the root-relative distance (mean over joints, mm)
+between the first forecast frame (40 ms) and the last observed one, beside the median observed
+step (the same distance between the last two observed frames); over forecasts whose last two
+observed frames were seen.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+from rich import box
+from rich.console import Console
+from rich.table import Table
+
+from vidforecast.evaluation.baselines import damped_constant_velocity, zero_velocity
+from vidforecast.evaluation.forecast_json import PersonRun, load_run
+
+HORIZONS_S = (0.2, 0.4, 0.6, 0.8, 1.0)
+MODELS = ("2CH-TR", "zero-velocity", "damped-const-velocity")
+MEASURES = {  # key: (table label, digits)
+    "joints_2d_pct_bbox": ("2D joints, % box height", 1),
+    "pelvis_3d_m": ("pelvis 3D, m", 3),
+    "pelvis_lateral_m": ("pelvis lateral (x, y), m", 3),
+    "pelvis_depth_m": ("pelvis depth (z), m", 3),
+    "root_relative_mm": ("root-relative joints, mm", 1),
+}
+MM_PER_M = 1000.0
+
+
+def _baseline(fn: Callable[[torch.Tensor, int], torch.Tensor], observed: np.ndarray, n_future: int) -> np.ndarray:
+    """A reference forecaster of baselines.py on joint positions (K, N, 24, d) -> (K, T', 24, d)."""
+    k, n, j, d = observed.shape
+    out = fn(torch.from_numpy(observed.reshape(k, n, j * d)), n_future)
+    return out.numpy().reshape(k, n_future, j, d)
+
+
+def _forecasts(p: PersonRun) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Each model's (K, 25, 24, 3) metres and (K, 25, 24, 2) pixels forecasts of the person's windows."""
+    n_future = p.forecast_m.shape[1]
+    return {
+        "2CH-TR": (p.forecast_m, p.forecast_px),
+        "zero-velocity": (_baseline(zero_velocity, p.observed_m, n_future), p.observed_px[:, -1:].repeat(n_future, 1)),
+        "damped-const-velocity": (
+            _baseline(damped_constant_velocity, p.observed_m, n_future),
+            _baseline(damped_constant_velocity, p.observed_px, n_future),
+        ),
+    }
+
+
+def _targets(p: PersonRun) -> tuple[dict[int, int], np.ndarray, np.ndarray, np.ndarray]:
+    """Every grid step the person was observed at -> a row of the flattened observations, and those
+    (S, 24, 3) metres, (S, 24, 2) pixels and (S,) filled flags. A step's row is the last observed frame
+    of the forecast made there where there is one, else that frame in a later window."""
+    n = p.observed_m.shape[1]
+    steps = (p.steps[:, None] + np.arange(1 - n, 1)[None, :]).T.ravel()  # frame-major: last frames come last
+    rows = {int(s): i for i, s in enumerate(steps)}  # a later row of the same step wins
+    return rows, _frame_major(p.observed_m), _frame_major(p.observed_px), _frame_major(p.filled)
+
+
+def _frame_major(a: np.ndarray) -> np.ndarray:
+    """(K, N, ...) -> (N * K, ...), all windows' first frames first, their last frames last."""
+    return np.swapaxes(a, 0, 1).reshape(-1, *a.shape[2:])
+
+
+def root_relative(joints: np.ndarray) -> np.ndarray:
+    return joints - joints[..., :1, :]
+
+
+def _errors(pm: np.ndarray, ppx: np.ndarray, tm: np.ndarray, tpx: np.ndarray) -> dict[str, np.ndarray]:
+    """Per-sample measures of predictions (B, 24, 3) m / (B, 24, 2) px against targets alike."""
+    height = tpx[..., 1].max(-1) - tpx[..., 1].min(-1)
+    d = pm[:, 0] - tm[:, 0]
+    return {
+        "joints_2d_pct_bbox": 100.0 * np.linalg.norm(ppx - tpx, axis=-1).mean(-1) / np.maximum(height, 1e-9),
+        "pelvis_3d_m": np.linalg.norm(d, axis=-1),
+        "pelvis_lateral_m": np.linalg.norm(d[:, :2], axis=-1),
+        "pelvis_depth_m": np.abs(d[:, 2]),
+        "root_relative_mm": MM_PER_M * np.linalg.norm(root_relative(pm) - root_relative(tm), axis=-1).mean(-1),
+    }
+
+
+def person_samples(p: PersonRun, fps: float) -> dict[str, dict[str, list[np.ndarray]]]:
+    """model -> measure -> per horizon, the errors of every forecast with a seen target there."""
+    rows, obs_m, obs_px, obs_filled = _targets(p)
+    models = _forecasts(p)
+    out: dict[str, dict[str, list[np.ndarray]]] = {m: {k: [] for k in MEASURES} for m in models}
+    for h in HORIZONS_S:
+        ahead = int(round(h * fps))
+        row = np.array([rows.get(int(s) + ahead, -1) for s in p.steps], dtype=np.int64)
+        ok = row >= 0
+        ok[ok] = ~obs_filled[row[ok]]
+        target_m, target_px = obs_m[row[ok]], obs_px[row[ok]]
+        for name, (fm, fpx) in models.items():
+            errs = _errors(fm[ok, ahead - 1], fpx[ok, ahead - 1], target_m, target_px)
+            for key, values in errs.items():
+                out[name][key].append(values)
+    return out
+
+
+def _stat(values: np.ndarray, q: float) -> float | None:
+    return round(float(np.percentile(values, q)), 5) if len(values) else None
+
+
+def summarise(samples: dict[str, dict[str, list[np.ndarray]]]) -> dict:
+    """model -> measure -> {"median": per horizon, "p90": per horizon}."""
+    return {
+        model: {
+            key: {
+                "median": [_stat(v, 50) for v in per_h],
+                "p90": [_stat(v, 90) for v in per_h],
+            }
+            for key, per_h in measures.items()
+        }
+        for model, measures in samples.items()
+    }
+
+
+def first_frame_jump(p: PersonRun) -> tuple[np.ndarray, np.ndarray]:
+    """(jump, observed step) in mm per forecast whose last two observed frames were seen."""
+    seen = ~p.filled[:, -2:].any(-1)
+    last, before = root_relative(p.observed_m[seen, -1]), root_relative(p.observed_m[seen, -2])
+    first = root_relative(p.forecast_m[seen, 0])
+    jump = MM_PER_M * np.linalg.norm(first - last, axis=-1).mean(-1)
+    step = MM_PER_M * np.linalg.norm(last - before, axis=-1).mean(-1)
+    return jump, step
+
+
+def _jump_json(jumps: list[tuple[np.ndarray, np.ndarray]]) -> dict:
+    jump = np.concatenate([j for j, _ in jumps]) if jumps else np.zeros(0)
+    step = np.concatenate([s for _, s in jumps]) if jumps else np.zeros(0)
+    return {"median_mm": _stat(jump, 50), "observed_step_median_mm": _stat(step, 50), "forecasts": int(len(jump))}
+
+
+def _pooled(per_person: list[dict[str, dict[str, list[np.ndarray]]]]) -> dict[str, dict[str, list[np.ndarray]]]:
+    """The samples of all persons together, model -> measure -> per horizon."""
+    return {
+        m: {k: [np.concatenate([s[m][k][i] for s in per_person]) for i in range(len(HORIZONS_S))] for k in MEASURES}
+        for m in MODELS
+    }
+
+
+def _counts(samples: dict[str, dict[str, list[np.ndarray]]]) -> list[int]:
+    return [int(len(v)) for v in samples["2CH-TR"]["pelvis_3d_m"]]
+
+
+def score_file(path: Path) -> dict:
+    """The scores of every forecast in a run's JSON (see the module's docstring for what is measured)."""
+    run = load_run(Path(path))
+    samples = [person_samples(p, run.forecast_fps) for p in run.persons]
+    jumps = [first_frame_jump(p) for p in run.persons]
+    pooled = (
+        _pooled(samples) if samples else {m: {k: [np.zeros(0)] * len(HORIZONS_S) for k in MEASURES} for m in MODELS}
+    )
+    persons = [
+        {
+            "id": p.id,
+            "forecasts": int(len(p.steps)),
+            "compared": _counts(s),
+            "models": summarise(s),
+            "first_frame_jump": _jump_json([j]),
+        }
+        for p, s, j in zip(run.persons, samples, jumps)
+    ]
+    return {
+        "file": run.path,
+        "horizons_s": list(HORIZONS_S),
+        "compared": _counts(pooled),
+        "models": summarise(pooled),
+        "first_frame_jump": _jump_json(jumps),
+        "persons": persons,
+    }
+
+
+def _cell(stats: dict, i: int, digits: int) -> str:
+    med, p90 = stats["median"][i], stats["p90"][i]
+    return "-" if med is None else f"{med:.{digits}f} / {p90:.{digits}f}"
+
+
+def print_score_tables(result: dict, console: Console | None = None) -> None:
+    """One table over all persons (median / p90 per horizon), then each person's 1 s medians."""
+    console = console or Console()
+    counts = ", ".join(str(n) for n in result["compared"])
+    table = Table(title=f"{result['file']}: forecast vs later observation, median / p90 ({counts} compared)")
+    table.box = box.SIMPLE_HEAD
+    table.add_column("measure", no_wrap=True)
+    table.add_column("model", no_wrap=True)
+    for h in result["horizons_s"]:
+        table.add_column(f"{h:.1f} s", justify="right")
+    for key, (label, digits) in MEASURES.items():
+        for j, model in enumerate(MODELS):
+            stats = result["models"][model][key]
+            cells = [_cell(stats, i, digits) for i in range(len(result["horizons_s"]))]
+            table.add_row(label if j == 0 else "", model, *cells, end_section=model == MODELS[-1])
+    console.print(table)
+    jump = result["first_frame_jump"]
+    if jump["median_mm"] is not None:
+        console.print(
+            f"first-frame jump (2CH-TR, root-relative): median {jump['median_mm']:.1f} mm; "
+            f"median observed step {jump['observed_step_median_mm']:.1f} mm ({jump['forecasts']} forecasts)",
+            highlight=False,
+        )
+    _print_persons(result, console)
+
+
+def _medians_at_1s(person: dict, key: str, digits: int) -> str:
+    values = [person["models"][m][key]["median"][-1] for m in MODELS]
+    return " / ".join("-" if v is None else f"{v:.{digits}f}" for v in values)
+
+
+def _print_persons(result: dict, console: Console) -> None:
+    table = Table(title="per person, medians at 1.0 s (2CH-TR / zero-velocity / damped-const-velocity)")
+    table.box = box.SIMPLE_HEAD
+    for name in ("person", "forecasts", "compared at 1 s", "2D % box", "pelvis 3D m", "root-rel mm", "jump mm"):
+        table.add_column(name, justify="right")
+    for p in result["persons"]:
+        jump = p["first_frame_jump"]["median_mm"]
+        table.add_row(
+            str(p["id"]),
+            str(p["forecasts"]),
+            str(p["compared"][-1]),
+            _medians_at_1s(p, "joints_2d_pct_bbox", 1),
+            _medians_at_1s(p, "pelvis_3d_m", 3),
+            _medians_at_1s(p, "root_relative_mm", 1),
+            "-" if jump is None else f"{jump:.1f}",
+        )
+    console.print(table)
