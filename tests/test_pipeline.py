@@ -125,10 +125,10 @@ def test_bad_inputs_get_one_sentence_and_a_nonzero_exit(clip, tmp_path):
     empty.mkdir()
     r = _run(clip / "walk.mp4", "--mocap", empty, *weights)
     assert r.exit_code == 1 and "holds no FrankMocap" in r.output
-    # nothing found beside a video: says where it looked
+    # nothing found beside a video, and only FrankMocap's outputs asked for: says where it looked
     lonely = tmp_path / "lonely.mp4"
     shutil.copy(clip / "walk.mp4", lonely)
-    r = _run(lonely, *weights)
+    r = _run(lonely, *weights, "--estimator", "frankmocap")
     assert r.exit_code == 1 and "looked in" in r.output
     # frame files beyond the video's end
     far = tmp_path / "far"
@@ -194,7 +194,7 @@ def test_a_person_with_too_little_history_is_skipped_and_said(tmp_path):
         tmp_path / "tiny.safetensors",
     )
     assert r.exit_code == 0, r.output
-    assert "person 0 skipped" in r.output and "0 persons tracked" in r.output
+    assert "dropped 1 track under 400 ms" in r.output and "0 persons tracked" in r.output
 
 
 @needs_render
@@ -304,3 +304,28 @@ def test_run_and_batch_name_outputs_alike(tmp_path):
         default_output(video, tmp_path / "out"),
         default_output(video, tmp_path / "out", ".json"),
     ]
+
+
+def test_without_outputs_run_estimates_them_once_and_reuses_them(clip, tmp_path, monkeypatch):
+    from vidforecast.inputs.blazepose import estimator_problem
+
+    if estimator_problem() is not None:
+        pytest.skip(estimator_problem())
+    video = tmp_path / "own.mp4"
+    shutil.copy(clip / "walk.mp4", video)
+    args = ["--weights", clip / "tiny.safetensors", "--no-video", "--json", tmp_path / "f.json"]
+    r = _run(video, *args)
+    assert r.exit_code == 0, r.output
+    assert "estimating poses with BlazePose" in r.output
+    written = sorted((tmp_path / "own" / "mocap").glob("*_prediction_result.pkl"))
+    assert len(written) > 30  # the mannequin is in view in most of the 45 frames
+    assert not list(tmp_path.rglob(".*partial*"))  # no temporary folder left behind
+    doc = json.loads((tmp_path / "f.json").read_text())
+    assert len(doc["persons"]) == 1
+    # a rerun reads what the first one wrote instead of estimating again
+    import vidforecast.inputs.estimate as estimate
+
+    monkeypatch.setattr(estimate, "estimate_video", lambda *a, **k: pytest.fail("estimated again"))
+    r = _run(video, *args)
+    assert r.exit_code == 0, r.output
+    assert "estimating" not in r.output

@@ -121,6 +121,35 @@ def bench_pipeline(seconds: float = 4.0, weights=None, repeats: int = 3) -> dict
     return out
 
 
+def bench_estimator(seconds: float = 10.0, repeats: int = 3, redetect_every_s: float | None = None) -> dict:
+    """Milliseconds per frame of ``vidforecast estimate`` (BlazePose on the CPU) on a generated
+    1280x720, 30 fps clip of one person: the median of ``repeats`` runs and each run's figure."""
+    import tempfile
+    from pathlib import Path
+
+    from vidforecast.inputs.blazepose import EstimatorConfig
+    from vidforecast.inputs.estimate import estimate_video
+    from vidforecast.synthetic import generated_walk, make_clip
+
+    n = int(seconds * 30)
+    config = EstimatorConfig() if redetect_every_s is None else EstimatorConfig(redetect_every_s=redetect_every_s)
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        # slow enough to stay in view for the whole clip: a tracked person in every frame
+        person = [generated_walk(n, 30.0, speed_m_s=0.3, start_xz=(-1.5, -5.0))]
+        make_clip(root / "one.mp4", root / "unused", person, fps=30.0, size=(1280, 720), seed=2, ground_truth=None)
+        runs = [estimate_video(root / "one.mp4", root / f"mocap{k}", config) for k in range(max(1, repeats))]
+    ms = [s.ms_per_frame for s in runs]
+    return {
+        "clip": {"width": 1280, "height": 720, "fps": 30.0, "frames": n, "persons": 1},
+        "redetect_every_s": config.redetect_every_s,
+        "ms_per_frame": round(float(np.median(ms)), 2),
+        "ms_per_frame_runs": [round(x, 2) for x in ms],
+        "realtime_factor": round(1000.0 / 30.0 / float(np.median(ms)), 2),
+        "frames_with_person": [s.frames_with_people for s in runs],
+    }
+
+
 def _configs_table(result: dict) -> Table:
     """One row per configuration: size, batch-1 latency on one and on all threads, batch-256 throughput."""
     table = Table(
@@ -179,3 +208,14 @@ def print_bench_tables(result: dict, console: Console) -> None:
         console.print(_configs_table(result))
     if "pipeline" in result:
         console.print(_pipeline_table(result["pipeline"]))
+    if "estimator" in result:
+        e = result["estimator"]
+        c = e["clip"]
+        table = Table(
+            title=f"vidforecast estimate on a generated {c['width']}x{c['height']}, {c['fps']:g} fps clip, 1 person"
+        )
+        for col in ("ms per frame (median)", "runs", "real-time factor", "redetect every s"):
+            table.add_column(col, justify="right")
+        runs = " ".join(f"{x:.1f}" for x in e["ms_per_frame_runs"])
+        table.add_row(f"{e['ms_per_frame']:.1f}", runs, f"{e['realtime_factor']:.2f}", f"{e['redetect_every_s']:g}")
+        console.print(table)

@@ -230,10 +230,12 @@ def bench(
     pipeline: bool = typer.Option(True, help="Also time `run` on a generated 720p, 30 fps clip with two people."),
     weights: Path | None = typer.Option(None, help="Weights for the pipeline timing (default: the shipped weights)."),
     update_card: bool = typer.Option(False, help="Write the figures into the weights' model card."),
+    estimator: bool = typer.Option(True, help="Also time `estimate` on a generated 720p, 30 fps clip of one person."),
 ) -> None:
     """Latency (batch 1, one thread and all threads) and batch-256 throughput of every configuration,
-    and the real-time factor of `run` with and without rendering."""
-    from vidforecast.bench import bench_all, bench_pipeline, print_bench_tables
+    the real-time factor of `run` with and without rendering, and of the CPU pose estimator."""
+    from vidforecast.bench import bench_all, bench_estimator, bench_pipeline, print_bench_tables
+    from vidforecast.inputs.blazepose import estimator_problem
 
     result = bench_all(repeats)
     print_bench_tables(result, tables_console())  # the configurations first: the pipeline timing takes a minute more
@@ -243,6 +245,9 @@ def bench(
         except InputError as err:
             fail(str(err))
         print_bench_tables({"pipeline": result["pipeline"]}, tables_console())
+    if estimator and estimator_problem() is None:
+        result["estimator"] = bench_estimator()
+        print_bench_tables({"estimator": result["estimator"]}, tables_console())
     if json_out:
         write_json_atomic(json_out, result)
     if update_card:

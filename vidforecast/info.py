@@ -51,3 +51,13 @@ def print_info(console: Console) -> None:
     ok, what = renderer_available()
     console.print(f"renderer: {what}" if ok else f"renderer: unavailable ({what})", highlight=False, soft_wrap=True)
     console.print(f"video encoder: {encoder_available()}", highlight=False)
+    from vidforecast.inputs.blazepose import estimator_problem
+
+    problem = estimator_problem()
+    console.print(
+        "pose estimator: BlazePose on the CPU (for videos without FrankMocap outputs)"
+        if problem is None
+        else f"pose estimator: unavailable ({problem})",
+        highlight=False,
+        soft_wrap=True,
+    )

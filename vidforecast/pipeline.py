@@ -18,7 +18,7 @@ from __future__ import annotations
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +41,7 @@ from vidforecast.video import VideoInfo, probe
 BATCH = 256
 # The window the forecasts' JSON schema holds (P = 75: SMPL pose + translation, N = 10, T' = 25).
 RUN_MODEL_SHAPE = ModelConfig()
+SPAN_SLACK_S = 1e-6  # frame times are fractions: a track of exactly 0.36 s stays
 
 
 @dataclass
@@ -142,10 +143,26 @@ def _find_or_estimate(video: Path, opts: RunOptions, console: Console) -> Path:
     return mocap_folder(video, opts.estimator, console, opts.quiet)
 
 
-def _tracks(mocap: MocapFrames, info: VideoInfo, persons: tuple[int, ...] | None) -> list[Track]:
-    """The people of the clip with stable ids, only those asked for."""
-    tracks = track(mocap, info.fps)
-    return tracks if persons is None else [t for t in tracks if t.id in persons]
+def _is_estimated(folder: Path) -> bool:
+    from vidforecast.inputs.estimate import is_estimated
+
+    return is_estimated(folder)
+
+
+def _tracks(mocap: MocapFrames, info: VideoInfo, persons: tuple[int, ...] | None) -> tuple[list[Track], list[str]]:
+    """The people of the clip with stable ids, only those asked for, and a note on those dropped.
+
+    Tracks too short for one forecast (under 400 ms from first to last detection) are dropped
+    before the ids are given, so a passing false detection uses up no id.
+    """
+    min_span_s = (RUN_MODEL_SHAPE.n_observed - 1) / FPS - SPAN_SLACK_S
+    found = track(mocap, info.fps)
+    kept = [t for t in found if (t.frames[-1] - t.frames[0]) / info.fps >= min_span_s]
+    n_short = len(found) - len(kept)
+    plural = "s" if n_short > 1 else ""
+    notes = [f"dropped {n_short} track{plural} under 400 ms (too short to forecast)"] if n_short else []
+    tracks = [replace(t, id=k) for k, t in enumerate(kept)]
+    return (tracks if persons is None else [t for t in tracks if t.id in persons]), notes
 
 
 def _world_grid(tr: Track, info: VideoInfo, intr: Intrinsics, focal_known: bool) -> Resampled:
@@ -301,11 +318,15 @@ def run_clip(
     with summary.stage("load"):
         info = probe(video)
         model, weights = _load_model(opts, model)
-        mocap = load_mocap(opts.mocap_dir or _find_or_estimate(Path(video), opts, console), info.n_frames)
+        folder = opts.mocap_dir or _find_or_estimate(Path(video), opts, console)
+        mocap = load_mocap(folder, info.n_frames, allow_empty=_is_estimated(folder))
+    if not mocap.frames:
+        summary.notes.append(f"nobody was found in {video}")
     summary.notes += [f"skipped {name}: {reason}" for name, reason in mocap.skipped]
     with summary.stage("track"):
         intr = Intrinsics.default(info.width, info.height, opts.focal_px)
-        tracks = _tracks(mocap, info, opts.persons)
+        tracks, notes = _tracks(mocap, info, opts.persons)
+    summary.notes += notes
     with summary.stage("forecast"):
         persons, notes = _forecast_all(model, tracks, info, intr, opts)
     summary.notes += notes

@@ -248,7 +248,7 @@ def read_frame_file(path: Path) -> tuple[str, list[Detection]]:
     return demo_type, detections
 
 
-def load_mocap(folder: Path, n_video_frames: int | None = None) -> MocapFrames:
+def load_mocap(folder: Path, n_video_frames: int | None = None, allow_empty: bool = False) -> MocapFrames:
     """Read every ``*_prediction_result.pkl`` in ``folder`` (not recursively).
 
     Frame indices come from the file names: ``00042`` (video input, FrankMocap's ``%05d`` of the
@@ -262,8 +262,12 @@ def load_mocap(folder: Path, n_video_frames: int | None = None) -> MocapFrames:
     frame without detections. Errors (:class:`InputError`): no such folder; no prediction files;
     no file readable; a frame index at or beyond ``n_video_frames``; only hand-demo outputs;
     body-demo and frank-demo outputs mixed in one folder; two files for one frame.
+    ``allow_empty``: a folder without prediction files is a video nobody was found in (what the
+    CPU estimator writes then), not an error.
     """
     folder = Path(folder)
+    if allow_empty and folder.is_dir() and not _has_predictions(folder):
+        return MocapFrames(folder=folder, n_frames_hint=n_video_frames, frames={})
     files = _prediction_files(folder)
     indices, from_names = _frame_indices(files)
     _check_indices(files, indices, from_names, n_video_frames)
