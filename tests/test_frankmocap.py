@@ -674,6 +674,5 @@ def test_find_mocap_dir_order_and_failure(tmp_path):
         find_mocap_dir(other)
     places = mocap_dir_candidates(other)
     assert str(err.value) == (
-        f"{other}: has no FrankMocap outputs; looked in {places[0]}, {places[1]}, {places[2]}, {places[3]} "
-        "(pass --mocap DIR)."
+        f"{other}: has no FrankMocap outputs; looked in {', '.join(map(str, places))} (pass --mocap DIR)."
     )

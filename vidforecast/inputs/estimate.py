@@ -113,7 +113,7 @@ def estimate_video(
         target.parent.mkdir(parents=True, exist_ok=True)
         building = Path(tempfile.mkdtemp(prefix=f".{target.name}.partial-", dir=target.parent))
     except OSError as err:
-        raise InputError(target, f"cannot be written ({err.strerror or err}); pass --mocap-out DIR") from None
+        raise InputError(target, f"cannot be written ({err.strerror or err}); pass a writable --out DIR") from None
     summary = EstimateSummary(mocap_dir=target)
     intr = Intrinsics.default(info.width, info.height)
     estimator = BlazePoseEstimator(config or EstimatorConfig())

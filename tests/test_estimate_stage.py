@@ -1,0 +1,41 @@
+"""Where run's detections come from when no --mocap is given (no estimator needed for these)."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+import vidforecast.inputs.estimate as estimate
+from vidforecast.errors import InputError
+from vidforecast.inputs.frankmocap import user_mocap_cache
+
+SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
+
+
+def test_estimates_go_beside_the_video_or_to_the_user_cache(tmp_path, monkeypatch):
+    video = tmp_path / "clip.mp4"
+    video.write_bytes(b"")
+    assert estimate.default_estimate_dir(video) == tmp_path / "clip" / "mocap"
+    monkeypatch.setenv("VIDFORECAST_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(estimate.os, "access", lambda *_: False)  # root can write anywhere: pretend
+    cached = estimate.default_estimate_dir(video)
+    assert cached == user_mocap_cache(video) and cached.is_relative_to(tmp_path / "cache")
+
+
+def test_frankmocap_only_says_where_it_looked_and_a_missing_estimator_says_how_to_install(tmp_path, monkeypatch):
+    video = tmp_path / "clip.mp4"
+    shutil.copy(SAMPLE, video)
+    with pytest.raises(InputError, match="looked in"):
+        estimate.mocap_folder(video, "frankmocap")
+    monkeypatch.setattr(estimate, "estimator_problem", lambda: "ai_edge_litert is not installed: pip install it")
+    with pytest.raises(InputError) as err:
+        estimate.mocap_folder(video, "auto")
+    assert "cannot run: ai_edge_litert is not installed" in str(err.value) and "\n" not in str(err.value)
+
+
+def test_frankmocap_outputs_win_under_auto():
+    assert estimate.mocap_folder(SAMPLE, "auto") == SAMPLE.parent / "walk_turn" / "mocap"
+    with pytest.raises(ValueError):
+        estimate.mocap_folder(SAMPLE, "openpose")
