@@ -10,6 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from vidforecast.errors import InputError
+from vidforecast.io_utils import ensure_writable_folder, same_file
 from vidforecast.outputs.overlay import require_renderer
 from vidforecast.pipeline import RunOptions, default_output, run_clip
 
@@ -66,6 +67,38 @@ def _one(args: tuple[str, str, bool, str | None, bool, str]) -> BatchRow:
     return BatchRow(Path(video).name, "done", s.persons, s.frames_forecast, round(s.wall_s, 1), "; ".join(s.notes))
 
 
+def _videos(in_dir: Path, out_dir: Path) -> list[Path]:
+    """The videos of ``in_dir`` in name order. When ``out_dir`` is ``in_dir``, files named like
+    outputs (``*_forecast.mp4``) are an earlier batch's outputs, not inputs, and are left out."""
+    if not in_dir.is_dir():
+        raise InputError(in_dir, "is not a folder")
+    outputs_here = same_file(in_dir, out_dir)
+    tail = default_output(Path("x")).name.removeprefix("x")  # "_forecast.mp4"
+    videos = sorted(
+        p
+        for p in in_dir.iterdir()
+        if p.suffix.lower() in VIDEO_SUFFIXES and p.is_file() and not (outputs_here and p.name.endswith(tail))
+    )
+    if not videos:
+        raise InputError(in_dir, f"holds no videos ({', '.join(VIDEO_SUFFIXES)})")
+    by_output: dict[str, Path] = {}
+    for v in videos:
+        name = default_output(v, out_dir).name
+        if name in by_output:
+            raise InputError(
+                in_dir, f"holds {by_output[name].name} and {v.name}, which would both write {name}; rename one"
+            )
+        by_output[name] = v
+    return videos
+
+
+def _check_out_dir(out_dir: Path, first_output: Path) -> None:
+    """``--out`` is a folder (made if absent) that can be written."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(out_dir, "is a file, not a folder; batch --out names the folder the outputs go into")
+    ensure_writable_folder(first_output)
+
+
 def run_batch(
     in_dir: Path,
     out_dir: Path,
@@ -80,13 +113,11 @@ def run_batch(
     """One row per video of ``in_dir``, in name order; clips whose outputs are newer than their
     inputs are skipped unless ``force``, and a failing clip is a row, not the end of the batch."""
     in_dir, out_dir = Path(in_dir), Path(out_dir)
-    if not in_dir.is_dir():
-        raise InputError(in_dir, "is not a folder")
-    videos = sorted(p for p in in_dir.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES and p.is_file())
-    if not videos:
-        raise InputError(in_dir, f"holds no videos ({', '.join(VIDEO_SUFFIXES)})")
+    if jobs < 1:
+        raise InputError(None, f"--jobs must be at least 1 (got {jobs})")
+    videos = _videos(in_dir, out_dir)
     require_renderer("batch draws every clip's video; `vidforecast run --no-video` forecasts without drawing")
-    out_dir.mkdir(parents=True, exist_ok=True)
+    _check_out_dir(out_dir, default_output(videos[0], out_dir))
     rows: dict[str, BatchRow] = {}
     todo = []
     for v in videos:

@@ -42,12 +42,14 @@ def run(
     json_out: Path | None = typer.Option(
         None, "--json", help="Also export the forecasts as JSON (see `vidforecast schema`)."
     ),
-    focal: float | None = typer.Option(None, help="Focal length in pixels (default sqrt(W^2 + H^2))."),
+    focal: float | None = typer.Option(
+        None, help="Focal length in pixels, finite and above 0 (default sqrt(W^2 + H^2))."
+    ),
     weights: Path | None = typer.Option(None, help="Weights file (default: the shipped weights)."),
     no_video: bool = typer.Option(False, "--no-video", help="Forecast only; write no video."),
     person: list[int] | None = typer.Option(None, "--person", help="Only these track ids (repeatable)."),
-    every: int = typer.Option(5, help="Draw every k-th observed and forecast frame."),
-    json_every: int = typer.Option(1, help="Keep every k-th distinct forecast (25 fps grid time) in the JSON."),
+    every: int = typer.Option(5, min=1, help="Draw every k-th observed and forecast frame."),
+    json_every: int = typer.Option(1, min=1, help="Keep every k-th distinct forecast (25 fps grid time) in the JSON."),
     ids: bool = typer.Option(True, "--ids/--no-ids", help="Write each person's track id above their head."),
     quiet: bool = typer.Option(False, help="No progress bars."),
     estimator: Estimator = ESTIMATOR_OPT,
@@ -127,7 +129,7 @@ def score(
 def batch(
     in_dir: Path = typer.Argument(..., help="Folder of videos, each with its FrankMocap outputs beside it."),
     out: Path = typer.Option(..., "--out", help="Output folder."),
-    jobs: int = typer.Option(1, help="Clips processed in parallel."),
+    jobs: int = typer.Option(1, min=1, help="Clips processed in parallel."),
     json_out: bool = typer.Option(False, "--json", help="Also export each clip's forecasts as JSON."),
     force: bool = typer.Option(False, help="Redo clips whose outputs are newer than their inputs."),
     weights: Path | None = typer.Option(None, help="Weights file (default: the shipped weights)."),

@@ -15,6 +15,7 @@ last grid time at or before f's time (up to 40 ms earlier); its 25 frames follow
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -28,12 +29,13 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from vidforecast import skeleton as smpl
 from vidforecast.camera import Intrinsics, project
+from vidforecast.errors import InputError
 from vidforecast.forecast import PersonForecasts, predict
 from vidforecast.inputs.frankmocap import MocapFrames, load_mocap
-from vidforecast.io_utils import ensure_writable_folder
+from vidforecast.io_utils import check_not_overwriting, check_output_file, claim_outputs, ensure_writable_folder
 from vidforecast.model import ModelConfig, TwoChannelTransformer
 from vidforecast.motion import FPS
-from vidforecast.outputs.export import document, write_document
+from vidforecast.outputs.export import document, drop_forecasts, refusals, write_document
 from vidforecast.tracking import Track, track
 from vidforecast.trajectory import Resampled, camera_to_world, resample_to, trajectory_of, world_to_camera
 from vidforecast.video import VideoInfo, probe
@@ -41,6 +43,7 @@ from vidforecast.video import VideoInfo, probe
 BATCH = 256
 # The window the forecasts' JSON schema holds (P = 75: SMPL pose + translation, N = 10, T' = 25).
 RUN_MODEL_SHAPE = ModelConfig()
+NO_SAMPLE = "no observed sample in their 400 ms of history (inside a gap the tracker bridged)"
 SPAN_SLACK_S = 1e-6  # frame times are fractions: a track of exactly 0.36 s stays
 
 
@@ -115,16 +118,31 @@ def default_output(video: Path, out_dir: Path | None = None, suffix: str = ".mp4
     return (Path(out_dir) if out_dir is not None else video.parent) / f"{video.stem}_forecast{suffix}"
 
 
-def _check_outputs(opts: RunOptions) -> None:
-    """Fail before the work, not after it: the output folders are writable and, when a video is
-    wanted, the renderer works."""
-    for out in (opts.out_video, opts.json_out):
-        if out is not None:
-            ensure_writable_folder(Path(out))
+def _check_options(opts: RunOptions) -> None:
+    """The numbers of ``opts`` are in range (the CLI's own checks, for callers of :func:`run_clip`)."""
+    for flag, k in (("--every", opts.every), ("--json-every", opts.json_every)):
+        if k < 1:
+            raise InputError(None, f"{flag} must be at least 1 (got {k})")
+    if opts.focal_px is not None and not (math.isfinite(opts.focal_px) and opts.focal_px > 0):
+        raise InputError(None, f"--focal must be a finite number of pixels above 0 (got {opts.focal_px})")
+
+
+def _check_outputs(opts: RunOptions, video: Path | None = None) -> None:
+    """Fail before the work, not after it: the options are in range, no output is an input or a
+    folder or a special file (/dev/null, a FIFO), the output folders are writable, when a video is
+    wanted the renderer works, and no other run is writing the same outputs (their advisory locks
+    are held from here until each is renamed into place)."""
+    _check_options(opts)
+    outs = [(Path(o), flag) for o, flag in ((opts.out_video, "--out"), (opts.json_out, "--json")) if o is not None]
+    check_not_overwriting(outs, [(video, "the input video"), (opts.weights, "the weights file")])
+    for out, flag in outs:
+        check_output_file(out, flag)
+        ensure_writable_folder(out)
     if opts.out_video is not None:
         from vidforecast.outputs.overlay import require_renderer
 
         require_renderer("pass --no-video to forecast without drawing")
+    claim_outputs([out for out, _ in outs])
 
 
 def _load_model(opts: RunOptions, model: TwoChannelTransformer | None) -> tuple[TwoChannelTransformer, Path]:
@@ -162,7 +180,13 @@ def _tracks(mocap: MocapFrames, info: VideoInfo, persons: tuple[int, ...] | None
     plural = "s" if n_short > 1 else ""
     notes = [f"dropped {n_short} track{plural} under 400 ms (too short to forecast)"] if n_short else []
     tracks = [replace(t, id=k) for k, t in enumerate(kept)]
-    return (tracks if persons is None else [t for t in tracks if t.id in persons]), notes
+    if persons is None:
+        return tracks, notes
+    unknown = sorted(set(persons) - {t.id for t in tracks})
+    if unknown:
+        ids = ", ".join(str(t.id) for t in tracks) or "none"
+        notes.append(f"--person {', '.join(map(str, unknown))} matches no track (the track ids are: {ids})")
+    return [t for t in tracks if t.id in persons], notes
 
 
 def _world_grid(tr: Track, info: VideoInfo, intr: Intrinsics, focal_known: bool) -> Resampled:
@@ -218,21 +242,32 @@ def _to_camera(motion_w: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, ...]
 
 
 def forecast_track(
-    model: TwoChannelTransformer, tr: Track, info: VideoInfo, intr: Intrinsics, focal_known: bool
+    model: TwoChannelTransformer,
+    tr: Track,
+    info: VideoInfo,
+    intr: Intrinsics,
+    focal_known: bool,
+    notes: list[str] | None = None,
 ) -> PersonForecasts | None:
-    """All distinct forecasts of one track, in the camera frame; None if it never has 10 frames of history."""
+    """All distinct forecasts of one track, in the camera frame, or None. Dropped with a note on ``notes``: windows
+    with no observed sample (:class:`~vidforecast.trajectory.Resampled` says why) and forecasts no camera could show
+    (:func:`~vidforecast.outputs.export.refusals`). None and no note: under 10 frames of history."""
     c = model.config
     grid = _world_grid(tr, info, intr, focal_known)
     if len(grid.times_s) < c.n_observed:
         return None
     w = _windows(tr, grid, info.fps, c.n_observed)
     motion = torch.from_numpy(np.concatenate([grid.pose_aa, grid.translation_m], axis=1)).float()
-    missing = torch.from_numpy(~grid.observed[w.idx])[..., None].expand(-1, -1, 75)
-    fut_w, obs_w = _predict_batched(model, motion[torch.from_numpy(w.idx)], missing)
+    seen = grid.observed[w.idx].any(axis=1)  # windows to forecast; the others keep their input, and are dropped
+    obs_w = motion[torch.from_numpy(w.idx)].double().numpy()
+    fut_w = np.repeat(obs_w[:, -1:], c.n_future, axis=1)
+    missing = torch.from_numpy(~grid.observed[w.idx[seen]])[..., None].expand(-1, -1, 75)
+    if seen.any():
+        fut_w[seen], obs_w[seen] = _predict_batched(model, motion[torch.from_numpy(w.idx[seen])], missing)
     obs_pose, obs_trans, obs_joints, obs_px = _to_camera(obs_w, intr)
     pose, trans, joints, px = _to_camera(fut_w, intr)
     steps = int(round(grid.times_s[0] * FPS)) + w.ends
-    return PersonForecasts(
+    p = PersonForecasts(
         person_id=tr.id,
         frames=w.frames,
         frame_forecast=w.row,
@@ -250,19 +285,24 @@ def forecast_track(
         joints_m=joints,
         joints_px=px,
     )
+    reasons = {NO_SAMPLE: ~seen, **refusals(p, info.width, info.height)}
+    p, dropped = drop_forecasts(p, reasons)
+    (notes if notes is not None else []).extend(dropped)
+    return p if p.n_forecasts else None
 
 
 def _forecast_all(
     model: TwoChannelTransformer, tracks: list[Track], info: VideoInfo, intr: Intrinsics, opts: RunOptions
 ) -> tuple[list[PersonForecasts], list[str]]:
-    """Every track's forecasts, and a note for each track too short to forecast."""
+    """Every track's forecasts, and notes: each track too short to forecast, each forecast dropped."""
     persons, notes = [], []
     for tr in tracks:
-        p = forecast_track(model, tr, info, intr, opts.focal_px is not None)
-        if p is None:
-            notes.append(f"person {tr.id} skipped: under {model.config.n_observed} frames of history at 25 fps")
-        else:
+        n_notes = len(notes)
+        p = forecast_track(model, tr, info, intr, opts.focal_px is not None, notes)
+        if p is not None:
             persons.append(p)
+        elif len(notes) == n_notes:
+            notes.append(f"person {tr.id} skipped: under {model.config.n_observed} frames of history at 25 fps")
     return persons, notes
 
 
@@ -314,12 +354,19 @@ def run_clip(
     console = console or Console(stderr=True)
     start = time.perf_counter()
     summary = ClipSummary(video=str(video))
-    _check_outputs(opts)
+    _check_outputs(opts, Path(video))
     with summary.stage("load"):
         info = probe(video)
         model, weights = _load_model(opts, model)
         folder = opts.mocap_dir or _find_or_estimate(Path(video), opts, console)
-        mocap = load_mocap(folder, info.n_frames, allow_empty=_is_estimated(folder))
+        # detections made from the whole file load; only the frames that decode are forecast
+        claimed = max(info.container_frames or 0, info.n_frames)
+        mocap = load_mocap(folder, claimed, allow_empty=_is_estimated(folder))
+        mocap = replace(
+            mocap, frames={f: d for f, d in mocap.frames.items() if f < info.n_frames}, n_frames_hint=info.n_frames
+        )
+    if (note := info.count_note()) is not None:
+        summary.notes.append(f"{note}; forecasting its first {info.n_frames} frames only")
     if not mocap.frames:
         summary.notes.append(f"nobody was found in {video}")
     summary.notes += [f"skipped {name}: {reason}" for name, reason in mocap.skipped]

@@ -144,6 +144,13 @@ class Resampled:
         max_gap_s (their values are interpolated across the gap all the same: a placeholder
         for the model's occlusion recovery to replace).
     fps: the grid's rate.
+
+    A forecast window (10 grid points) with at least one observed point is forecast, its unobserved
+    points recovered by the model from the observed ones in the window (``forecast.recover``). A
+    window with none, wholly inside a gap the tracker bridged (up to 1 s), makes no forecast
+    (``pipeline.forecast_track``): the recovery would have nothing to start from (it fills zeros:
+    a pelvis at the camera), and the interpolated placeholders are made from the first detection
+    after the gap, so a forecast from them would be told where the person is going to be.
     """
 
     times_s: np.ndarray

@@ -16,6 +16,7 @@ import functools
 import logging
 import math
 import os
+import re
 import subprocess
 import tempfile
 import warnings
@@ -27,7 +28,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from vidforecast.errors import InputError
+from vidforecast.errors import InputError, display_path
 from vidforecast.io_utils import atomic_path
 
 log = logging.getLogger(__name__)
@@ -35,6 +36,16 @@ log = logging.getLogger(__name__)
 ENCODER_X264 = "libx264 (imageio-ffmpeg)"
 ENCODER_MP4V = "mp4v (OpenCV)"
 MIN_FPS, MAX_FPS = 1.0, 240.0
+MAX_CLAIMED_FRAMES = 100_000_000  # a container's count above this (or <= 0) is no count: see _frame_count
+# FFmpeg's demuxers for streams without a container: no timestamps, so FFmpeg makes up 25 fps.
+RAW_STREAM_FORMATS = frozenset(
+    ("h264", "hevc", "vvc", "m4v", "mpegvideo", "h261", "h263", "mjpeg", "obu", "cavsvideo", "dirac", "vc1", "avs2")
+)
+# OpenCV's log ("[ERROR:0@...]") and FFmpeg's inside it ("[h264 @ 0x...] ...") would print raw lines
+# before this module's one-sentence errors; set OPENCV_LOG_LEVEL / OPENCV_FFMPEG_LOGLEVEL to see them.
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # AV_LOG_QUIET, read when OpenCV first opens a video
+if "OPENCV_LOG_LEVEL" not in os.environ:
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
 # libx264 settings. Encoding shares the CPU with software rendering, and on a 2-core machine
 # it decides whether `run` keeps up with 30 fps at 720p. Measured side by side on this
 # project's machine (`run` on the bench clip, real-time factor / file size): superfast CRF 20
@@ -51,35 +62,64 @@ class VideoInfo:
     fps: float
     width: int
     height: int
-    n_frames: int  # as the container reports it: exact for files we write, an estimate for some others
+    n_frames: int  # frames that decode: what read_frames yields
+    container_frames: int | None = None  # what the container claims (0: no usable count); None: not probed
+
+    def count_note(self) -> str | None:
+        """A note for the run when fewer frames decode than the container claims, else None."""
+        n, claimed = self.n_frames, self.container_frames or 0
+        if claimed <= n:
+            return None
+        return f"{display_path(self.path)} claims {claimed} frames but only {n} decode (truncated or damaged?)"
 
 
-def _open_capture(path: Path) -> cv2.VideoCapture:
+def _utf8(text: str) -> bool:
+    return not any("\ud800" <= c <= "\udfff" for c in text)  # a byte not UTF-8 comes from the OS as a surrogate
+
+
+@contextlib.contextmanager
+def _opencv_name(path: Path) -> Iterator[str]:
+    """``str(path)`` when OpenCV can take it, else a symlink to it with an ASCII name in a temporary
+    folder: OpenCV converts names to UTF-8 and crashes (SIGSEGV) on one that is not."""
+    if _utf8(str(path)):
+        yield str(path)
+        return
+    with tempfile.TemporaryDirectory(prefix="vidforecast-") as tmp:
+        link = os.path.join(tmp, "video" + (path.suffix if _utf8(path.suffix) else ""))
+        if not _utf8(link):
+            raise InputError(path, f"has a name that is not UTF-8 and the temporary folder {tmp!r} is not either")
+        os.symlink(path.absolute(), link)
+        yield link
+
+
+@contextlib.contextmanager
+def _capture(path: Path) -> Iterator[cv2.VideoCapture]:
+    """An open capture of ``path``, released after the block; :class:`InputError` if there is none."""
     if not path.exists():
         raise InputError(path, "does not exist")
     if path.is_dir():
         raise InputError(path, "is a folder, not a video file")
     if not os.access(path, os.R_OK):
         raise InputError(path, "is not readable (permission denied)")
-    cap = cv2.VideoCapture(str(path))
-    if not cap.isOpened():
-        cap.release()
-        raise InputError(path, "cannot be opened as a video (OpenCV found no readable video stream)")
-    return cap
+    with _opencv_name(path) as name:
+        cap = cv2.VideoCapture(name)
+        try:
+            if not cap.isOpened():
+                raise InputError(path, "cannot be opened as a video (OpenCV found no readable video stream)")
+            yield cap
+        finally:
+            cap.release()
 
 
 def probe(path: str | Path) -> VideoInfo:
     """Frame rate, size and frame count of a video; :class:`InputError` if it cannot be used."""
     path = Path(path)
-    cap = _open_capture(path)
-    try:
+    with _capture(path) as cap:
         fps = float(cap.get(cv2.CAP_PROP_FPS))
         width = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH))
         height = int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
-        n_frames = max(int(cap.get(cv2.CAP_PROP_FRAME_COUNT)), 0)
+        claimed = float(cap.get(cv2.CAP_PROP_FRAME_COUNT))
         ok, frame = cap.read()
-    finally:
-        cap.release()
     if not ok or frame is None or width <= 0 or height <= 0:
         raise InputError(path, "has no decodable video frames")
     if not math.isfinite(fps) or not (MIN_FPS <= fps <= MAX_FPS):
@@ -88,14 +128,56 @@ def probe(path: str | Path) -> VideoInfo:
             f"reports an fps of {fps:g}; it needs a constant frame rate between {MIN_FPS:g} and {MAX_FPS:g} "
             "(re-encode it, e.g. `ffmpeg -i IN -r 30 OUT.mp4`)",
         )
-    return VideoInfo(path=path, fps=fps, width=width, height=height, n_frames=n_frames)
+    # no duration in the container gives a huge negative count, an estimate from it a fraction
+    container = int(claimed) if math.isfinite(claimed) and 0 < claimed <= MAX_CLAIMED_FRAMES else 0
+    n_frames = _frame_count(path, container)
+    return VideoInfo(path, fps, width, height, n_frames=n_frames, container_frames=container)
+
+
+def _frame_count(path: Path, container: int) -> int:
+    """The container's count when it holds that many video packets (read, not decoded: about 10 ms
+    for the 251-frame sample), else the frames counted by decoding them all; :class:`InputError`
+    for a raw stream, whose frame rate FFmpeg makes up."""
+    if container and _count(path, packets=True) == container:
+        return container
+    fmt = _raw_stream_format(path)
+    if fmt:
+        raise InputError(
+            path,
+            f"is a raw {fmt} stream with no container, so it has no frame rate or frame count to go by "
+            "(FFmpeg assumes 25 fps); wrap it with its real rate, e.g. `ffmpeg -framerate 30 -i IN -c copy OUT.mp4`",
+        )
+    return _count(path)
+
+
+def _count(path: Path, packets: bool = False) -> int | None:
+    """Video packets (``packets``) or decoded frames of ``path`` (None: packets cannot be read alone)."""
+    n = 0
+    with _capture(path) as cap:
+        if packets and not cap.set(cv2.CAP_PROP_FORMAT, -1):  # then grab() reads packets, decoding nothing
+            return None
+        while cap.grab():  # decodes (unless ``packets``) without converting to BGR
+            n += 1
+    return n
+
+
+def _raw_stream_format(path: Path) -> str | None:
+    """FFmpeg's name for a container-less stream (``h264``, ...) when ``path`` is one, else None."""
+    exe = _ffmpeg_exe()
+    if exe is None:  # then it is counted by decoding, at FFmpeg's 25 fps
+        return None
+    try:
+        err = subprocess.run([exe, "-hide_banner", "-i", str(path)], capture_output=True, timeout=60).stderr
+    except (OSError, subprocess.SubprocessError):
+        return None
+    found = re.search(rb"^Input #0, (\S+), from ", err, re.MULTILINE)
+    names = found.group(1).decode(errors="replace").split(",") if found else []
+    return next((n for n in names if n in RAW_STREAM_FORMATS), None)
 
 
 def read_frames(path: str | Path) -> Iterator[np.ndarray]:
     """Yield the frames of a video in order, each BGR uint8 (H, W, 3)."""
-    path = Path(path)
-    cap = _open_capture(path)
-    try:
+    with _capture(Path(path)) as cap:
         while True:
             ok, frame = cap.read()
             if not ok:
@@ -103,19 +185,25 @@ def read_frames(path: str | Path) -> Iterator[np.ndarray]:
             if frame.ndim == 2:
                 frame = cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
             yield frame
-    finally:
-        cap.release()
+
+
+@functools.lru_cache(maxsize=1)
+def _ffmpeg_exe() -> str | None:
+    """Path of imageio-ffmpeg's ffmpeg binary, else None (the reason goes to the log)."""
+    try:
+        import imageio_ffmpeg
+
+        return imageio_ffmpeg.get_ffmpeg_exe()
+    except Exception as err:  # ImportError, or RuntimeError when the binary is missing
+        log.info("imageio-ffmpeg unavailable: %s", err)
+        return None
 
 
 @functools.lru_cache(maxsize=1)
 def _ffmpeg_with_x264() -> str | None:
     """Path of imageio-ffmpeg's ffmpeg if it has libx264, else None (the reason goes to the log)."""
-    try:
-        import imageio_ffmpeg
-
-        exe = imageio_ffmpeg.get_ffmpeg_exe()
-    except Exception as err:  # ImportError, or RuntimeError when the binary is missing
-        log.info("imageio-ffmpeg unavailable: %s", err)
+    exe = _ffmpeg_exe()
+    if exe is None:
         return None
     try:
         out = subprocess.run([exe, "-hide_banner", "-encoders"], capture_output=True, text=True, timeout=30).stdout
@@ -162,6 +250,7 @@ class VideoWriter:
         self._proc: subprocess.Popen | None = None
         self._cv: cv2.VideoWriter | None = None
         self._stderr = None
+        self._names = contextlib.ExitStack()  # the symlink _opencv_name may make
         exe = _ffmpeg_with_x264()
         self.encoder = ENCODER_X264 if exe else ENCODER_MP4V
         if not exe:
@@ -189,37 +278,13 @@ class VideoWriter:
         self._closed = False
 
     def _start_ffmpeg(self, exe: str) -> None:
-        cmd = [
-            exe,
-            "-y",
-            "-hide_banner",
-            "-loglevel",
-            "error",
-            # frames arrive already in yuv420p (see write()): half the bytes of bgr24 through the
-            # pipe, and OpenCV's SIMD conversion (BT.601, limited range, as ffmpeg's own
-            # bgr24 -> yuv420p gives) instead of ffmpeg's swscale
-            "-f",
-            "rawvideo",
-            "-pix_fmt",
-            "yuv420p",
-            "-s",
-            f"{self.out_width}x{self.out_height}",
-            "-r",
-            str(Fraction(self.fps).limit_denominator(100_000)),  # 29.97 -> 2997/100, exact NTSC stays 30000/1001
-            "-i",
-            "-",
-            "-an",
-            "-c:v",
-            "libx264",
-            "-preset",
-            X264_PRESET,
-            "-crf",
-            str(X264_CRF),
-            "-pix_fmt",
-            "yuv420p",
-            "-movflags",
-            "+faststart",
-        ]
+        size, rate = f"{self.out_width}x{self.out_height}", str(Fraction(self.fps).limit_denominator(100_000))
+        # frames arrive already in yuv420p (see write()): half the bytes of bgr24 through the pipe, and
+        # OpenCV's SIMD conversion (BT.601, limited range, as ffmpeg's own bgr24 -> yuv420p gives) instead
+        # of ffmpeg's swscale. The rate is exact: 29.97 -> 2997/100, exact NTSC stays 30000/1001.
+        cmd = [exe, "-y", "-hide_banner", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "yuv420p", "-s", size]
+        cmd += ["-r", rate, "-i", "-", "-an", "-c:v", "libx264", "-preset", X264_PRESET, "-crf", str(X264_CRF)]
+        cmd += ["-pix_fmt", "yuv420p", "-movflags", "+faststart"]
         if not self.path.suffix:
             cmd += ["-f", "mp4"]
         cmd.append(str(self._tmp))
@@ -228,7 +293,8 @@ class VideoWriter:
 
     def _start_opencv(self) -> None:
         fourcc = cv2.VideoWriter_fourcc(*"mp4v")
-        self._cv = cv2.VideoWriter(str(self._tmp), fourcc, self.fps, (self.out_width, self.out_height))
+        name = self._names.enter_context(_opencv_name(self._tmp))  # a name that is not UTF-8 crashes OpenCV
+        self._cv = cv2.VideoWriter(name, fourcc, self.fps, (self.out_width, self.out_height))
         if not self._cv.isOpened():
             raise InputError(self.path, "cannot be written: OpenCV could not open an 'mp4v' video writer")
 
@@ -319,6 +385,7 @@ class VideoWriter:
         if self._stderr is not None:
             self._stderr.close()
             self._stderr = None
+        self._names.close()
 
     def __del__(self):
         # A writer dropped without close() leaves no temporary file behind.

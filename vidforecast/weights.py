@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from dataclasses import asdict, fields
 from importlib import resources
 from pathlib import Path
 
+import torch
+from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 
 from vidforecast.errors import InputError
@@ -47,7 +50,13 @@ def save_model(model: TwoChannelTransformer, path: Path, card: dict | None = Non
 def load_model(
     path: Path | None = None, expect: ModelConfig | None = None, device: str = "cpu"
 ) -> TwoChannelTransformer:
-    """Load weights; one clear sentence if the file is missing, unreadable or of another configuration."""
+    """Load weights; one clear sentence if the file is missing, unreadable, of another configuration,
+    inconsistent with its own configuration or holding NaN or infinite values.
+
+    The configuration and the tensors' shapes are checked against each other from the safetensors
+    header before any tensor is read or the model is built, so a configuration that asks for a model
+    far larger than the file (say 6 GB) fails at once instead of after allocating it.
+    """
     path = Path(path) if path is not None else DEFAULT_WEIGHTS
     if not path.exists():
         raise InputError(
@@ -55,34 +64,111 @@ def load_model(
             "is missing: the default weights ship in the repository's weights/ folder; "
             "pass --weights FILE or train your own with `vidforecast train`",
         )
-    try:
-        from safetensors import safe_open
-
-        with safe_open(str(path), framework="pt") as f:
-            meta = f.metadata() or {}
-        tensors = load_file(str(path), device=device)
-    except Exception as err:  # safetensors raises its own error types for corrupt headers
-        raise InputError(path, f"is not a readable safetensors weights file ({err})") from err
-    if meta.get("format") != FORMAT or "config" not in meta:
-        raise InputError(path, f"is not a vidforecast 2CH-TR weights file (no '{FORMAT}' metadata)")
-    names = {f.name for f in fields(ModelConfig)}
-    config = ModelConfig(**{k: v for k, v in json.loads(meta["config"]).items() if k in names})
-    if expect is not None and (config.n_params, config.n_observed, config.n_future) != (
-        expect.n_params,
-        expect.n_observed,
-        expect.n_future,
-    ):
-        raise InputError(
-            path,
-            f"holds a model for P={config.n_params}, N={config.n_observed}, T'={config.n_future}, "
-            f"not the expected P={expect.n_params}, N={expect.n_observed}, T'={expect.n_future}",
-        )
+    meta, shapes = _read_header(path)
+    config = _config_of(path, meta)
+    if expect is not None:
+        _check_expected(path, config, expect)
+    _check_shapes(path, config, shapes)
+    tensors = _read_tensors(path, device)
     model = TwoChannelTransformer(config)
     try:
         model.load_state_dict(tensors)
     except RuntimeError as err:
         raise InputError(path, f"does not match its own configuration ({str(err).splitlines()[0]})") from err
     return model.eval().to(device)
+
+
+def _read_header(path: Path) -> tuple[dict[str, str], dict[str, tuple[int, ...]]]:
+    """The metadata and every tensor's shape, from the header alone (no tensor is read)."""
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            meta = f.metadata() or {}
+            names = list(f.keys())
+            shapes = {k: tuple(int(n) for n in f.get_slice(k).get_shape()) for k in names}
+    except Exception as err:  # safetensors raises its own error types for corrupt headers
+        raise InputError(path, f"is not a readable safetensors weights file ({err})") from err
+    return meta, shapes
+
+
+def _config_of(path: Path, meta: dict[str, str]) -> ModelConfig:
+    """The model configuration in the file's metadata, validated (sizes positive whole numbers)."""
+    if meta.get("format") != FORMAT or "config" not in meta:
+        raise InputError(path, f"is not a vidforecast 2CH-TR weights file (no '{FORMAT}' metadata)")
+    try:
+        raw = json.loads(meta["config"])
+    except json.JSONDecodeError as err:
+        raise InputError(path, f"has a model configuration that is not valid JSON ({err})") from err
+    if not isinstance(raw, dict):
+        raise InputError(path, f"has a model configuration that is not a JSON object but {type(raw).__name__}")
+    names = {f.name for f in fields(ModelConfig)}
+    try:
+        return ModelConfig(**{k: v for k, v in raw.items() if k in names})
+    except (TypeError, ValueError) as err:
+        raise InputError(path, f"has an invalid model configuration ({err})") from err
+
+
+# What weights of each width P are, and what needs them, so a mix-up says which file is which.
+_KINDS = {
+    75: (
+        "SMPL + translation weights (for `run`)",
+        "`run` needs SMPL + translation weights such as the default 2chtr_smpl_trans.safetensors",
+    ),
+    99: (
+        "the Human3.6M exp-map weights (for `evaluate --protocol`)",
+        "the Human3.6M protocols need exp-map weights such as 2chtr_h36m.safetensors",
+    ),
+}
+
+
+def _check_expected(path: Path, config: ModelConfig, expect: ModelConfig) -> None:
+    got = (config.n_params, config.n_observed, config.n_future)
+    want = (expect.n_params, expect.n_observed, expect.n_future)
+    if got == want:
+        return
+    problem = (
+        f"holds a model for P={got[0]}, N={got[1]}, T'={got[2]}, "
+        f"not the expected P={want[0]}, N={want[1]}, T'={want[2]}"
+    )
+    if got[0] != want[0] and got[0] in _KINDS and want[0] in _KINDS:
+        problem += f": these are {_KINDS[got[0]][0]}; {_KINDS[want[0]][1]}"
+    raise InputError(path, problem)
+
+
+def _check_shapes(path: Path, config: ModelConfig, shapes: dict[str, tuple[int, ...]]) -> None:
+    """The tensors the configuration asks for, by name and shape, are the file's (from the header)."""
+    layers = {int(m.group(1)) for k in shapes if (m := re.match(r"(?:temporal|spatial)_channel\.blocks\.(\d+)\.", k))}
+    if len(layers) != config.n_layers:
+        problem = f"n_layers={config.n_layers}, but it holds {len(layers)} layers per channel"
+        raise InputError(path, f"does not match its own configuration ({problem})")
+    with torch.device("meta"):  # shapes only: nothing is allocated
+        want = {k: tuple(v.shape) for k, v in TwoChannelTransformer(config).state_dict().items()}
+    for name, shape in want.items():
+        if shapes.get(name) != shape:
+            found = "no such tensor" if name not in shapes else f"{list(shapes[name])} in the file"
+            raise InputError(
+                path, f"does not match its own configuration ({name}: {list(shape)} for {_sizes(config)}, {found})"
+            )
+    extra = sorted(set(shapes) - set(want))
+    if extra:
+        raise InputError(path, f"does not match its own configuration (unexpected tensor {extra[0]})")
+
+
+def _sizes(c: ModelConfig) -> str:
+    return f"P={c.n_params}, N={c.n_observed}, T'={c.n_future}, d_model={c.d_model}, d_ff={c.d_ff}"
+
+
+def _read_tensors(path: Path, device: str) -> dict[str, torch.Tensor]:
+    """The tensors, each a floating-point array of finite values."""
+    try:
+        tensors = load_file(str(path), device=device)
+    except Exception as err:
+        raise InputError(path, f"is not a readable safetensors weights file ({err})") from err
+    for name, t in tensors.items():
+        if not t.is_floating_point():
+            raise InputError(path, f"holds {name} as {t.dtype}, not floating-point weights")
+        if not bool(torch.isfinite(t).all()):
+            raise InputError(path, f"holds NaN or infinite values (in {name}): these weights are broken, train again")
+    return tensors
 
 
 def sha256_of(path: Path) -> str:
@@ -94,8 +180,17 @@ def sha256_of(path: Path) -> str:
 
 
 def read_card(weights: Path) -> dict | None:
+    """The model card beside ``weights`` (None without one); one sentence if it is not a JSON object."""
     p = card_path(weights)
-    return json.loads(p.read_text()) if p.exists() else None
+    if not p.exists():
+        return None
+    try:
+        card = json.loads(p.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise InputError(p, f"is not a valid JSON model card ({err})") from err
+    if not isinstance(card, dict):
+        raise InputError(p, f"is not a JSON model card (a {type(card).__name__}, not an object)")
+    return card
 
 
 def update_card(weights: Path, key: str, value: dict) -> None:

@@ -5,11 +5,19 @@ schema`` prints it). Arrays are rounded (metres to 0.1 mm, radians to 1e-5, pixe
 
 Version 2.0 stores each distinct forecast once (one per 25 fps grid time with 10 samples of
 history), with the video frames that show it, and the observed window's times and joints.
+
+Values no camera could show are refused before anything is drawn or written (:func:`refusals`):
+NaN or infinite values, a pelvis at or behind the camera (depth at most ``MIN_DEPTH_M``) and joints
+projected more than ``MAX_FRAMES_OFF`` image sizes away. ``run`` drops such a forecast with a note
+(``pipeline.forecast_track``) rather than failing the whole run: one bad detection or window should
+not cost a long video its other forecasts, and the note says which frames lost theirs.
+:func:`document` still refuses any NaN or infinite value (``ValueError``) as the last guard.
 """
 
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -20,6 +28,8 @@ if TYPE_CHECKING:  # the forecaster's output; imported for types only, so `vidfo
     from vidforecast.forecast import PersonForecasts
 
 SCHEMA_VERSION = "2.0"
+MIN_DEPTH_M = 0.05  # a pelvis this near the camera, or behind it, is no person the video shows
+MAX_FRAMES_OFF = 10.0  # joints beyond 10x the image's width or height (in pixels) are no projection of one
 
 
 def schema() -> dict:
@@ -72,6 +82,65 @@ def check_shapes(p: PersonForecasts) -> None:
     rows = np.asarray(p.frame_forecast)
     if len(rows) and (rows.min() < 0 or rows.max() >= len(p.steps)):
         raise ValueError(f"person {p.person_id}: a frame refers to a forecast that is not there")
+
+
+def refusals(p: PersonForecasts, width: int, height: int) -> dict[str, np.ndarray]:
+    """Why forecasts cannot be exported: reason -> (K,) bool, True for each forecast refused for it.
+
+    A forecast is refused when any of its arrays holds NaN or inf, when its pelvis (observed or
+    forecast) is at most ``MIN_DEPTH_M`` in front of the camera, or when a joint's pixel (observed
+    or forecast) is beyond ``MAX_FRAMES_OFF`` times the image's width or height from the origin.
+    """
+    k = len(p.steps)
+    finite = np.ones(k, dtype=bool)
+    for name in p.PER_FORECAST:
+        a = np.asarray(getattr(p, name))
+        if np.issubdtype(a.dtype, np.floating):
+            finite &= np.isfinite(a.reshape(k, -1)).all(axis=1)
+    with np.errstate(invalid="ignore"):
+        depth = np.concatenate([p.observed_translation_m[..., 2], p.translation_m[..., 2]], axis=1)
+        behind = finite & ~(depth > MIN_DEPTH_M).all(axis=1)
+        px = np.concatenate([p.observed_joints_px, p.joints_px], axis=1).reshape(k, -1, 2)
+        off = finite & ~(np.abs(px) <= MAX_FRAMES_OFF * np.array([width, height])).all(axis=(1, 2))
+    return {
+        "NaN or infinite values": ~finite,
+        f"a pelvis at or behind the camera (depth <= {MIN_DEPTH_M} m)": behind,
+        f"joints beyond {MAX_FRAMES_OFF:g}x the image size": off,
+    }
+
+
+def keep_forecasts(p: PersonForecasts, keep: np.ndarray) -> PersonForecasts:
+    """The forecasts ``keep`` (K,) bool marks, and the video frames that show one of them."""
+    keep = np.asarray(keep, dtype=bool)
+    rows = np.asarray(p.frame_forecast, dtype=np.int64)
+    shown = keep[rows]
+    arrays = {name: np.asarray(getattr(p, name))[keep] for name in p.PER_FORECAST}
+    new_row = np.cumsum(keep) - 1
+    return replace(p, frames=np.asarray(p.frames)[shown], frame_forecast=new_row[rows[shown]], **arrays)
+
+
+def drop_forecasts(p: PersonForecasts, reasons: dict[str, np.ndarray]) -> tuple[PersonForecasts, list[str]]:
+    """``p`` without the forecasts any of ``reasons`` (reason -> (K,) bool) marks, and a note per
+    reason that dropped some (each forecast counted under its first reason), naming their frames."""
+    dropped = np.zeros(len(p.steps), dtype=bool)
+    notes = []
+    for reason, mask in reasons.items():
+        new = np.asarray(mask, dtype=bool) & ~dropped
+        if new.any():
+            frames = np.asarray(p.frames)[new[np.asarray(p.frame_forecast, dtype=np.int64)]]
+            shown = f" (frames {_ranges(frames)})" if len(frames) else ""
+            plural = "s" if new.sum() > 1 else ""
+            notes.append(f"person {p.person_id}: {int(new.sum())} forecast{plural} dropped{shown}: {reason}")
+        dropped |= new
+    return (keep_forecasts(p, ~dropped) if dropped.any() else p), notes
+
+
+def _ranges(frames: np.ndarray) -> str:
+    """Sorted frame numbers as ranges: [3, 4, 5, 9] -> '3-5, 9'."""
+    f = np.asarray(frames, dtype=np.int64)
+    starts = np.r_[0, np.flatnonzero(np.diff(f) > 1) + 1]
+    ends = np.r_[starts[1:] - 1, len(f) - 1]
+    return ", ".join(str(f[a]) if a == b else f"{f[a]}-{f[b]}" for a, b in zip(starts, ends))
 
 
 def _forecast_json(p: PersonForecasts, k: int, frames: list[int]) -> dict:

@@ -1,0 +1,131 @@
+"""Issue 13, part 1: no forecast from a window inside a bridged gap, and no absurd values drawn or written."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pytest
+from test_camera import INTR
+from test_export import META, _person
+from test_trajectory import walking_track
+
+from vidforecast.model import CONFIGS, TwoChannelTransformer
+from vidforecast.outputs.export import (
+    MAX_FRAMES_OFF,
+    MIN_DEPTH_M,
+    document,
+    drop_forecasts,
+    keep_forecasts,
+    refusals,
+    schema,
+)
+from vidforecast.pipeline import NO_SAMPLE, RunOptions, _forecast_all, forecast_track, run_clip
+from vidforecast.video import VideoInfo
+
+SAMPLES = Path(__file__).resolve().parents[1] / "samples"
+INFO = VideoInfo(Path("generated.mp4"), 25.0, INTR.width, INTR.height, 75)
+GAP = range(30, 53)  # frames 29 and 53 are seen: 0.96 s between them, bridged by the tracker
+
+
+def _tiny() -> TwoChannelTransformer:
+    return TwoChannelTransformer(CONFIGS["tiny"]).eval()  # untrained: zero-velocity
+
+
+def _sane(k: int = 3) -> dict[str, np.ndarray]:
+    """A person 3 m in front of a 64 x 48 camera (META's), all joints on the image."""
+    return {
+        "observed_translation_m": np.tile([0.0, 0.0, 3.0], (k, 10, 1)),
+        "translation_m": np.tile([0.0, 0.0, 3.0], (k, 25, 1)),
+        "observed_joints_px": np.full((k, 10, 24, 2), 30.0),
+        "joints_px": np.full((k, 25, 24, 2), 30.0),
+    }
+
+
+def test_a_window_wholly_inside_a_bridged_gap_makes_no_forecast():
+    tr, _ = walking_track(75, 25.0, drop=tuple(GAP))
+    notes: list[str] = []
+    p = forecast_track(_tiny(), tr, INFO, INTR, True, notes)
+    # windows ending at grid steps 39 .. 52 hold only frames 30 .. 52, none seen: no forecast
+    assert p is not None and not (set(range(39, 53)) & set(p.steps.tolist()))
+    assert p.observed_filled.any(axis=1).any() and not p.observed_filled.all(axis=1).any()
+    assert {38, 53} <= set(p.steps.tolist())  # partly seen windows are still recovered by the model
+    assert not set(range(39, 53)) & set(p.frames.tolist())  # the frames in the gap show nothing
+    assert np.array_equal(p.steps[p.frame_forecast], p.frames)  # each frame its own grid time (25 fps)
+    assert notes == [f"person 4: 14 forecasts dropped (frames 39-52): {NO_SAMPLE}"]
+    assert (p.observed_translation_m[..., 2] > 2.0).all() and (p.translation_m[..., 2] > 2.0).all()
+    assert (np.abs(p.joints_px) < 2 * INTR.width).all()
+
+
+def test_a_track_whose_every_window_is_refused_is_skipped_with_its_own_note():
+    tr, _ = walking_track(40, 25.0)
+    model = _tiny()
+    model.temporal_channel.decoder.bias.data[73] = 1000.0  # every forecast flies 1 km up, far off the image
+    persons, notes = _forecast_all(model, [tr], INFO, INTR, RunOptions())
+    assert persons == [] and len(notes) == 1
+    assert notes[0] == "person 4: 31 forecasts dropped (frames 9-39): joints beyond 10x the image size"
+
+
+def test_refusals_name_nan_a_pelvis_behind_the_camera_and_pixels_far_off_the_image():
+    arrays = _sane(5)
+    arrays["pose_aa"] = np.zeros((5, 25, 72))
+    arrays["pose_aa"][1, 3, 7] = np.nan
+    arrays["translation_m"][2, -1, 2] = MIN_DEPTH_M  # at the camera counts as behind it
+    arrays["observed_translation_m"][3, 0, 2] = -1.0
+    arrays["joints_px"][4, 0, 5, 0] = (MAX_FRAMES_OFF + 0.5) * 64
+    p = _person(5, bad=arrays)
+    why = refusals(p, 64, 48)
+    nan, behind, off = why.values()
+    assert nan.tolist() == [False, True, False, False, False]
+    assert behind.tolist() == [False, False, True, True, False]
+    assert off.tolist() == [False, False, False, False, True]
+    kept, notes = drop_forecasts(p, why)
+    assert kept.steps.tolist() == [9] and kept.frames.tolist() == [0, 1] and kept.frame_forecast.tolist() == [0, 0]
+    assert notes[0] == "person 0: 1 forecast dropped (frames 2-3): NaN or infinite values"
+    assert notes[1].startswith("person 0: 2 forecasts dropped (frames 4-7): a pelvis at or behind")
+    assert notes[2].startswith("person 0: 1 forecast dropped (frames 8-9): joints beyond 10x")
+    jsonschema.validate(document(**META, persons=[kept]), schema())
+
+
+def test_keep_forecasts_renumbers_the_rows_the_frames_refer_to():
+    p = _person(4, frames_per=2, bad={"translation_m": np.arange(4.0)[:, None, None] * np.ones((4, 25, 3))})
+    kept = keep_forecasts(p, np.array([True, False, True, True]))
+    assert kept.steps.tolist() == [9, 11, 12] and kept.frames.tolist() == [0, 1, 4, 5, 6, 7]
+    assert kept.frame_forecast.tolist() == [0, 0, 1, 1, 2, 2] and kept.translation_m[1, 0, 0] == 2.0
+    same, notes = drop_forecasts(p, {"never": np.zeros(4, dtype=bool)})
+    assert same is p and notes == []
+
+
+def test_the_sample_with_a_gap_bridged_by_the_tracker_exports_no_made_up_forecast(tmp_path):
+    """The issue's reproduction: frames 150-173 of the sample lose their FrankMocap files."""
+    shutil.copy(SAMPLES / "walk_turn.mp4", tmp_path / "walk_turn.mp4")
+    shutil.copytree(SAMPLES / "walk_turn" / "mocap", tmp_path / "walk_turn" / "mocap")
+    for f in range(150, 174):
+        (tmp_path / "walk_turn" / "mocap" / f"{f:05d}_prediction_result.pkl").unlink()
+    js = tmp_path / "f.json"
+    summary = run_clip(tmp_path / "walk_turn.mp4", RunOptions(json_out=js, quiet=True))
+    gap_note = "person 0: 11 forecasts dropped (frames 161-173): no observed sample"
+    assert any(n.startswith(gap_note) for n in summary.notes), summary.notes
+    doc = json.loads(js.read_text())
+    jsonschema.validate(doc, schema())
+    w, h = doc["video"]["width"], doc["video"]["height"]
+    for person in doc["persons"]:
+        for fc in person["forecasts"]:
+            assert not all(fc["observed"]["filled"])
+            for part in ("observed", "forecast"):
+                assert min(np.array(fc[part]["translation_m"])[:, 2]) > MIN_DEPTH_M
+                px = np.abs(np.array(fc[part]["joints_px"]))
+                assert (px[..., 0] <= MAX_FRAMES_OFF * w).all() and (px[..., 1] <= MAX_FRAMES_OFF * h).all()
+    shown = {f for fc in doc["persons"][0]["forecasts"] for f in fc["frames"]}
+    assert not shown & set(range(161, 174)) and {159, 160, 174} <= shown  # partly seen windows still forecast
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf])
+def test_the_document_still_refuses_non_finite_values(value):
+    arrays = _sane()
+    arrays["joints_px"][0, 0, 0, 0] = value
+    with pytest.raises(ValueError, match="NaN or inf"):
+        document(**META, persons=[_person(3, bad=arrays)])
