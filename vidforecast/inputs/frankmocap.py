@@ -156,10 +156,10 @@ def _array(
 ) -> np.ndarray:
     """``value`` as a finite numeric array of one of ``shapes``, reshaped to ``out_shape``."""
     if isinstance(value, (list, tuple)):
-        try:
-            value = np.asarray(value)
-        except ValueError:
-            raise InputError(path, f"has a ragged list in {where}") from None
+        if not any(_nested_fits(value, shape) for shape in shapes):
+            want = " or ".join(str(s) for s in shapes)
+            raise InputError(path, f"has {where} as a list that is not {want} numbers")
+        value = np.asarray(value)
     if not isinstance(value, np.ndarray):
         raise InputError(path, f"has {_type_name(value)} in {where} where a numeric array belongs")
     if value.dtype.kind not in "iuf":
@@ -172,6 +172,17 @@ def _array(
     return value.reshape(out_shape).astype(dtype)
 
 
+def _nested_fits(value: Any, shape: tuple[int, ...]) -> bool:
+    """Whether nested lists ``value`` are exactly ``shape``, numbers at the leaves. Checked before ``np.asarray``:
+    a pickle can share one list many times over, so a 2 KB list can stand for 10^9 numbers ("billion laughs");
+    this walk stops at the first length that differs, so it visits at most the shape's few numbers."""
+    if not shape:
+        return isinstance(value, (int, float, np.generic))
+    return (
+        isinstance(value, (list, tuple)) and len(value) == shape[0] and all(_nested_fits(v, shape[1:]) for v in value)
+    )
+
+
 def _scalar(path: Path, where: str, value: Any) -> float:
     if isinstance(value, np.ndarray) and value.size == 1 and value.dtype.kind in "iuf":
         value = value.reshape(()).item()
@@ -179,7 +190,10 @@ def _scalar(path: Path, where: str, value: Any) -> float:
         value = value.item()
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise InputError(path, f"has {_type_name(value)} in {where} where a number belongs")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # an int past 1.8e308
+        raise InputError(path, f"has a {where} too large for a float") from None
     if not np.isfinite(value):
         raise InputError(path, f"has a NaN or infinite {where}")
     if value <= 0:
@@ -221,14 +235,27 @@ def _detection(path: Path, k: int, person: Any, bbox: Any) -> Detection:
 
 
 def read_frame_file(path: Path) -> tuple[str, list[Detection]]:
-    """(demo type, detections) of one ``*_prediction_result.pkl``; InputError naming it if unusable."""
+    """(demo type, detections) of one ``*_prediction_result.pkl``; InputError naming it if unusable, and no other
+    error: the file is untrusted, and one bad frame must be skipped, never abort the run."""
     path = Path(path)
-    data = load_pickle(path)
+    try:
+        return _frame_contents(path, load_pickle(path))
+    except InputError:
+        raise
+    except Exception as err:  # a value no check above foresaw; its message is kept short, and never a repr of it
+        text = err.args[0][:200] if err.args and isinstance(err.args[0], str) else "no detail"
+        raise InputError(path, f"holds values that cannot be used ({type(err).__name__}: {text})") from None
+
+
+def _frame_contents(path: Path, data: Any) -> tuple[str, list[Detection]]:
+    """What :func:`read_frame_file` returns, from the unpickled ``data``: each field checked before it is used."""
     if not isinstance(data, dict):
         raise InputError(path, f"holds {_type_name(data)}, not the dict a FrankMocap prediction file holds")
     if "pred_output_list" not in data:
         raise InputError(path, "has no 'pred_output_list', so it is not a FrankMocap prediction file")
     demo_type = data.get("demo_type")
+    if not isinstance(demo_type, (str, type(None))):  # an array would compare elementwise, a list print endlessly
+        raise InputError(path, f"has {_type_name(demo_type)} as demo_type where 'body' or 'frank' belongs")
     outputs = data["pred_output_list"]
     if not isinstance(outputs, (list, tuple)):
         raise InputError(path, f"has {_type_name(outputs)} as 'pred_output_list' where a list belongs")
@@ -238,7 +265,7 @@ def read_frame_file(path: Path) -> tuple[str, list[Detection]]:
     if demo_type == "hand":
         raise InputError(path, HAND_PROBLEM)
     if demo_type not in ("body", "frank"):
-        raise InputError(path, f"has demo_type {demo_type!r}; expected 'body' or 'frank'")
+        raise InputError(path, f"has demo_type {demo_type[:40]!r}; expected 'body' or 'frank'")
     bboxes = data.get("body_bbox_list")
     if not isinstance(bboxes, (list, tuple)):
         raise InputError(path, "has no 'body_bbox_list' list")
