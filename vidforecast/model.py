@@ -62,10 +62,15 @@ DEFAULT_CONFIG = "small"  # the shipped weights' configuration
 
 
 def sinusoidal_encoding(length: int, dim: int) -> Tensor:
-    """(length, dim) sinusoidal positional encoding of Vaswani et al. (dim may be odd)."""
-    pos = torch.arange(length, dtype=torch.float32)[:, None]
-    freq = torch.exp(torch.arange(0, dim, 2, dtype=torch.float32) * (-math.log(10000.0) / dim))
-    pe = torch.zeros(length, dim)
+    """(length, dim) sinusoidal positional encoding of Vaswani et al. (dim may be odd).
+
+    Always made on the CPU (a small constant), also inside ``torch.device("meta")``, where the
+    weights loader builds a model for its shapes only: arange on the meta device costs seconds of
+    imports.
+    """
+    pos = torch.arange(length, dtype=torch.float32, device="cpu")[:, None]
+    freq = torch.exp(torch.arange(0, dim, 2, dtype=torch.float32, device="cpu") * (-math.log(10000.0) / dim))
+    pe = torch.zeros(length, dim, device="cpu")
     pe[:, 0::2] = torch.sin(pos * freq)
     pe[:, 1::2] = torch.cos(pos * freq)[:, : dim // 2]
     return pe
