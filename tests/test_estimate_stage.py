@@ -39,3 +39,9 @@ def test_frankmocap_outputs_win_under_auto():
     assert estimate.mocap_folder(SAMPLE, "auto") == SAMPLE.parent / "walk_turn" / "mocap"
     with pytest.raises(ValueError):
         estimate.mocap_folder(SAMPLE, "openpose")
+
+
+def test_the_command_lines_estimator_choices_are_the_stages():
+    from vidforecast.cli import Estimator
+
+    assert tuple(e.value for e in Estimator) == estimate.SOURCES

@@ -38,8 +38,6 @@ _INFEASIBLE = 1e6
 _PREDICT_MAX_BOXES = 8
 # box sides are clamped to this (pixels) so that a degenerate box still has a size
 _MIN_BOX_SIDE_PX = 1.0
-# sizes are clamped to this before their log is taken (a predicted size is never 0)
-_MIN_LOG_SIZE = 1e-6
 # slack (frames) on the gap test, so that a gap of exactly max_gap_s frames stays open
 _FRAME_EPS = 1e-9
 

@@ -16,7 +16,7 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +48,6 @@ class EstimateSummary:
     frames_with_people: int = 0
     person_frames: int = 0
     wall_s: float = 0.0
-    people_per_frame: list[int] = field(default_factory=list)
 
     @property
     def ms_per_frame(self) -> float:
@@ -122,7 +121,7 @@ def estimate_video(
         rows: list[tuple[int, PoseLandmarks]] = []
         for frame, image in enumerate(read_frames(video)):
             people = estimator(image, info.fps)
-            summary.people_per_frame.append(len(people))
+            summary.frames = frame + 1
             rows += [(frame, p) for p in people]
             if (frame + 1) % CHUNK_FRAMES == 0:
                 _write_chunk(building, rows, intr, video, summary)
@@ -130,7 +129,6 @@ def estimate_video(
             if on_frame is not None:
                 on_frame(frame + 1, info.n_frames)
         _write_chunk(building, rows, intr, video, summary)
-        summary.frames = len(summary.people_per_frame)
         summary.wall_s = time.perf_counter() - start
         _write_summary(building / SUMMARY_FILE, video, summary)
         _replace_folder(building, target)
