@@ -23,7 +23,9 @@ from vidforecast.outputs.export import (
     refusals,
     schema,
 )
-from vidforecast.pipeline import NO_SAMPLE, RunOptions, _forecast_all, forecast_track, run_clip
+from vidforecast.pipeline import RunOptions, _forecast_all, run_clip
+from vidforecast.track_forecast import NO_SAMPLE, forecast_track
+from vidforecast.trajectory import trajectory_of
 from vidforecast.video import VideoInfo
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
@@ -48,7 +50,7 @@ def _sane(k: int = 3) -> dict[str, np.ndarray]:
 def test_a_window_wholly_inside_a_bridged_gap_makes_no_forecast():
     tr, _ = walking_track(75, 25.0, drop=tuple(GAP))
     notes: list[str] = []
-    p = forecast_track(_tiny(), tr, INFO, INTR, True, notes)
+    p = forecast_track(_tiny(), tr, trajectory_of(tr, INFO.fps, INTR, True), INFO, INTR, notes=notes)
     # windows ending at grid steps 39 .. 52 hold only frames 30 .. 52, none seen: no forecast
     assert p is not None and not (set(range(39, 53)) & set(p.steps.tolist()))
     assert p.observed_filled.any(axis=1).any() and not p.observed_filled.all(axis=1).any()
@@ -64,7 +66,7 @@ def test_a_track_whose_every_window_is_refused_is_skipped_with_its_own_note():
     tr, _ = walking_track(40, 25.0)
     model = _tiny()
     model.temporal_channel.decoder.bias.data[73] = 1000.0  # every forecast flies 1 km up, far off the image
-    persons, notes = _forecast_all(model, [tr], INFO, INTR, RunOptions())
+    persons, notes, _ = _forecast_all(model, [tr], INFO, INTR, RunOptions())
     assert persons == [] and len(notes) == 1
     assert notes[0] == "person 4: 31 forecasts dropped (frames 9-39): joints beyond 10x the image size"
 

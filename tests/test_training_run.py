@@ -74,12 +74,32 @@ def test_train_command_writes_the_translation_aware_card(one_core, tmp_path):
     assert load_model(out).config.n_params == 75
 
 
+def test_train_init_fine_tunes_given_weights_and_the_card_says_so(one_core, tmp_path):
+    cache = _tiny_cache(tmp_path / "cache")
+    first, _ = _train(tmp_path, "--cache-dir", str(cache), "--datasets", "h36m", "--estimator-noise", "0")
+    (tmp_path / "a").mkdir()
+    out, card = _train(
+        tmp_path / "a", "--cache-dir", str(cache), "--datasets", "h36m", "--init", str(first), "--still", "0.5"
+    )
+    init = card["training"]["initialised_from"]
+    assert init["weights"] == "w.safetensors" and init["steps"] == 3 and len(init["sha256"]) == 64
+    assert init["recipe"]["noise"]["share"] == 0.0 and card["training"]["recipe"]["noise"]["still_share"] == 0.5
+    # weights of another configuration are refused with one sentence, before any step
+    result = CliRunner().invoke(
+        app,
+        ["train", "--config", "small", "--steps", "3", "--quiet", "--cache-dir", str(cache), "--datasets", "h36m"]
+        + ["--init", str(first), "--out", str(tmp_path / "b.safetensors"), "--checkpoint", str(tmp_path / "b.pt")],
+    )
+    assert result.exit_code == 1 and "configuration" in result.output and "Traceback" not in result.output
+
+
 def test_train_command_writes_the_h36m_expmap_card(one_core, tmp_path):
     out, card = _train(tmp_path, "--task", "h36m-expmap", "--h36m", str(_h36m_folder(tmp_path / "h36m")))
     assert card["model"] == MODEL_DESCRIPTIONS["h36m-expmap"] and "99 values" in card["model"]
     assert card["splits"] == SPLITS["h36m-expmap"] and card["splits"].startswith("train: Human3.6M S1,")
     assert card["config_name"] == "tiny" and card["training"]["steps"] == 3
     assert card["training"]["recipe"]["occlusion_share"] == 0.0  # exp-map windows are never occluded
+    assert card["training"]["recipe"]["noise"]["share"] == card["training"]["recipe"]["noise"]["still_share"] == 0.0
     assert list(card["data"]) == ["h36m"]
     assert card["windows"] == 2 * (50 - 35 + 1)  # both 25 fps phases of the 100 frames at 50 fps
     assert load_model(out).config.n_params == 99

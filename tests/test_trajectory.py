@@ -195,3 +195,23 @@ def test_tracks_to_world_motion_end_to_end():
         np.testing.assert_allclose(
             res.translation_m[:, k], np.interp(res.times_s, truth_a["times"], want[:, k]), atol=0.12
         )
+
+
+def test_a_box_cut_by_the_frame_edge_takes_its_depth_from_the_others():
+    from dataclasses import replace
+
+    from vidforecast.trajectory import cut_by_frame_edge
+
+    tr, truth = walking_track()
+    dets = list(tr.detections)
+    for k in (20, 21, 22):  # half the body out of the frame: a small box, a scale 40% too small
+        d = dets[k]
+        box = np.array([0.0, d.bbox_xywh[1], d.bbox_xywh[2] * 0.5, d.bbox_xywh[3]])
+        dets[k] = replace(d, bbox_xywh=box, camera_wp=d.camera_wp * np.array([0.6, 1.0, 1.0]))
+    cut = Track(id=tr.id, frames=tr.frames, detections=dets)
+    assert cut_by_frame_edge(np.array([d.bbox_xywh for d in dets]), INTR).tolist() == [
+        k in (20, 21, 22) for k in range(50)
+    ]
+    for window in (0.3, 0.0):
+        depth = trajectory_of(cut, 25.0, INTR, True, smooth_window_s=window).translation_m[:, 2]
+        assert np.abs(depth / truth["pelvis"][:, 2] - 1).max() < 0.03

@@ -9,6 +9,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
+from vidforecast.batch_record import made_from, up_to_date, write_record
 from vidforecast.errors import InputError
 from vidforecast.io_utils import ensure_writable_folder, same_file
 from vidforecast.outputs.overlay import require_renderer
@@ -35,18 +36,6 @@ def _outputs(video: Path, out_dir: Path, json_out: bool) -> list[Path]:
     return outs + [default_output(video, out_dir, ".json")] if json_out else outs
 
 
-def _up_to_date(video: Path, outs: list[Path]) -> bool:
-    if not all(o.exists() for o in outs):
-        return False
-    try:
-        from vidforecast.inputs.frankmocap import find_mocap_dir
-
-        inputs = [video.stat().st_mtime, find_mocap_dir(video).stat().st_mtime]
-    except InputError:
-        return False
-    return min(o.stat().st_mtime for o in outs) > max(inputs)
-
-
 def _one(args: tuple[str, str, bool, str | None, bool, str]) -> BatchRow:
     """Run one clip (in a worker process when ``--jobs`` > 1): plain arguments, so they pickle."""
     video, out_dir, json_out, weights, quiet, estimator = args
@@ -60,11 +49,19 @@ def _one(args: tuple[str, str, bool, str | None, bool, str]) -> BatchRow:
     )
     try:
         s = run_clip(Path(video), opts, Console(stderr=True, quiet=quiet))
+        fingerprint = made_from(Path(video), opts.weights, _options(json_out, estimator))
+        if fingerprint is not None:
+            write_record(outs, fingerprint)
     except InputError as err:
         return BatchRow(Path(video).name, "failed", reason=str(err))
     except Exception as err:  # one broken clip must not stop the batch; say what happened
         return BatchRow(Path(video).name, "failed", reason=f"{type(err).__name__}: {err}")
     return BatchRow(Path(video).name, "done", s.persons, s.frames_forecast, round(s.wall_s, 1), "; ".join(s.notes))
+
+
+def _options(json_out: bool, estimator: str) -> dict:
+    """The options that change a clip's outputs, as its record keeps them."""
+    return {"json": bool(json_out), "estimator": estimator}
 
 
 def _videos(in_dir: Path, out_dir: Path) -> list[Path]:
@@ -110,8 +107,9 @@ def run_batch(
     console: Console | None = None,
     estimator: str = "auto",
 ) -> list[BatchRow]:
-    """One row per video of ``in_dir``, in name order; clips whose outputs are newer than their
-    inputs are skipped unless ``force``, and a failing clip is a row, not the end of the batch."""
+    """One row per video of ``in_dir``, in name order; clips whose outputs were made from the same
+    inputs, weights and options (:mod:`vidforecast.batch_record`) are skipped unless ``force``, and a
+    failing clip is a row, not the end of the batch."""
     in_dir, out_dir = Path(in_dir), Path(out_dir)
     if jobs < 1:
         raise InputError(None, f"--jobs must be at least 1 (got {jobs})")
@@ -121,8 +119,11 @@ def run_batch(
     rows: dict[str, BatchRow] = {}
     todo = []
     for v in videos:
-        if not force and _up_to_date(v, _outputs(v, out_dir, json_out)):
-            rows[v.name] = BatchRow(v.name, "skipped", reason="outputs newer than inputs (use --force)")
+        outs = _outputs(v, out_dir, json_out)
+        if not force and up_to_date(outs, made_from(v, weights, _options(json_out, estimator))):
+            rows[v.name] = BatchRow(
+                v.name, "skipped", reason="made from the same inputs, weights and options (--force redoes it)"
+            )
         else:
             todo.append(
                 (str(v), str(out_dir), json_out, str(weights) if weights else None, quiet or jobs > 1, estimator)

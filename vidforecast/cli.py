@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import signal
 import sys
 from enum import Enum
 from pathlib import Path
@@ -53,6 +54,12 @@ def run(
     ids: bool = typer.Option(True, "--ids/--no-ids", help="Write each person's track id above their head."),
     quiet: bool = typer.Option(False, help="No progress bars."),
     estimator: Estimator = ESTIMATOR_OPT,
+    pitch: float | None = typer.Option(
+        None, help="The camera's pitch in degrees (positive: looking down), instead of estimating it from the people."
+    ),
+    roll: float | None = typer.Option(None, help="The camera's roll in degrees (with or without --pitch)."),
+    up: str | None = typer.Option(None, help="World up as X,Y,Z in camera axes (x right, y down, z forward)."),
+    level: bool = typer.Option(False, "--level", help="Assume a level camera (no pitch, no roll)."),
 ) -> None:
     """Forecast the next second of every person in VIDEO (from its FrankMocap outputs, or estimated on the CPU)."""
     from vidforecast.pipeline import RunOptions, default_output, run_clip
@@ -71,6 +78,10 @@ def run(
         quiet=quiet,
         show_ids=ids,
         estimator=estimator.value,
+        up=_parse_up(up),
+        pitch_deg=pitch,
+        roll_deg=roll,
+        level=level,
     )
     try:
         s = run_clip(video, opts, console)
@@ -78,6 +89,17 @@ def run(
         fail(str(err))
     for line in s.lines([p for p in (opts.out_video, json_out) if p]):
         console.print(line, highlight=False, soft_wrap=True)
+
+
+def _parse_up(text: str | None) -> tuple[float, float, float] | None:
+    """``--up X,Y,Z`` -> three floats (range checks are the pipeline's); one sentence if not three numbers."""
+    if text is None:
+        return None
+    try:
+        x, y, z = (float(v) for v in text.split(","))
+    except ValueError:
+        fail(f"--up '{text}' is not three numbers X,Y,Z (e.g. 0,-0.8,-0.6 for a camera looking down)")
+    return x, y, z
 
 
 @app.command()
@@ -131,7 +153,7 @@ def batch(
     out: Path = typer.Option(..., "--out", help="Output folder."),
     jobs: int = typer.Option(1, min=1, help="Clips processed in parallel."),
     json_out: bool = typer.Option(False, "--json", help="Also export each clip's forecasts as JSON."),
-    force: bool = typer.Option(False, help="Redo clips whose outputs are newer than their inputs."),
+    force: bool = typer.Option(False, help="Redo clips already made from the same inputs, weights and options."),
     weights: Path | None = typer.Option(None, help="Weights file (default: the shipped weights)."),
     quiet: bool = typer.Option(False, help="No progress bars."),
     estimator: Estimator = ESTIMATOR_OPT,
@@ -174,7 +196,14 @@ def info() -> None:
     print_info(Console())
 
 
+def _terminated(signum: int, _frame) -> None:
+    """SIGTERM (a job scheduler, ``kill``, a container stopping) ends a run the way Ctrl-C does: the
+    exception unwinds every open output, whose temporary file is removed, and the exit code is 128 + 15."""
+    raise SystemExit(128 + signum)
+
+
 def main() -> None:
+    signal.signal(signal.SIGTERM, _terminated)
     try:
         app()
     except KeyboardInterrupt:

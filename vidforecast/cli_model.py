@@ -97,6 +97,33 @@ class TrainTask(str, Enum):
     H36M_EXPMAP = "h36m-expmap"
 
 
+DATASETS_OPT = typer.Option(
+    "h36m,bandai_namco,cmu_expmap,cmu_asfamc", help="Cached data sets to train on (their train splits)."
+)
+EXTEND_TO_OPT = typer.Option(
+    None,
+    help="With --resume: go on to this many steps in all "
+    "(the schedule re-spans them; a warm restart if the run had finished).",
+)
+TASK_OPT = typer.Option(
+    TrainTask.SMPL, help="smpl (SMPL pose + translation, P = 75) or h36m-expmap (Human3.6M's raw 99 values)."
+)
+SHARE_OPT = typer.Option(
+    [],
+    help="NAME=FRACTION: draw this share of each batch from one data set (repeatable); the rest in proportion to size.",
+)
+NOISE_OPT = typer.Option(
+    0.5,
+    min=0.0,
+    max=1.0,
+    help="Share of the windows made to look like a monocular estimator's output through an unlevel camera "
+    "(tilt, per-joint bias and jitter, depth noise; 0: off).",
+)
+STILL_OPT = typer.Option(
+    0.2, min=0.0, max=1.0, help="Share of the windows frozen on one frame: people standing still (0: off)."
+)
+
+
 def train(
     config: TrainModel = typer.Option(TrainModel.SMALL, help="Model configuration (see `vidforecast info`)."),
     steps: int = typer.Option(20000, help="Optimizer steps (an upper bound when --minutes is given)."),
@@ -105,30 +132,22 @@ def train(
     lr: float = typer.Option(1e-3, help="Peak learning rate (warm-up, then cosine decay)."),
     seed: int = typer.Option(0, help="Random seed (data sampling, occlusions, initialisation)."),
     cache_dir: Path | None = typer.Option(None, help="The retargeted cache (`vidforecast data build`)."),
-    datasets: str = typer.Option(
-        "h36m,bandai_namco,cmu_expmap,cmu_asfamc", help="Cached data sets to train on (their train splits)."
-    ),
+    datasets: str = DATASETS_OPT,
     out: Path = typer.Option(Path("runs/2chtr_smpl_trans.safetensors"), help="Where the trained weights go."),
     checkpoint: Path = typer.Option(Path("runs/train_checkpoint.pt"), help="Periodic checkpoint for --resume."),
     resume: bool = typer.Option(False, help="Continue from --checkpoint."),
-    extend_to: int | None = typer.Option(
-        None,
-        help="With --resume: go on to this many steps in all "
-        "(the schedule re-spans them; a warm restart if the run had finished).",
-    ),
+    extend_to: int | None = EXTEND_TO_OPT,
     quiet: bool = typer.Option(False, help="No progress bar."),
-    task: TrainTask = typer.Option(
-        TrainTask.SMPL, help="smpl (SMPL pose + translation, P = 75) or h36m-expmap (Human3.6M's raw 99 values)."
-    ),
+    task: TrainTask = TASK_OPT,
     h36m: Path | None = typer.Option(None, help="Human3.6M folder (S1 ... S9) for --task h36m-expmap."),
-    share: list[str] = typer.Option(
-        [],
-        help="NAME=FRACTION: draw this share of each batch from one data set (repeatable); "
-        "the rest in proportion to size.",
-    ),
+    share: list[str] = SHARE_OPT,
     mirror: bool = typer.Option(True, help="Mirror half of the training windows left <-> right."),
+    init: Path | None = typer.Option(None, help="Fine-tune these weights instead of starting afresh."),
+    estimator_noise: float = NOISE_OPT,
+    still: float = STILL_OPT,
 ) -> None:
     """Train the 2CH-TR on the retargeted cache or on Human3.6M exp-maps (CUDA when present, else all CPU cores)."""
+    from vidforecast.training.augment import EstimatorNoise
     from vidforecast.training.run import TrainRun, parse_shares, run_training
     from vidforecast.training.train import TrainConfig
 
@@ -142,6 +161,7 @@ def train(
             seed=seed,
             mirror=mirror,
             shares=parse_shares(share),
+            noise=EstimatorNoise(share=estimator_noise, still_share=still),
         )
         where = TrainRun(
             cache_dir=cache_dir,
@@ -153,6 +173,7 @@ def train(
             extend_to=extend_to,
             h36m_dir=h36m,
             quiet=quiet,
+            init=init,
         )
         run_training(recipe, where, console)
     except InputError as err:

@@ -1,16 +1,14 @@
 """``vidforecast run``: the mission sentence, in order.
 
 read the video -> load its FrankMocap outputs -> track people -> global translation (camera
-frame) -> upright world at 25 fps -> 2CH-TR forecast at every grid time with 400 ms of history
--> render the observed (red) and forecast (green) skeletons over the frames -> annotated video
-and JSON.
+frame) -> the camera's up direction -> upright world at 25 fps -> 2CH-TR forecast at every grid
+time with 400 ms of history -> render the observed (red) and forecast (green) skeletons over
+the frames -> annotated video and JSON.
 
 Everything the user gave is checked first (output folders, the renderer, the video, the
 weights), so a bad input is one sentence before any work, never a failure after it.
 
-Forecast timing: each track is resampled onto the shared 25 fps grid (multiples of 40 ms).
-The forecast shown at video frame f is the one made from the 10 grid samples ending at the
-last grid time at or before f's time (up to 40 ms earlier); its 25 frames follow at 40 ms.
+The forecaster over one track, and its timing, are in :mod:`vidforecast.track_forecast`.
 """
 
 from __future__ import annotations
@@ -23,27 +21,25 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-import torch
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from vidforecast import skeleton as smpl
-from vidforecast.camera import Intrinsics, project
+from vidforecast.camera import Intrinsics
+from vidforecast.camera_up import LEVEL_UP, CameraUp, estimate_up, up_from_pitch_roll
 from vidforecast.errors import InputError
-from vidforecast.forecast import PersonForecasts, predict
+from vidforecast.forecast import PersonForecasts
 from vidforecast.inputs.frankmocap import MocapFrames, load_mocap
 from vidforecast.io_utils import check_not_overwriting, check_output_file, claim_outputs, ensure_writable_folder
 from vidforecast.model import ModelConfig, TwoChannelTransformer
 from vidforecast.motion import FPS
-from vidforecast.outputs.export import document, drop_forecasts, refusals, write_document
+from vidforecast.outputs.export import document, write_document
+from vidforecast.track_forecast import forecast_track
 from vidforecast.tracking import Track, track
-from vidforecast.trajectory import Resampled, camera_to_world, resample_to, trajectory_of, world_to_camera
+from vidforecast.trajectory import Trajectory, trajectory_of
 from vidforecast.video import VideoInfo, probe
 
-BATCH = 256
 # The window the forecasts' JSON schema holds (P = 75: SMPL pose + translation, N = 10, T' = 25).
 RUN_MODEL_SHAPE = ModelConfig()
-NO_SAMPLE = "no observed sample in their 400 ms of history (inside a gap the tracker bridged)"
 SPAN_SLACK_S = 1e-6  # frame times are fractions: a track of exactly 0.36 s stays
 
 
@@ -63,6 +59,12 @@ class RunOptions:
     show_ids: bool = True
     quiet: bool = False
     estimator: str = "auto"  # where detections come from without --mocap: auto | frankmocap | mediapipe
+    # the camera's up direction (``camera_up``): given as a vector in camera axes, or as pitch/roll
+    # in degrees, or assumed level; else estimated from the people
+    up: tuple[float, float, float] | None = None
+    pitch_deg: float | None = None
+    roll_deg: float | None = None
+    level: bool = False
 
 
 @dataclass
@@ -125,6 +127,17 @@ def _check_options(opts: RunOptions) -> None:
             raise InputError(None, f"{flag} must be at least 1 (got {k})")
     if opts.focal_px is not None and not (math.isfinite(opts.focal_px) and opts.focal_px > 0):
         raise InputError(None, f"--focal must be a finite number of pixels above 0 (got {opts.focal_px})")
+    for flag, deg in (("--pitch", opts.pitch_deg), ("--roll", opts.roll_deg)):
+        if deg is not None and not (math.isfinite(deg) and abs(deg) < 90):
+            raise InputError(None, f"{flag} must be a number of degrees between -90 and 90 (got {deg})")
+    if opts.up is not None and not (np.all(np.isfinite(opts.up)) and np.linalg.norm(opts.up) > 1e-6):
+        raise InputError(None, f"--up must be a finite direction, not zero (got {','.join(map(str, opts.up))})")
+    tilt = opts.pitch_deg is not None or opts.roll_deg is not None
+    chosen = [
+        name for name, on in (("--up", opts.up is not None), ("--pitch/--roll", tilt), ("--level", opts.level)) if on
+    ]
+    if len(chosen) > 1:
+        raise InputError(None, f"give only one of --up, --pitch/--roll and --level (got {' and '.join(chosen)})")
 
 
 def _check_outputs(opts: RunOptions, video: Path | None = None) -> None:
@@ -189,121 +202,35 @@ def _tracks(mocap: MocapFrames, info: VideoInfo, persons: tuple[int, ...] | None
     return [t for t in tracks if t.id in persons], notes
 
 
-def _world_grid(tr: Track, info: VideoInfo, intr: Intrinsics, focal_known: bool) -> Resampled:
-    """Global translation in the camera frame, then the upright world, resampled at 25 fps."""
-    traj = trajectory_of(tr, info.fps, intr, focal_known)
-    pose_w, trans_w = camera_to_world(traj.pose_aa, traj.translation_m)
-    return resample_to(pose_w, trans_w, traj.times_s, FPS)
-
-
-def _predict_batched(
-    model: TwoChannelTransformer, observed: torch.Tensor, missing: torch.Tensor
-) -> tuple[np.ndarray, np.ndarray]:
-    """Forecasts and recovered observations (world frame, float64) of all windows, ``BATCH`` at a time."""
-    fut, obs = [], []
-    for i in range(0, len(observed), BATCH):
-        f, o = predict(model, observed[i : i + BATCH], missing[i : i + BATCH], "model")
-        fut.append(f)
-        obs.append(o)
-    return torch.cat(fut).double().numpy(), torch.cat(obs).double().numpy()
-
-
-@dataclass
-class Windows:
-    """The forecast windows of one track on its 25 fps grid: ``ends`` (K,) the grid index of each
-    window's last sample (every one with 10 samples of history), ``idx`` (K, 10) the grid indices of
-    each window, ``frames`` (F,) the video frames that show a forecast and ``row`` (F,) which one."""
-
-    ends: np.ndarray
-    idx: np.ndarray
-    frames: np.ndarray
-    row: np.ndarray
-
-
-def _windows(tr: Track, grid: Resampled, video_fps: float, n_observed: int) -> Windows:
-    """One window per grid time with ``n_observed`` samples of history; each video frame of the
-    track shows the one ending at the last grid time at or before it."""
-    first_grid = int(round(grid.times_s[0] * FPS))
-    frames = np.arange(tr.frames[0], tr.frames[-1] + 1)
-    g = np.floor(frames / video_fps * FPS + 1e-6).astype(int) - first_grid
-    ok = (g >= n_observed - 1) & (g < len(grid.times_s))
-    ends = np.arange(n_observed - 1, len(grid.times_s))
-    idx = ends[:, None] - np.arange(n_observed - 1, -1, -1)[None, :]
-    return Windows(ends, idx, frames[ok], g[ok] - (n_observed - 1))
-
-
-def _to_camera(motion_w: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, ...]:
-    """World-frame (K, n, 75) motion -> camera-frame pose (K, n, 72), translation (K, n, 3),
-    joints (K, n, 24, 3) and their pixels (K, n, 24, 2)."""
-    k, n = motion_w.shape[:2]
-    pose, trans = world_to_camera(motion_w[..., :72].reshape(-1, 72), motion_w[..., 72:].reshape(-1, 3))
-    joints = smpl.forward_kinematics_np(pose, trans).reshape(k, n, 24, 3)
-    return pose.reshape(k, n, 72), trans.reshape(k, n, 3), joints, project(joints, intr)
-
-
-def forecast_track(
-    model: TwoChannelTransformer,
-    tr: Track,
-    info: VideoInfo,
-    intr: Intrinsics,
-    focal_known: bool,
-    notes: list[str] | None = None,
-) -> PersonForecasts | None:
-    """All distinct forecasts of one track, in the camera frame, or None. Dropped with a note on ``notes``: windows
-    with no observed sample (:class:`~vidforecast.trajectory.Resampled` says why) and forecasts no camera could show
-    (:func:`~vidforecast.outputs.export.refusals`). None and no note: under 10 frames of history."""
-    c = model.config
-    grid = _world_grid(tr, info, intr, focal_known)
-    if len(grid.times_s) < c.n_observed:
-        return None
-    w = _windows(tr, grid, info.fps, c.n_observed)
-    motion = torch.from_numpy(np.concatenate([grid.pose_aa, grid.translation_m], axis=1)).float()
-    seen = grid.observed[w.idx].any(axis=1)  # windows to forecast; the others keep their input, and are dropped
-    obs_w = motion[torch.from_numpy(w.idx)].double().numpy()
-    fut_w = np.repeat(obs_w[:, -1:], c.n_future, axis=1)
-    missing = torch.from_numpy(~grid.observed[w.idx[seen]])[..., None].expand(-1, -1, 75)
-    if seen.any():
-        fut_w[seen], obs_w[seen] = _predict_batched(model, motion[torch.from_numpy(w.idx[seen])], missing)
-    obs_pose, obs_trans, obs_joints, obs_px = _to_camera(obs_w, intr)
-    pose, trans, joints, px = _to_camera(fut_w, intr)
-    steps = int(round(grid.times_s[0] * FPS)) + w.ends
-    p = PersonForecasts(
-        person_id=tr.id,
-        frames=w.frames,
-        frame_forecast=w.row,
-        steps=steps,
-        time_s=steps / FPS,
-        observed_time_s=(steps[:, None] + np.arange(1 - c.n_observed, 1)) / FPS,
-        observed_pose_aa=obs_pose,
-        observed_translation_m=obs_trans,
-        observed_filled=~grid.observed[w.idx],
-        observed_joints_m=obs_joints,
-        observed_joints_px=obs_px,
-        forecast_time_s=(steps[:, None] + np.arange(1, c.n_future + 1)) / FPS,
-        pose_aa=pose,
-        translation_m=trans,
-        joints_m=joints,
-        joints_px=px,
-    )
-    reasons = {NO_SAMPLE: ~seen, **refusals(p, info.width, info.height)}
-    p, dropped = drop_forecasts(p, reasons)
-    (notes if notes is not None else []).extend(dropped)
-    return p if p.n_forecasts else None
+def camera_up_of(trajectories: list[Trajectory], opts: RunOptions) -> CameraUp:
+    """The up direction the user gave (``--up``, ``--pitch``/``--roll``), else the clip's own
+    (:func:`~vidforecast.camera_up.estimate_up`) unless ``--level``."""
+    if opts.up is not None:
+        return CameraUp(np.asarray(opts.up, dtype=np.float64) / np.linalg.norm(opts.up), "--up")
+    if opts.pitch_deg is not None or opts.roll_deg is not None:
+        return CameraUp(up_from_pitch_roll(opts.pitch_deg or 0.0, opts.roll_deg or 0.0), "--pitch/--roll")
+    if opts.level:
+        return CameraUp(LEVEL_UP, "level", note="--level")
+    return estimate_up([t.pose_aa for t in trajectories])
 
 
 def _forecast_all(
     model: TwoChannelTransformer, tracks: list[Track], info: VideoInfo, intr: Intrinsics, opts: RunOptions
-) -> tuple[list[PersonForecasts], list[str]]:
-    """Every track's forecasts, and notes: each track too short to forecast, each forecast dropped."""
+) -> tuple[list[PersonForecasts], list[str], CameraUp]:
+    """Every track's forecasts, notes (each track too short to forecast, each forecast dropped) and
+    the camera's up direction they were made with."""
     persons, notes = [], []
-    for tr in tracks:
+    trajectories = [trajectory_of(tr, info.fps, intr, opts.focal_px is not None) for tr in tracks]
+    up = camera_up_of(trajectories, opts)
+    r_cw = up.camera_to_world()
+    for tr, traj in zip(tracks, trajectories):
         n_notes = len(notes)
-        p = forecast_track(model, tr, info, intr, opts.focal_px is not None, notes)
+        p = forecast_track(model, tr, traj, info, intr, r_cw, notes)
         if p is not None:
             persons.append(p)
         elif len(notes) == n_notes:
             notes.append(f"person {tr.id} skipped: under {model.config.n_observed} frames of history at 25 fps")
-    return persons, notes
+    return persons, notes, up
 
 
 def _render(
@@ -319,7 +246,13 @@ def _render(
 
 
 def _write_json(
-    video: Path, opts: RunOptions, info: VideoInfo, intr: Intrinsics, weights: Path, persons: list[PersonForecasts]
+    video: Path,
+    opts: RunOptions,
+    info: VideoInfo,
+    intr: Intrinsics,
+    weights: Path,
+    persons: list[PersonForecasts],
+    up: CameraUp,
 ) -> None:
     """The forecasts' JSON document, with what made them: the video, the camera and the model."""
     from vidforecast.weights import sha256_of
@@ -338,6 +271,7 @@ def _write_json(
             "cx": intr.cx,
             "cy": intr.cy,
             "focal_source": "--focal" if opts.focal_px else "default sqrt(W^2 + H^2)",
+            **up.as_dict(),
         },
         model={"name": "2CH-TR", "weights": str(weights), "sha256": sha256_of(weights)},
         forecast_fps=FPS,
@@ -375,7 +309,7 @@ def run_clip(
         tracks, notes = _tracks(mocap, info, opts.persons)
     summary.notes += notes
     with summary.stage("forecast"):
-        persons, notes = _forecast_all(model, tracks, info, intr, opts)
+        persons, notes, up = _forecast_all(model, tracks, info, intr, opts)
     summary.notes += notes
     forecasts = {p.person_id: p.n_forecasts for p in persons}
     summary.people = [PersonSummary(t.id, len(t.frames), forecasts.get(t.id, 0)) for t in tracks]
@@ -387,6 +321,6 @@ def run_clip(
             _render(video, opts, info, intr, persons, console)
     if opts.json_out is not None:
         with summary.stage("json"):
-            _write_json(video, opts, info, intr, weights, persons)
+            _write_json(video, opts, info, intr, weights, persons, up)
     summary.wall_s = time.perf_counter() - start
     return summary

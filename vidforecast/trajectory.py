@@ -5,13 +5,13 @@ Frames, in order:
 - **camera frame** (OpenCV axes: x right, y down, z forward; metres): :func:`trajectory_of` turns
   each detection's weak-perspective camera into the pelvis position (:mod:`vidforecast.camera`)
   and its crop-relative global orientation into the camera-frame one.
-- **world frame** (the model's: y up, SMPL facing +z at identity orientation; metres): the camera
-  is assumed roughly **level** (its x axis horizontal, no roll, small pitch), so the world is the
-  camera turned by 180 degrees about x: ``v_world = R_CW @ v_camera`` with
-  ``R_CW = diag(1, -1, -1)`` (y down -> y up, z forward -> z backward, x unchanged; the camera sits
-  at the world origin looking along -z). :func:`camera_to_world` applies it to the global
-  orientation (``R_world = R_CW @ R_camera``) and to the translation. A tilted camera shows up as
-  a tilted world (people leaning, walking up or down a slope).
+- **world frame** (the model's: y up, SMPL facing +z at identity orientation; metres): for a
+  **level** camera the world is the camera turned by 180 degrees about x: ``v_world = R_CW @ v_camera``
+  with ``R_CW = diag(1, -1, -1)`` (y down -> y up, z forward -> z backward, x unchanged; the camera
+  sits at the world origin looking along -z). A camera that looks down or is rolled gets its own
+  turn from the clip's up direction (:mod:`vidforecast.camera_up`), so people stand upright in the
+  world. :func:`camera_to_world` applies it to the global orientation (``R_world = R_CW @ R_camera``)
+  and to the translation.
 - **25 fps** (:data:`vidforecast.motion.FPS`): :func:`resample_to` slerps the rotations and
   interpolates the translation linearly onto the video's 25 fps timeline.
 """
@@ -78,7 +78,9 @@ def trajectory_of(
     (:func:`~vidforecast.camera.pelvis_translation`). Depth jitter comes from the product s * b
     (the body's scale in pixels per metre; s alone partly undoes the detector's box jitter), so
     that product is smoothed over the track's times (:func:`~vidforecast.camera.smooth_scale`,
-    ``smooth_window_s``; 0 turns smoothing off).
+    ``smooth_window_s``; 0 turns smoothing off). Detections whose box reaches the image's left or
+    right edge (a person entering or leaving) take their depth from the track's other detections
+    (interpolated in time by the smoother, held at the ends), unless every one of them is cut.
     """
     if not fps > 0:
         raise ValueError(f"fps must be positive, not {fps}")
@@ -90,8 +92,11 @@ def trajectory_of(
     sides = np.array([g[1] for g in geometry], dtype=np.float64)
     cams = np.array([d.camera_wp for d in dets], dtype=np.float64).reshape(-1, 3)
     px_per_m = cams[:, 0] * sides
-    if smooth_window_s > 0 and len(dets) > 1:
-        px_per_m = smooth_scale(px_per_m, times, smooth_window_s)
+    cut = cut_by_frame_edge(np.array([d.bbox_xywh for d in dets], dtype=np.float64).reshape(-1, 4), intr)
+    if cut.any() and not cut.all():
+        px_per_m[cut] = np.nan  # the box of a half-visible body says little of its size: from the neighbours
+    if len(dets) > 1 and (smooth_window_s > 0 or np.isnan(px_per_m).any()):
+        px_per_m = smooth_scale(px_per_m, times, smooth_window_s)  # with window 0 it only fills the gaps
     cams_smooth = cams.copy()
     cams_smooth[:, 0] = px_per_m / sides
     pelvis_px = np.array([pelvis_pixel(d) for d in dets]).reshape(-1, 2)
@@ -111,6 +116,19 @@ def trajectory_of(
     )
 
 
+EDGE_FRACTION = 0.01  # of the image's larger side: a box this close to an edge is cut off by it
+
+
+def cut_by_frame_edge(boxes_xywh: np.ndarray, intr: Intrinsics) -> np.ndarray:
+    """(K, 4) boxes -> (K,) bool, True where the box reaches the image's left or right edge: a body
+    entering or leaving, cut down its length. The bottom edge is left alone: a person near the
+    camera often has their feet out of the frame for long stretches, torso and head in full view,
+    and holding their depth then would stop them walking toward the camera."""
+    edge = EDGE_FRACTION * max(intr.width, intr.height)
+    x, _, w, _ = np.asarray(boxes_xywh, dtype=np.float64).reshape(-1, 4).T
+    return (x <= edge) | (x + w >= intr.width - edge)
+
+
 def _change_frame(pose_aa, translation_m, rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     pose = np.array(pose_aa, dtype=np.float64)
     trans = np.asarray(translation_m, dtype=np.float64)
@@ -120,18 +138,19 @@ def _change_frame(pose_aa, translation_m, rot: np.ndarray) -> tuple[np.ndarray, 
     return pose, trans @ rot.T
 
 
-def camera_to_world(pose_aa, translation_m) -> tuple[np.ndarray, np.ndarray]:
-    """Camera frame (OpenCV) -> the model's y-up world, for a level camera (module docstring).
+def camera_to_world(pose_aa, translation_m, r_cw: np.ndarray = R_CW) -> tuple[np.ndarray, np.ndarray]:
+    """Camera frame (OpenCV) -> the model's y-up world (module docstring); ``r_cw`` for a camera
+    that is not level (:meth:`vidforecast.camera_up.CameraUp.camera_to_world`).
 
     pose_aa (..., 72): only the global orientation changes, ``R_world = R_CW @ R_camera``;
     translation_m (..., 3): ``R_CW @ t``. Returns new arrays (float64).
     """
-    return _change_frame(pose_aa, translation_m, R_CW)
+    return _change_frame(pose_aa, translation_m, r_cw)
 
 
-def world_to_camera(pose_aa, translation_m) -> tuple[np.ndarray, np.ndarray]:
-    """The inverse of :func:`camera_to_world`."""
-    return _change_frame(pose_aa, translation_m, R_CW.T)
+def world_to_camera(pose_aa, translation_m, r_cw: np.ndarray = R_CW) -> tuple[np.ndarray, np.ndarray]:
+    """The inverse of :func:`camera_to_world` (``r_cw`` is a rotation: its inverse is its transpose)."""
+    return _change_frame(pose_aa, translation_m, np.asarray(r_cw).T)
 
 
 @dataclass

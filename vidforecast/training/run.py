@@ -59,6 +59,7 @@ class TrainRun:
     minutes: float | None = None  # fit the step count to this budget
     extend_to: int | None = None  # with ``resume``: go on to this many steps in all
     h36m_dir: Path | None = None  # Human3.6M folder (S1 ... S9) for the h36m-expmap task
+    init: Path | None = None  # weights to fine-tune instead of starting afresh
     quiet: bool = False  # no progress bar
 
 
@@ -81,14 +82,17 @@ def run_training(cfg: TrainConfig, run: TrainRun, console: Console) -> dict:
     extended on resume, and nothing the task does not use).
     """
     cfg = task_recipe(cfg)
+    init = _init_model(cfg, run)
     windows, datasets = load_task_windows(cfg, run, console)
     console.print(
         f"training '{cfg.model}' on {len(windows.starts):,} windows from {len(windows.names):,} clips "
         f"({', '.join(datasets)}), {os.cpu_count()} CPU threads" + (", CUDA" if torch.cuda.is_available() else "")
     )
     start = time.time()
-    model, state = _train_with_progress(windows, cfg, run, console)
+    model, state = _train_with_progress(windows, cfg, run, console, init)
     card = make_card(state.config or cfg, model, state, datasets, len(windows.starts))
+    if run.init is not None:
+        card["training"]["initialised_from"] = init_record(run.init)
     save_model(model, run.out, card)
     console.print(
         f"wrote {run.out} and {run.out.with_suffix('.json')} ({state.step} steps, {time.time() - start:.0f} s)"
@@ -124,7 +128,7 @@ def _cache_windows(cfg: TrainConfig, run: TrainRun, console: Console) -> WindowS
 
 
 def _train_with_progress(
-    windows: WindowSet, cfg: TrainConfig, run: TrainRun, console: Console
+    windows: WindowSet, cfg: TrainConfig, run: TrainRun, console: Console, init: TwoChannelTransformer | None
 ) -> tuple[TwoChannelTransformer, TrainState]:
     """``train`` behind a progress bar whose total follows the step count as ``minutes`` fits it."""
     columns = (
@@ -149,7 +153,34 @@ def _train_with_progress(
             on_step=on_step,
             budget_s=run.minutes * 60 if run.minutes else None,
             extend_to=run.extend_to,
+            init=init,
         )
+
+
+def _init_model(cfg: TrainConfig, run: TrainRun) -> TwoChannelTransformer | None:
+    """The weights ``--init`` names, checked for the recipe's configuration before any data are read."""
+    if run.init is None:
+        return None
+    from vidforecast.weights import load_model
+
+    model = load_model(run.init)
+    if model.config != cfg.model_config():
+        raise InputError(
+            run.init,
+            f"is a model of another configuration than --config {cfg.model} ({model.config}); --init needs one alike",
+        )
+    return model
+
+
+def init_record(weights: Path) -> dict:
+    """What a fine-tuning run started from: the file, its hash, and the training its own card records,
+    so the whole cost of the weights can be read off the card."""
+    from vidforecast.weights import read_card, sha256_of
+
+    before = (read_card(weights) or {}).get("training", {})
+    record = {"weights": Path(weights).name, "sha256": sha256_of(weights)}
+    record.update({k: before[k] for k in ("steps", "seconds", "hardware", "recipe") if k in before})
+    return record
 
 
 def make_card(

@@ -17,6 +17,7 @@ from vidforecast import skeleton as smpl
 from vidforecast.canonical import to_canonical
 from vidforecast.forecast import prepare, recover
 from vidforecast.model import CONFIGS, ModelConfig, TwoChannelTransformer, pad_observation
+from vidforecast.training.augment import EstimatorNoise, estimator_like, hold_still
 from vidforecast.training.data import WindowSet
 from vidforecast.training.masks import expand_mask, time_consistent_mask, whole_prefix_mask
 
@@ -43,6 +44,8 @@ class TrainConfig:
     missing_weight: float = 1.0  # extra L1 on the reconstruction of the missing values
     shares: dict[str, float] = field(default_factory=dict)  # data set -> share of each batch
     mirror: bool = True
+    # estimator- and camera-like corruption of a share of the windows (``augment.estimator_like``)
+    noise: EstimatorNoise = field(default_factory=EstimatorNoise)
     joint_loss_weight: float = 1.0  # metres of joint error vs radians/metres of parameter error
     recon_weight: float = 0.5  # the observed rows: the reconstruction used for occlusion recovery
     checkpoint_every: int = 1000
@@ -63,10 +66,11 @@ class TrainConfig:
 
 
 def task_recipe(cfg: TrainConfig) -> TrainConfig:
-    """The recipe as the task uses it. Exp-map windows are never occluded (``make_expmap_batch``)
-    and come from Human3.6M alone, so their card records no occlusion and no batch shares."""
+    """The recipe as the task uses it. Exp-map windows are never occluded nor corrupted
+    (``make_expmap_batch``) and come from Human3.6M alone, so their card records no occlusion, no
+    estimator noise and no batch shares."""
     if cfg.task == "h36m-expmap":
-        return replace(cfg, occlusion_share=0.0, shares={})
+        return replace(cfg, occlusion_share=0.0, shares={}, noise=replace(cfg.noise, share=0.0, still_share=0.0))
     return cfg
 
 
@@ -94,7 +98,13 @@ def make_batch(
     """Model input (B, T, 75), target (B, T, 75), both canonical, and the prefix's missing values
     (B, N, 75); the prefix occluded on a share of samples, some of them recovered by ``model``."""
     world = torch.from_numpy(windows.sample(cfg.batch, rng, cfg.mirror))
-    observed = world[:, : mc.n_observed]
+    if cfg.noise.share or cfg.noise.still_share:
+        gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
+        world = hold_still(world, mc.n_observed, cfg.noise.still_share, gen)
+        noisy, world = estimator_like(world, mc.n_observed, cfg.noise, gen)
+        observed = noisy[:, : mc.n_observed]
+    else:
+        observed = world[:, : mc.n_observed]
     n_occ = int(round(cfg.batch * cfg.occlusion_share))
     missing = torch.zeros_like(observed, dtype=torch.bool)
     if n_occ:
@@ -173,6 +183,7 @@ def train(
     device: str | None = None,
     budget_s: float | None = None,
     extend_to: int | None = None,
+    init: TwoChannelTransformer | None = None,
 ) -> tuple[TwoChannelTransformer, TrainState]:
     """Train; checkpoints (torch state, our own file) every ``checkpoint_every`` steps for ``--resume``.
 
@@ -180,13 +191,19 @@ def train(
     (the learning-rate schedule then spans exactly the steps that fit). ``extend_to`` (with
     ``resume``) continues a run to that many steps in all: the cosine schedule is re-spanned
     over the new total, a warm restart when the old run had finished, so training can go on
-    across sessions. ``cfg`` is not changed: the effective recipe is ``state.config``.
+    across sessions. ``init`` (a model of the recipe's configuration) starts from its weights
+    instead of a fresh initialisation: a fine-tuning run, with its own optimiser and schedule.
+    ``cfg`` is not changed: the effective recipe is ``state.config``.
     """
     device = device or ("cuda" if torch.cuda.is_available() else "cpu")
     torch.set_num_threads(cfg.threads or os.cpu_count() or 1)
     torch.manual_seed(cfg.seed)
     mc = cfg.model_config()
     model = TwoChannelTransformer(mc).to(device)
+    if init is not None:
+        if init.config != mc:
+            raise ValueError(f"--init weights are of another configuration ({init.config}) than the recipe's ({mc})")
+        model.load_state_dict(init.state_dict())
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     rng = np.random.default_rng(cfg.seed)
     state = TrainState(config=cfg)

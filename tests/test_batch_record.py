@@ -1,0 +1,66 @@
+"""batch redoes a clip when anything its outputs were made from changed, and only then."""
+
+import os
+import shutil
+from pathlib import Path
+
+from vidforecast import batch
+from vidforecast.batch import run_batch
+from vidforecast.batch_record import record_path
+from vidforecast.pipeline import ClipSummary
+from vidforecast.weights import DEFAULT_WEIGHTS
+
+
+def _fake_run(ran: list[str]):
+    def run_clip(video, opts, console=None, model=None):
+        ran.append(Path(video).name)
+        for out in (opts.out_video, opts.json_out):
+            if out is not None:
+                Path(out).write_bytes(b"output of " + Path(video).name.encode())
+        return ClipSummary(video=str(video), persons=1)
+
+    return run_clip
+
+
+def test_the_record_catches_a_pickle_rewritten_in_place_other_weights_options_and_outputs(tmp_path, monkeypatch):
+    ran: list[str] = []
+    monkeypatch.setattr(batch, "require_renderer", lambda hint: None)
+    monkeypatch.setattr(batch, "run_clip", _fake_run(ran))
+    src, out = tmp_path / "in", tmp_path / "out"
+    (src / "a" / "mocap").mkdir(parents=True)
+    (src / "a.mp4").write_bytes(b"video a")
+    pickle = src / "a" / "mocap" / "00000000_prediction_result.pkl"
+    pickle.write_bytes(b"frame 0")
+
+    def statuses(**kw):
+        return [r.status for r in run_batch(src, out, **kw)]
+
+    assert statuses() == ["done"] and record_path(out / "a_forecast.mp4").is_file()
+    assert statuses() == ["skipped"]
+    folder_mtime = (src / "a" / "mocap").stat().st_mtime_ns
+    pickle.write_bytes(b"frame 1")  # rewritten in place: same size, the folder's time unchanged
+    os.utime(pickle.parent, ns=(folder_mtime, folder_mtime))
+    assert statuses() == ["done"]
+    assert statuses() == ["skipped"]
+    other = tmp_path / "other.safetensors"
+    shutil.copy(DEFAULT_WEIGHTS, other)
+    other.write_bytes(other.read_bytes() + b" ")
+    assert statuses(weights=other) == ["done"]
+    assert statuses(weights=other) == ["skipped"]
+    assert statuses(weights=other, json_out=True) == ["done"]  # another option, another output
+    assert statuses(weights=other, json_out=True) == ["skipped"]
+    (out / "a_forecast.mp4").write_bytes(b"cut")  # an output damaged since
+    assert statuses(weights=other, json_out=True) == ["done"]
+    assert statuses(weights=other, json_out=True, force=True) == ["done"]
+    assert ran == ["a.mp4"] * 6
+
+
+def test_a_clip_without_outputs_yet_is_never_up_to_date(tmp_path, monkeypatch):
+    ran: list[str] = []
+    monkeypatch.setattr(batch, "require_renderer", lambda hint: None)
+    monkeypatch.setattr(batch, "run_clip", _fake_run(ran))
+    (tmp_path / "in").mkdir()
+    (tmp_path / "in" / "b.mp4").write_bytes(b"video b")  # no FrankMocap outputs: the run would estimate them
+    for _ in range(2):
+        assert [r.status for r in run_batch(tmp_path / "in", tmp_path / "out")] == ["done"]
+    assert not record_path(tmp_path / "out" / "b_forecast.mp4").exists() and ran == ["b.mp4", "b.mp4"]

@@ -1,0 +1,130 @@
+"""The forecaster over one track: its 25 fps world motion, a 2CH-TR forecast at every grid time
+with 400 ms of history, back to the camera frame as :class:`~vidforecast.forecast.PersonForecasts`.
+
+Forecast timing: each track is resampled onto the shared 25 fps grid (multiples of 40 ms).
+The forecast shown at video frame f is the one made from the 10 grid samples ending at the
+last grid time at or before f's time (up to 40 ms earlier); its 25 frames follow at 40 ms.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from vidforecast import skeleton as smpl
+from vidforecast.camera import Intrinsics, project
+from vidforecast.forecast import PersonForecasts, predict
+from vidforecast.model import TwoChannelTransformer
+from vidforecast.motion import FPS
+from vidforecast.outputs.export import drop_forecasts, refusals
+from vidforecast.tracking import Track
+from vidforecast.trajectory import R_CW, Resampled, Trajectory, camera_to_world, resample_to, world_to_camera
+from vidforecast.video import VideoInfo
+
+BATCH = 256
+NO_SAMPLE = "no observed sample in their 400 ms of history (inside a gap the tracker bridged)"
+
+
+def world_grid(traj: Trajectory, r_cw: np.ndarray = R_CW) -> Resampled:
+    """A camera-frame trajectory in the upright world (``r_cw``), resampled at 25 fps."""
+    pose_w, trans_w = camera_to_world(traj.pose_aa, traj.translation_m, r_cw)
+    return resample_to(pose_w, trans_w, traj.times_s, FPS)
+
+
+def _predict_batched(
+    model: TwoChannelTransformer, observed: torch.Tensor, missing: torch.Tensor
+) -> tuple[np.ndarray, np.ndarray]:
+    """Forecasts and recovered observations (world frame, float64) of all windows, ``BATCH`` at a time."""
+    fut, obs = [], []
+    for i in range(0, len(observed), BATCH):
+        f, o = predict(model, observed[i : i + BATCH], missing[i : i + BATCH], "model")
+        fut.append(f)
+        obs.append(o)
+    return torch.cat(fut).double().numpy(), torch.cat(obs).double().numpy()
+
+
+@dataclass
+class Windows:
+    """The forecast windows of one track on its 25 fps grid: ``ends`` (K,) the grid index of each
+    window's last sample (every one with 10 samples of history), ``idx`` (K, 10) the grid indices of
+    each window, ``frames`` (F,) the video frames that show a forecast and ``row`` (F,) which one."""
+
+    ends: np.ndarray
+    idx: np.ndarray
+    frames: np.ndarray
+    row: np.ndarray
+
+
+def _windows(tr: Track, grid: Resampled, video_fps: float, n_observed: int) -> Windows:
+    """One window per grid time with ``n_observed`` samples of history; each video frame of the
+    track shows the one ending at the last grid time at or before it."""
+    first_grid = int(round(grid.times_s[0] * FPS))
+    frames = np.arange(tr.frames[0], tr.frames[-1] + 1)
+    g = np.floor(frames / video_fps * FPS + 1e-6).astype(int) - first_grid
+    ok = (g >= n_observed - 1) & (g < len(grid.times_s))
+    ends = np.arange(n_observed - 1, len(grid.times_s))
+    idx = ends[:, None] - np.arange(n_observed - 1, -1, -1)[None, :]
+    return Windows(ends, idx, frames[ok], g[ok] - (n_observed - 1))
+
+
+def _to_camera(motion_w: np.ndarray, intr: Intrinsics, r_cw: np.ndarray) -> tuple[np.ndarray, ...]:
+    """World-frame (K, n, 75) motion -> camera-frame pose (K, n, 72), translation (K, n, 3),
+    joints (K, n, 24, 3) and their pixels (K, n, 24, 2)."""
+    k, n = motion_w.shape[:2]
+    pose, trans = world_to_camera(motion_w[..., :72].reshape(-1, 72), motion_w[..., 72:].reshape(-1, 3), r_cw)
+    joints = smpl.forward_kinematics_np(pose, trans).reshape(k, n, 24, 3)
+    return pose.reshape(k, n, 72), trans.reshape(k, n, 3), joints, project(joints, intr)
+
+
+def forecast_track(
+    model: TwoChannelTransformer,
+    tr: Track,
+    traj: Trajectory,
+    info: VideoInfo,
+    intr: Intrinsics,
+    r_cw: np.ndarray = R_CW,
+    notes: list[str] | None = None,
+) -> PersonForecasts | None:
+    """All distinct forecasts of one track (``traj``: its camera-frame motion), in the camera frame, or None.
+    The model works in the world ``r_cw`` turns the camera into. Dropped with a note on ``notes``: windows
+    with no observed sample (:class:`~vidforecast.trajectory.Resampled` says why) and forecasts no camera could show
+    (:func:`~vidforecast.outputs.export.refusals`). None and no note: under 10 frames of history."""
+    c = model.config
+    grid = world_grid(traj, r_cw)
+    if len(grid.times_s) < c.n_observed:
+        return None
+    w = _windows(tr, grid, info.fps, c.n_observed)
+    motion = torch.from_numpy(np.concatenate([grid.pose_aa, grid.translation_m], axis=1)).float()
+    seen = grid.observed[w.idx].any(axis=1)  # windows to forecast; the others keep their input, and are dropped
+    obs_w = motion[torch.from_numpy(w.idx)].double().numpy()
+    fut_w = np.repeat(obs_w[:, -1:], c.n_future, axis=1)
+    missing = torch.from_numpy(~grid.observed[w.idx[seen]])[..., None].expand(-1, -1, 75)
+    if seen.any():
+        fut_w[seen], obs_w[seen] = _predict_batched(model, motion[torch.from_numpy(w.idx[seen])], missing)
+    obs_pose, obs_trans, obs_joints, obs_px = _to_camera(obs_w, intr, r_cw)
+    pose, trans, joints, px = _to_camera(fut_w, intr, r_cw)
+    steps = int(round(grid.times_s[0] * FPS)) + w.ends
+    p = PersonForecasts(
+        person_id=tr.id,
+        frames=w.frames,
+        frame_forecast=w.row,
+        steps=steps,
+        time_s=steps / FPS,
+        observed_time_s=(steps[:, None] + np.arange(1 - c.n_observed, 1)) / FPS,
+        observed_pose_aa=obs_pose,
+        observed_translation_m=obs_trans,
+        observed_filled=~grid.observed[w.idx],
+        observed_joints_m=obs_joints,
+        observed_joints_px=obs_px,
+        forecast_time_s=(steps[:, None] + np.arange(1, c.n_future + 1)) / FPS,
+        pose_aa=pose,
+        translation_m=trans,
+        joints_m=joints,
+        joints_px=px,
+    )
+    reasons = {NO_SAMPLE: ~seen, **refusals(p, info.width, info.height)}
+    p, dropped = drop_forecasts(p, reasons)
+    (notes if notes is not None else []).extend(dropped)
+    return p if p.n_forecasts else None
