@@ -45,3 +45,27 @@ def test_the_command_lines_estimator_choices_are_the_stages():
     from vidforecast.cli import Estimator
 
     assert tuple(e.value for e in Estimator) == estimate.SOURCES
+
+
+def test_estimate_out_never_replaces_a_file_or_a_folder_it_did_not_write(tmp_path):
+    """Found by trying: `estimate --out FILE` replaced the file by a folder; a user's folder was replaced whole."""
+    from typer.testing import CliRunner
+
+    from vidforecast.cli import app
+
+    a_file = tmp_path / "notes.txt"
+    a_file.write_text("mine")
+    theirs = tmp_path / "frankmocap"
+    theirs.mkdir()
+    (theirs / "00000_prediction_result.pkl").write_bytes(b"FrankMocap's own")
+    for target, sentence in ((a_file, "is a file, not a folder"), (theirs, "already holds files not written by")):
+        r = CliRunner().invoke(app, ["estimate", str(SAMPLE), "--out", str(target), "--quiet"])
+        assert r.exit_code == 1 and sentence in " ".join(r.output.split()), r.output
+    assert a_file.read_text() == "mine"
+    assert [p.name for p in theirs.iterdir()] == ["00000_prediction_result.pkl"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["frankmocap", "notes.txt"]
+    ours = tmp_path / "ours"
+    ours.mkdir()
+    (ours / estimate.SUMMARY_FILE).write_text("{}")
+    estimate._check_replaceable(ours)  # an earlier estimate may be replaced
+    estimate._check_replaceable(tmp_path / "new")

@@ -63,7 +63,7 @@ def test_run_draws_green_forecasts_where_they_project_and_writes_valid_json(clip
     out, js = tmp_path / "annotated.mp4", tmp_path / "forecasts.json"
     result = _run(clip / "walk.mp4", "--out", out, "--json", js, "--weights", clip / "tiny.safetensors")
     assert result.exit_code == 0, result.output
-    assert "1 persons tracked" in result.output and "person 0: 45 frames tracked, 28 forecasts" in result.output
+    assert "1 person tracked, " in result.output and "person 0: 45 frames tracked, 28 forecasts" in result.output
     doc = json.loads(js.read_text())
     jsonschema.validate(doc, schema())
     person = doc["persons"][0]
@@ -194,7 +194,7 @@ def test_a_person_with_too_little_history_is_skipped_and_said(tmp_path):
         tmp_path / "tiny.safetensors",
     )
     assert r.exit_code == 0, r.output
-    assert "dropped 1 track under 400 ms" in r.output and "0 persons tracked" in r.output
+    assert "0 persons tracked (dropped 1 track under 400 ms (too short to forecast))," in " ".join(r.output.split())
 
 
 @needs_render

@@ -39,3 +39,24 @@ def test_sigterm_mid_render_removes_the_temporary_file_and_keeps_the_old_output(
     assert b"Traceback" not in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["annotated.mp4"]
     assert out.read_bytes() == b"the previous run's video"
+
+
+def test_a_write_that_runs_out_of_room_is_one_sentence_and_leaves_nothing(tmp_path):
+    """A full disk, as a file-size limit: the JSON cannot be written past 1 MB (EFBIG)."""
+    js = tmp_path / "forecasts.json"
+    js.write_text("the previous run's JSON")
+    code = (
+        "import resource, signal, sys; signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "
+        "resource.setrlimit(resource.RLIMIT_FSIZE, (1 << 20, 1 << 20)); "
+        "from vidforecast.cli import main; sys.argv[0] = 'vidforecast'; main()"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code, "run", str(SAMPLE), "--no-video", "--json", str(js), "--quiet"],
+        capture_output=True,
+        timeout=300,
+    )
+    err = " ".join(r.stderr.decode().split())
+    assert r.returncode == 1 and "Traceback" not in err, err
+    assert "writing failed (File too large)" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["forecasts.json"]
+    assert js.read_text() == "the previous run's JSON"

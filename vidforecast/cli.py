@@ -12,6 +12,7 @@ import typer
 from rich.console import Console
 
 from vidforecast.cli_common import console, fail, tables_console, write_json_atomic
+from vidforecast.cli_export import register as register_export
 from vidforecast.cli_model import EvalProtocol, TrainModel, TrainTask, register
 from vidforecast.errors import InputError
 
@@ -32,6 +33,7 @@ ESTIMATOR_OPT = typer.Option(
     "frankmocap: only FrankMocap outputs; mediapipe: always the CPU estimator.",
 )
 register(app)
+register_export(app)
 __all__ = ["EvalProtocol", "TrainModel", "TrainTask", "app", "main"]
 
 
@@ -113,6 +115,7 @@ def estimate(
     """Estimate every person's pose on the CPU (BlazePose) and write FrankMocap-format outputs for `run`."""
     from vidforecast.inputs.blazepose import estimator_problem
     from vidforecast.inputs.estimate import default_estimate_dir, estimate_with_progress
+    from vidforecast.wording import count
 
     problem = estimator_problem()
     if problem is not None:
@@ -122,7 +125,7 @@ def estimate(
     except InputError as err:
         fail(str(err))
     console.print(
-        f"{s.frames} frames, a person in {s.frames_with_people}, {s.person_frames} person-frames, "
+        f"{count(s.frames, 'frame')}, a person in {s.frames_with_people}, {count(s.person_frames, 'person-frame')}, "
         f"{s.ms_per_frame:.1f} ms per frame; wrote {s.mocap_dir}",
         highlight=False,
         soft_wrap=True,
@@ -208,3 +211,12 @@ def main() -> None:
         app()
     except KeyboardInterrupt:
         sys.exit(130)
+    except OSError as err:  # a full disk, a quota, a file grown past its limit, met mid-write
+        where = f"{err.filename}: " if err.filename else ""
+        console.print(
+            f"[red]error:[/red] {where}writing failed ({err.strerror or err}); the outputs were not written "
+            "(their temporary files are removed, files that were there are untouched)",
+            highlight=False,
+            soft_wrap=True,
+        )
+        sys.exit(1)

@@ -37,6 +37,7 @@ from vidforecast.track_forecast import forecast_track
 from vidforecast.tracking import Track, track
 from vidforecast.trajectory import Trajectory, trajectory_of
 from vidforecast.video import VideoInfo, probe
+from vidforecast.wording import count
 
 # The window the forecasts' JSON schema holds (P = 75: SMPL pose + translation, N = 10, T' = 25).
 RUN_MODEL_SHAPE = ModelConfig()
@@ -103,10 +104,15 @@ class ClipSummary:
     def lines(self, wrote: list[Path]) -> list[str]:
         """What ``run`` prints (rich markup): the notes, one line per person, the totals."""
         out = [f"[yellow]note[/yellow] {note}" for note in self.notes]
-        out += [f"person {p.id}: {p.frames_tracked} frames tracked, {p.forecasts} forecasts" for p in self.people]
+        out += [
+            f"person {p.id}: {count(p.frames_tracked, 'frame')} tracked, {count(p.forecasts, 'forecast')}"
+            for p in self.people
+        ]
         written = ", ".join(str(p) for p in wrote)
+        why = "" if self.persons else f" ({self.notes[-1] if self.notes else 'nobody was found'})"
         out.append(
-            f"{self.persons} persons tracked, {self.frames_forecast} frames forecast, {self.wall_s:.1f} s wall for "
+            f"{count(self.persons, 'person')} tracked{why}, {count(self.frames_forecast, 'frame')} forecast, "
+            f"{self.wall_s:.1f} s wall for "
             f"{self.video_s:.1f} s of video (real-time factor {self.realtime_factor:.2f})"
             + (f"; wrote {written}" if written else "")
         )
@@ -303,7 +309,7 @@ def run_clip(
         summary.notes.append(f"{note}; forecasting its first {info.n_frames} frames only")
     if not mocap.frames:
         summary.notes.append(f"nobody was found in {video}")
-    summary.notes += [f"skipped {name}: {reason}" for name, reason in mocap.skipped]
+    summary.notes += [f"skipped {Path(folder) / name}: {reason}" for name, reason in mocap.skipped]
     with summary.stage("track"):
         intr = Intrinsics.default(info.width, info.height, opts.focal_px)
         tracks, notes = _tracks(mocap, info, opts.persons)

@@ -1,0 +1,42 @@
+from vidforecast.pipeline import ClipSummary, PersonSummary
+from vidforecast.wording import count
+
+
+def test_counts_are_singular_for_one_only():
+    assert [count(n, "frame") for n in (0, 1, 2)] == ["0 frames", "1 frame", "2 frames"]
+    assert count(1, "person") == "1 person" and count(3, "person") == "3 persons"
+
+
+def test_the_run_summary_says_why_nobody_was_forecast():
+    lines = ClipSummary("v.mp4", persons=0, people=[PersonSummary(0, 1, 0)]).lines([])
+    assert lines[0] == "person 0: 1 frame tracked, 0 forecasts"
+    assert lines[-1].startswith("0 persons tracked (nobody was found), 0 frames forecast")
+    lines = ClipSummary("v.mp4", persons=1, frames_forecast=1, notes=["n"]).lines([])
+    assert lines[-1].startswith("1 person tracked, 1 frame forecast")
+
+
+def test_a_skipped_frame_file_is_named_with_its_folder(tmp_path):
+    import shutil
+    from pathlib import Path
+
+    from typer.testing import CliRunner
+
+    from vidforecast.cli import app
+
+    sample = Path(__file__).resolve().parents[1] / "samples"
+    mocap = tmp_path / "mocap"
+    shutil.copytree(sample / "walk_turn" / "mocap", mocap)
+    bad = sorted(mocap.glob("*_prediction_result.pkl"))[5]
+    bad.write_bytes(b"not a pickle")
+    args = [
+        "run",
+        str(sample / "walk_turn.mp4"),
+        "--mocap",
+        str(mocap),
+        "--no-video",
+        "--json",
+        str(tmp_path / "f.json"),
+    ]
+    r = CliRunner().invoke(app, [*args, "--quiet"])
+    assert r.exit_code == 0, r.output
+    assert f"skipped {bad}: is truncated or not a pickle" in " ".join(r.output.split())
