@@ -216,3 +216,12 @@ def _drop_observed(doc: dict, k: int) -> dict:
     doc = json.loads(json.dumps(doc))
     del doc["persons"][0]["forecasts"][k]["observed"]["joints_m"]
     return doc
+
+
+def test_forecasts_are_split_into_people_standing_still_and_moving(tmp_path):
+    moving = _score(tmp_path, _still_or_moving(np.array([0.03, 0.0, 0.01]), exact=True))
+    assert moving["by_motion"]["moving"]["forecasts"] == 51 and moving["by_motion"]["still"]["forecasts"] == 0
+    assert moving["by_motion"]["moving"]["models"] == moving["models"]  # every forecast is in the one group
+    assert moving["by_motion"]["still"]["compared"] == [0] * 5
+    still = _score(tmp_path, _still_or_moving(np.zeros(3), exact=False))
+    assert still["by_motion"]["still"]["forecasts"] == 51 and still["by_motion"]["moving"]["forecasts"] == 0

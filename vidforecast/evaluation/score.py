@@ -23,6 +23,9 @@ First-frame jump: the median over forecasts of the root-relative distance (mean 
 between the first forecast frame (40 ms) and the last observed one, beside the median observed
 step (the same distance between the last two observed frames); over forecasts whose last two
 observed frames were seen.
+
+By motion: the same scores over the forecasts of people who stood still in their observation
+(:func:`observed_motion_pct` under :data:`STILL_PCT_BOX`) and over the rest.
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ from rich.console import Console
 from rich.table import Table
 
 from vidforecast.evaluation.baselines import damped_constant_velocity, zero_velocity
-from vidforecast.evaluation.forecast_json import PersonRun, load_run
+from vidforecast.evaluation.forecast_json import PersonRun, RunForecasts, load_run
 
 HORIZONS_S = (0.2, 0.4, 0.6, 0.8, 1.0)
 MODELS = ("2CH-TR", "zero-velocity", "damped-const-velocity")
@@ -49,6 +52,7 @@ MEASURES = {  # key: (table label, digits)
     "root_relative_mm": ("root-relative joints, mm", 1),
 }
 MM_PER_M = 1000.0
+STILL_PCT_BOX = 2.0  # a person whose pelvis moved less than this in 400 ms (% of box height) stood still
 
 
 def _baseline(fn: Callable[[torch.Tensor, int], torch.Tensor], observed: np.ndarray, n_future: int) -> np.ndarray:
@@ -103,15 +107,24 @@ def _errors(pm: np.ndarray, ppx: np.ndarray, tm: np.ndarray, tpx: np.ndarray) ->
     }
 
 
-def person_samples(p: PersonRun, fps: float) -> dict[str, dict[str, list[np.ndarray]]]:
-    """model -> measure -> per horizon, the errors of every forecast with a seen target there."""
+def observed_motion_pct(p: PersonRun) -> np.ndarray:
+    """(K,) how far each forecast's person moved in its 400 ms of observation: the pelvis pixel
+    distance from the first to the last observed frame, in % of the last frame's box height."""
+    height = np.ptp(p.observed_px[:, -1, :, 1], axis=-1)
+    moved = np.linalg.norm(p.observed_px[:, -1, 0] - p.observed_px[:, 0, 0], axis=-1)
+    return 100.0 * moved / np.maximum(height, 1e-9)
+
+
+def person_samples(p: PersonRun, fps: float, keep: np.ndarray | None = None) -> dict[str, dict[str, list[np.ndarray]]]:
+    """model -> measure -> per horizon, the errors of every forecast (of those ``keep`` selects)
+    with a seen target there."""
     rows, obs_m, obs_px, obs_filled = _targets(p)
     models = _forecasts(p)
     out: dict[str, dict[str, list[np.ndarray]]] = {m: {k: [] for k in MEASURES} for m in models}
     for h in HORIZONS_S:
         ahead = int(round(h * fps))
         row = np.array([rows.get(int(s) + ahead, -1) for s in p.steps], dtype=np.int64)
-        ok = row >= 0
+        ok = (row >= 0) if keep is None else (row >= 0) & keep
         ok[ok] = ~obs_filled[row[ok]]
         target_m, target_px = obs_m[row[ok]], obs_px[row[ok]]
         for name, (fm, fpx) in models.items():
@@ -167,14 +180,31 @@ def _counts(samples: dict[str, dict[str, list[np.ndarray]]]) -> list[int]:
     return [int(len(v)) for v in samples["2CH-TR"]["pelvis_3d_m"]]
 
 
+def _pooled_or_empty(samples: list[dict[str, dict[str, list[np.ndarray]]]]) -> dict[str, dict[str, list[np.ndarray]]]:
+    return _pooled(samples) if samples else {m: {k: [np.zeros(0)] * len(HORIZONS_S) for k in MEASURES} for m in MODELS}
+
+
+def _by_motion(run: RunForecasts) -> dict:
+    """The same scores for the forecasts of people who stood still in their observation (moved under
+    ``STILL_PCT_BOX`` % of their box height) and for the rest: where a forecaster wins and loses."""
+    out = {}
+    for group in ("still", "moving"):
+        picks = [(observed_motion_pct(p) < STILL_PCT_BOX) == (group == "still") for p in run.persons]
+        pooled = _pooled_or_empty([person_samples(p, run.forecast_fps, k) for p, k in zip(run.persons, picks)])
+        out[group] = {
+            "forecasts": int(sum(k.sum() for k in picks)),
+            "compared": _counts(pooled),
+            "models": summarise(pooled),
+        }
+    return out
+
+
 def score_file(path: Path) -> dict:
     """The scores of every forecast in a run's JSON (see the module's docstring for what is measured)."""
     run = load_run(Path(path))
     samples = [person_samples(p, run.forecast_fps) for p in run.persons]
     jumps = [first_frame_jump(p) for p in run.persons]
-    pooled = (
-        _pooled(samples) if samples else {m: {k: [np.zeros(0)] * len(HORIZONS_S) for k in MEASURES} for m in MODELS}
-    )
+    pooled = _pooled_or_empty(samples)
     persons = [
         {
             "id": p.id,
@@ -192,6 +222,8 @@ def score_file(path: Path) -> dict:
         "models": summarise(pooled),
         "first_frame_jump": _jump_json(jumps),
         "persons": persons,
+        "by_motion": _by_motion(run),
+        "still_pct_box": STILL_PCT_BOX,
     }
 
 
@@ -224,6 +256,7 @@ def print_score_tables(result: dict, console: Console | None = None) -> None:
             highlight=False,
         )
     _print_persons(result, console)
+    _print_by_motion(result, console)
 
 
 def _medians_at_1s(person: dict, key: str, digits: int) -> str:
@@ -247,4 +280,24 @@ def _print_persons(result: dict, console: Console) -> None:
             _medians_at_1s(p, "root_relative_mm", 1),
             "-" if jump is None else f"{jump:.1f}",
         )
+    console.print(table)
+
+
+def _print_by_motion(result: dict, console: Console) -> None:
+    still = result["still_pct_box"]
+    table = Table(
+        title=f"still (pelvis moved under {still:g}% of the box height in the 400 ms observed) and moving, "
+        "medians at 0.4 / 1.0 s (2CH-TR / zero-velocity / damped-const-velocity)"
+    )
+    table.box = box.SIMPLE_HEAD
+    for name in ("people", "forecasts", "2D % box", "pelvis 3D m", "root-rel mm"):
+        table.add_column(name, justify="right")
+    i04, i10 = result["horizons_s"].index(0.4), result["horizons_s"].index(1.0)
+    for group, g in result["by_motion"].items():
+        cells = []
+        for key in ("joints_2d_pct_bbox", "pelvis_3d_m", "root_relative_mm"):
+            digits = MEASURES[key][1]
+            at = [[g["models"][m][key]["median"][i] for m in MODELS] for i in (i04, i10)]
+            cells.append("  ".join(" / ".join("-" if v is None else f"{v:.{digits}f}" for v in vs) for vs in at))
+        table.add_row(group, str(g["forecasts"]), *cells)
     console.print(table)
