@@ -53,14 +53,74 @@ def bench_model(config_name: str, repeats: int = 300) -> dict:
     return result
 
 
-def bench_all(repeats: int = 300) -> dict:
-    """``{"default": NAME, "configs": {NAME: {...}}}`` for every configuration."""
+def _stats(ms: list[float]) -> dict:
+    return {"median": round(float(np.median(ms)), 3), "p90": round(float(np.percentile(ms, 90)), 3)}
+
+
+def bench_backends(config_name: str = DEFAULT_CONFIG, repeats: int = 300, rounds: int = 5) -> dict:
+    """The same model in torch and in ONNX Runtime, side by side in one run: batch-1 latency on one
+    thread and batch-256 throughput on all threads, in ``rounds`` interleaved rounds (a shared machine
+    drifts within minutes), medians over all calls; and the largest difference of their outputs."""
+    import tempfile
+    from pathlib import Path
+
+    from vidforecast.onnx_model import OnnxForecaster, export_onnx, require
+
+    ort = require("onnxruntime")
+    torch.manual_seed(0)
+    model = TwoChannelTransformer(CONFIGS[config_name]).eval()
+    for channel in (model.temporal_channel, model.spatial_channel):  # decoders start at zero: X_hat == X
+        torch.nn.init.normal_(channel.decoder.weight, std=0.05)
+    c, n_all = model.config, os.cpu_count() or 1
+    x1, x256 = torch.randn(1, c.n_frames, c.n_params) * 0.3, torch.randn(256, c.n_frames, c.n_params) * 0.3
+    threads_before = torch.get_num_threads()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = export_onnx(model, Path(tmp) / "model.onnx", {})
+        engines = {"torch": model, "onnxruntime": OnnxForecaster(path, threads=1)}
+        wide = {"torch": model, "onnxruntime": OnnxForecaster(path, threads=n_all)}
+    lat: dict[str, list] = {k: [] for k in engines}
+    big: dict[str, list] = {k: [] for k in engines}
+    per_round = max(1, repeats // max(1, rounds))
+    try:
+        with torch.inference_mode():
+            for r in range(max(1, rounds)):
+                for name in sorted(engines, reverse=bool(r % 2)):  # alternate which goes first
+                    torch.set_num_threads(1)
+                    lat[name] += list(_times_ms(lambda f=engines[name]: f(x1), per_round, warmup=5))
+                    torch.set_num_threads(n_all)
+                    big[name] += list(_times_ms(lambda f=wide[name]: f(x256), 2, warmup=1))
+            diff = float((engines["onnxruntime"](x256) - model(x256)).abs().max())
+    finally:
+        torch.set_num_threads(threads_before)
     return {
+        "config": config_name,
+        "onnxruntime": ort.__version__,
+        "rounds": max(1, rounds),
+        "calls": per_round * max(1, rounds),
+        "batch1_threads1_ms": {name: _stats(t) for name, t in lat.items()},
+        "batch256_all_threads_forecasts_per_s": {
+            name: round(256 / (float(np.median(t)) / 1000), 1) for name, t in big.items()
+        },
+        "max_abs_diff": float(f"{diff:.3g}"),
+    }
+
+
+def bench_all(repeats: int = 300) -> dict:
+    """``{"default": NAME, "configs": {NAME: {...}}, "backends": {...}}`` for every configuration, and
+    torch beside ONNX Runtime on the default one (``{"skipped": why}`` without onnxruntime)."""
+    from vidforecast.errors import InputError
+
+    result = {
         "default": DEFAULT_CONFIG,
         "threads_all": os.cpu_count(),
         "torch": torch.__version__,
         "configs": {name: bench_model(name, repeats) for name in CONFIGS},
     }
+    try:
+        result["backends"] = bench_backends(DEFAULT_CONFIG, repeats)
+    except InputError as err:
+        result["backends"] = {"skipped": str(err)}
+    return result
 
 
 def bench_pipeline(seconds: float = 4.0, weights=None, repeats: int = 3) -> dict:
@@ -180,6 +240,21 @@ def _configs_table(result: dict) -> Table:
     return table
 
 
+def _backends_table(b: dict, torch_version: str) -> Table:
+    """torch and ONNX Runtime on one configuration, measured in the same run."""
+    table = Table(
+        title=f"2CH-TR {b['config']} in torch and in ONNX Runtime, measured in one run ({b['rounds']} interleaved "
+        f"rounds, {b['calls']} batch-1 calls each; largest output difference {b['max_abs_diff']:.1e})"
+    )
+    for col in ("backend", "batch 1, 1 thread: median ms", "p90 ms", "batch 256, all threads: forecasts/s"):
+        table.add_column(col, justify="right")
+    for name, label in (("torch", f"torch {torch_version}"), ("onnxruntime", f"ONNX Runtime {b['onnxruntime']}")):
+        lat = b["batch1_threads1_ms"][name]
+        fps = b["batch256_all_threads_forecasts_per_s"][name]
+        table.add_row(label, f"{lat['median']:.3f}", f"{lat['p90']:.3f}", f"{fps:,.0f}")
+    return table
+
+
 def _pipeline_table(p: dict) -> Table:
     """One row per mode (with and without video): real-time factor and each stage's ms per frame."""
     table = Table(
@@ -201,11 +276,15 @@ def _pipeline_table(p: dict) -> Table:
 
 
 def print_bench_tables(result: dict, console: Console) -> None:
-    """The tables of what ``result`` holds: the configurations (from :func:`bench_all`) and the
-    pipeline (its ``"pipeline"`` entry, from :func:`bench_pipeline`). Either may be absent, so the
+    """The tables of what ``result`` holds: the configurations and the backends (from :func:`bench_all`), the
+    pipeline (its ``"pipeline"`` entry, from :func:`bench_pipeline`). Any may be absent, so the
     configurations' table can be shown before the slower pipeline timing starts."""
     if "configs" in result:
         console.print(_configs_table(result))
+    if "skipped" in result.get("backends", {}):
+        console.print(f"torch beside ONNX Runtime: skipped ({result['backends']['skipped']})", highlight=False)
+    elif "backends" in result:
+        console.print(_backends_table(result["backends"], result.get("torch", torch.__version__)))
     if "pipeline" in result:
         console.print(_pipeline_table(result["pipeline"]))
     if "estimator" in result:

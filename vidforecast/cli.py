@@ -27,6 +27,13 @@ class Estimator(str, Enum):
     MEDIAPIPE = "mediapipe"
 
 
+class Backend(str, Enum):
+    """What runs the 2CH-TR in ``run``: PyTorch, or ONNX Runtime on the same weights exported to ONNX."""
+
+    TORCH = "torch"
+    ONNX = "onnx"
+
+
 ESTIMATOR_OPT = typer.Option(
     Estimator.AUTO,
     help="auto: FrankMocap outputs when found beside the video, else estimate on the CPU (BlazePose); "
@@ -62,6 +69,11 @@ def run(
     roll: float | None = typer.Option(None, help="The camera's roll in degrees (with or without --pitch)."),
     up: str | None = typer.Option(None, help="World up as X,Y,Z in camera axes (x right, y down, z forward)."),
     level: bool = typer.Option(False, "--level", help="Assume a level camera (no pitch, no roll)."),
+    backend: Backend = typer.Option(
+        Backend.TORCH,
+        help="torch: PyTorch; onnx: ONNX Runtime on the same weights, exported to ONNX on first use "
+        "(cached in ~/.cache/vidforecast/onnx; needs the package's onnx extra, which `make install` installs).",
+    ),
 ) -> None:
     """Forecast the next second of every person in VIDEO (from its FrankMocap outputs, or estimated on the CPU)."""
     from vidforecast.pipeline import RunOptions, default_output, run_clip
@@ -84,6 +96,7 @@ def run(
         pitch_deg=pitch,
         roll_deg=roll,
         level=level,
+        backend=backend.value,
     )
     try:
         s = run_clip(video, opts, console)

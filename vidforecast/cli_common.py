@@ -8,6 +8,7 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 console = Console(stderr=True)
 
@@ -19,7 +20,8 @@ def tables_console() -> Console:
 
 def fail(message: str) -> None:
     """Print ``error: message`` (one sentence naming the file and the problem) and exit 1."""
-    console.print(f"[red]error:[/red] {message}", highlight=False, soft_wrap=True)
+    console.print(f"[red]error:[/red] {escape(message)}", highlight=False, soft_wrap=True)  # a path or a
+    # pip extra in square brackets is text, not rich markup
     raise typer.Exit(1)
 
 

@@ -31,8 +31,32 @@ class Planned:
 
 
 def register(app: typer.Typer) -> None:
-    """Add ``export`` to the main app."""
+    """Add ``export`` and ``export-model`` to the main app."""
     app.command("export")(export)
+    app.command("export-model")(export_model)
+
+
+def export_model(
+    onnx: Path = typer.Option(..., "--onnx", help="The ONNX file to write (replaced if it exists)."),
+    weights: Path | None = typer.Option(None, help="Weights file (default: the shipped weights)."),
+) -> None:
+    """Write the 2CH-TR as ONNX for ONNX Runtime and other runtimes: batch axis dynamic, the model card's
+    essentials (configuration, weights sha256, training steps, input/output layout) in its metadata."""
+    from vidforecast.onnx_model import INPUT, OUTPUT, export_weights
+    from vidforecast.weights import DEFAULT_WEIGHTS
+
+    try:
+        model, meta = export_weights(weights or DEFAULT_WEIGHTS, onnx)
+    except InputError as err:
+        fail(str(err))  # 'pip install "vidforecast[onnx]"' is no rich markup tag
+    c, name = model.config, f" {meta['config_name']}" if meta["config_name"] else ""
+    shape = f"(batch, {c.n_frames}, {c.n_params})"
+    console.print(
+        f"wrote {onnx}: 2CH-TR{name} (P={c.n_params}, N={c.n_observed}, T'={c.n_future}), "
+        f"{INPUT} {shape} float32 -> {OUTPUT} {shape}; weights sha256 {meta['weights_sha256'][:12]}",
+        highlight=False,
+        soft_wrap=True,
+    )
 
 
 def export(

@@ -66,6 +66,7 @@ class RunOptions:
     pitch_deg: float | None = None
     roll_deg: float | None = None
     level: bool = False
+    backend: str = "torch"  # what runs the 2CH-TR: torch | onnx (ONNX Runtime, vidforecast.onnx_model)
 
 
 @dataclass
@@ -170,6 +171,12 @@ def _load_model(opts: RunOptions, model: TwoChannelTransformer | None) -> tuple[
     from vidforecast.weights import DEFAULT_WEIGHTS, load_model
 
     weights = Path(opts.weights) if opts.weights else DEFAULT_WEIGHTS
+    if model is None and opts.backend == "onnx":  # the same weights, exported once to a cache, in ONNX Runtime
+        from vidforecast.onnx_model import cached_forecaster
+
+        return cached_forecaster(weights, expect=RUN_MODEL_SHAPE), weights
+    if opts.backend not in ("torch", "onnx"):
+        raise InputError(None, f"the backend must be torch or onnx (got {opts.backend!r})")
     return model or load_model(weights, expect=RUN_MODEL_SHAPE), weights
 
 

@@ -1,0 +1,241 @@
+"""ONNX export and ONNX Runtime as an inference backend (issue 15, part 2): the export computes what the
+torch model computes, on random and on real windows, in ``predict`` and in ``run``; its metadata holds the
+model card's essentials; bad input and a missing onnxruntime are one sentence."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from vidforecast.cli import app
+from vidforecast.errors import InputError
+from vidforecast.forecast import predict
+from vidforecast.model import CONFIGS, TwoChannelTransformer
+from vidforecast.onnx_model import FORMAT, OnnxForecaster, cache_dir, cached_forecaster, export_onnx
+from vidforecast.pipeline import RunOptions, run_clip
+from vidforecast.weights import DEFAULT_WEIGHTS, load_model, read_card, sha256_of
+
+HAVE_ORT = importlib.util.find_spec("onnxruntime") is not None and importlib.util.find_spec("onnx") is not None
+needs_ort = pytest.mark.skipif(
+    not HAVE_ORT, reason='onnxruntime or onnx is not installed: pip install "vidforecast[onnx]"'
+)
+SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
+TOL = 1e-4  # model outputs, torch vs ONNX Runtime
+TOL_M = 1e-3  # run's forecasts, metres
+
+
+def _one_line(r) -> str:
+    return " ".join(r.output.split())
+
+
+class Recorder:
+    """The torch model, keeping every padded window ``predict`` gives it (forecast.prepare's output)."""
+
+    def __init__(self, model: TwoChannelTransformer):
+        self.model, self.config, self.inputs = model, model.config, []
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        self.inputs.append(x.clone())
+        return self.model(x)
+
+
+@pytest.fixture(scope="module")
+def shipped(tmp_path_factory) -> tuple[TwoChannelTransformer, OnnxForecaster]:
+    if not HAVE_ORT:
+        pytest.skip('onnxruntime or onnx is not installed: pip install "vidforecast[onnx]"')
+    from vidforecast.onnx_model import export_weights
+
+    path = tmp_path_factory.mktemp("onnx") / "shipped.onnx"
+    model, _ = export_weights(DEFAULT_WEIGHTS, path)
+    return model, OnnxForecaster(path, threads=1)
+
+
+@pytest.fixture(scope="module")
+def sample_run(tmp_path_factory, shipped) -> tuple[Recorder, Path]:
+    """The sample through ``run`` with the torch model: the windows it forecast from and its JSON."""
+    out = tmp_path_factory.mktemp("run") / "torch.json"
+    recorder = Recorder(shipped[0])
+    run_clip(SAMPLE, RunOptions(json_out=out, quiet=True), model=recorder)
+    return recorder, out
+
+
+def _max_diff(a: torch.Tensor, b: torch.Tensor) -> float:
+    return float((a - b).abs().max())
+
+
+@needs_ort
+@pytest.mark.parametrize("batch", [1, 7, 64])
+def test_the_shipped_weights_agree_on_random_windows(shipped, batch):
+    model, ort_model = shipped
+    x = torch.randn(batch, 35, 75, generator=torch.Generator().manual_seed(batch)) * 0.3
+    with torch.no_grad():
+        want = model(x)
+    got = ort_model(x)
+    assert got.dtype == torch.float32 and got.shape == want.shape and got.device == x.device
+    assert _max_diff(got, want) <= TOL
+
+
+@needs_ort
+def test_the_shipped_weights_agree_on_the_samples_real_windows(shipped, sample_run):
+    model, ort_model = shipped
+    windows = torch.cat(sample_run[0].inputs)
+    assert len(windows) > 300  # both people's windows
+    with torch.no_grad():
+        assert _max_diff(ort_model(windows), model(windows)) <= TOL
+
+
+@needs_ort
+def test_a_tiny_random_model_agrees_and_keeps_its_training_mode(tmp_path):
+    torch.manual_seed(3)
+    model = TwoChannelTransformer(CONFIGS["tiny"])
+    for channel in (model.temporal_channel, model.spatial_channel):  # decoders start at zero (X_hat == X)
+        torch.nn.init.normal_(channel.decoder.weight, std=0.1)
+    model.train()
+    path = export_onnx(model, tmp_path / "tiny.onnx", {"note": "random"})
+    assert model.training and sorted(p.name for p in tmp_path.iterdir()) == ["tiny.onnx"]  # no temporary left
+    ort_model = OnnxForecaster(path, threads=2)
+    assert ort_model.config == model.config and ort_model.metadata["note"] == "random"
+    assert ort_model.session.get_session_options().intra_op_num_threads == 2
+    x = torch.randn(5, 35, 75) * 0.5
+    with torch.no_grad():
+        assert _max_diff(ort_model(x), model.eval()(x)) <= TOL
+    with pytest.raises(ValueError, match=r"expected \(B, 35, 75\) padded input, got \(5, 34, 75\)"):
+        ort_model(x[:, 1:])
+
+
+@needs_ort
+@pytest.mark.parametrize("recovery", ["model", "linear"])
+def test_predict_gives_the_same_forecasts_with_either_backend(shipped, sample_run, recovery):
+    model, ort_model = shipped
+    observed = torch.cat(sample_run[0].inputs)[:200, :10]
+    missing = torch.rand(observed.shape, generator=torch.Generator().manual_seed(1)) < 0.3
+    f_torch, o_torch = predict(model, observed, missing, recovery)
+    f_ort, o_ort = predict(ort_model, observed, missing, recovery)
+    assert _max_diff(f_ort, f_torch) <= TOL and _max_diff(o_ort, o_torch) <= TOL
+
+
+@needs_ort
+def test_the_metadata_holds_the_cards_essentials(shipped):
+    import onnx
+
+    ort_model = shipped[1]
+    card = read_card(DEFAULT_WEIGHTS)
+    meta = {p.key: p.value for p in onnx.load(str(ort_model.path)).metadata_props}  # read without ONNX Runtime
+    assert meta == ort_model.metadata
+    assert meta["format"] == FORMAT and json.loads(meta["config"]) == card["config"]
+    assert meta["weights_sha256"] == sha256_of(DEFAULT_WEIGHTS) and meta["weights"] == DEFAULT_WEIGHTS.name
+    assert (
+        json.loads(meta["training_steps"]) == card["training"]["steps"] and meta["config_name"] == card["config_name"]
+    )
+    layout = json.loads(meta["layout"])
+    assert layout["x"]["shape"] == layout["x_hat"]["shape"] == ["batch", 35, 75]
+    assert "rows 10-34 are the forecast" in layout["x_hat"]["holds"]
+    (inp,) = ort_model.session.get_inputs()
+    assert inp.name == "x" and inp.shape == ["batch", 35, 75] and inp.type == "tensor(float)"
+
+
+@needs_ort
+def test_run_with_the_onnx_backend_matches_the_torch_run(tmp_path, monkeypatch, sample_run):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    out = tmp_path / "onnx.json"
+    r = CliRunner().invoke(app, ["run", str(SAMPLE), "--no-video", "--json", str(out), "--quiet", "--backend", "onnx"])
+    assert r.exit_code == 0, r.output
+    assert [p.name for p in cache_dir().iterdir()] == [f"{sha256_of(DEFAULT_WEIGHTS)}.onnx"]
+    want, got = (json.loads(Path(p).read_text()) for p in (sample_run[1], out))
+    assert [p["id"] for p in got["persons"]] == [p["id"] for p in want["persons"]] == [0, 1]
+    worst = 0.0
+    for pw, pg in zip(want["persons"], got["persons"]):
+        assert len(pg["forecasts"]) == len(pw["forecasts"])
+        for fw, fg in zip(pw["forecasts"], pg["forecasts"]):
+            for key in ("translation_m", "joints_m"):
+                worst = max(worst, float(np.abs(np.subtract(fg["forecast"][key], fw["forecast"][key])).max()))
+    assert worst <= TOL_M
+
+
+@needs_ort
+def test_the_cached_export_is_reused_and_a_damaged_one_replaced(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    first = cached_forecaster(DEFAULT_WEIGHTS)
+    stamp = first.path.stat().st_mtime_ns
+    assert first.path == cache_dir() / f"{sha256_of(DEFAULT_WEIGHTS)}.onnx"
+    assert cached_forecaster(DEFAULT_WEIGHTS).path.stat().st_mtime_ns == stamp
+    first.path.write_bytes(b"not an onnx model")
+    assert cached_forecaster(DEFAULT_WEIGHTS).metadata["weights_sha256"] == sha256_of(DEFAULT_WEIGHTS)
+
+
+@needs_ort
+def test_an_unwritable_cache_falls_back_to_a_temporary_export(tmp_path, monkeypatch):
+    (tmp_path / "file").write_text("not a folder")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "file"))
+    found = cached_forecaster(DEFAULT_WEIGHTS)
+    assert not found.path.exists() and found.config == load_model(DEFAULT_WEIGHTS).config
+
+
+@needs_ort
+def test_export_model_writes_a_file_onnx_runtime_loads(tmp_path):
+    r = CliRunner().invoke(app, ["export-model", "--onnx", str(tmp_path / "m.onnx")])
+    assert r.exit_code == 0, r.output
+    assert "x (batch, 35, 75) float32 -> x_hat (batch, 35, 75)" in _one_line(r)
+    assert OnnxForecaster(tmp_path / "m.onnx").metadata["weights_sha256"] == sha256_of(DEFAULT_WEIGHTS)
+
+
+@needs_ort
+@pytest.mark.parametrize(
+    ("target", "weights", "sentence"),
+    [
+        ("m.onnx", "absent.safetensors", "absent.safetensors: is missing:"),
+        ("file/m.onnx", None, "file: is a file, not a folder, so nothing can be written under it."),
+        (".", None, "is a folder; --onnx must name a file"),
+        ("w.safetensors", "w.safetensors", "w.safetensors: is the weights file; writing --onnx there would overwrite"),
+    ],
+    ids=["missing-weights", "under-a-file", "a-folder", "the-weights-file"],
+)
+def test_export_model_bad_input_is_one_sentence(tmp_path, target, weights, sentence):
+    import shutil
+
+    (tmp_path / "file").write_text("mine")
+    shutil.copy(DEFAULT_WEIGHTS, tmp_path / "w.safetensors")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    args = ["export-model", "--onnx", str(tmp_path / target)]
+    r = CliRunner().invoke(app, args + (["--weights", str(tmp_path / weights)] if weights else []))
+    assert r.exit_code == 1 and sentence in _one_line(r) and "Traceback" not in r.output, r.output
+    assert _one_line(r).count("error:") == 1 and _one_line(r).endswith(".")
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    assert (tmp_path / "w.safetensors").read_bytes() == DEFAULT_WEIGHTS.read_bytes()
+
+
+def test_a_missing_onnxruntime_is_one_sentence(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "onnxruntime", None)  # import onnxruntime now raises ImportError
+    with pytest.raises(InputError, match=r'needs the onnxruntime package.*pip install "vidforecast\[onnx\]"\.$'):
+        OnnxForecaster(tmp_path / "m.onnx")
+    args = ["run", str(SAMPLE), "--no-video", "--json", str(tmp_path / "f.json"), "--quiet", "--backend", "onnx"]
+    r = CliRunner().invoke(app, args)
+    assert r.exit_code == 1 and "Traceback" not in r.output, r.output
+    sentence = "the ONNX backend needs the onnxruntime package, which is not installed"
+    assert _one_line(r) == f'error: {sentence}: pip install "vidforecast[onnx]".'
+    assert not (tmp_path / "f.json").exists()
+
+
+@needs_ort
+def test_bench_times_both_backends_in_one_run():
+    from rich.console import Console
+
+    from vidforecast.bench import bench_backends, print_bench_tables
+
+    b = bench_backends("tiny", repeats=10, rounds=2)
+    assert b["calls"] == 10 and set(b["batch1_threads1_ms"]) == {"torch", "onnxruntime"}
+    assert all(v > 0 for v in b["batch256_all_threads_forecasts_per_s"].values()) and b["max_abs_diff"] <= TOL
+    console = Console(record=True, width=400)
+    print_bench_tables({"backends": b, "torch": "2.x"}, console)
+    text = console.export_text()
+    assert "in torch and in ONNX Runtime, measured in one run" in text and "ONNX Runtime 1." in text
+    console = Console(record=True, width=400)
+    print_bench_tables({"backends": {"skipped": "no onnxruntime."}}, console)
+    assert "torch beside ONNX Runtime: skipped (no onnxruntime.)" in console.export_text()

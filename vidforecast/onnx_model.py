@@ -1,0 +1,215 @@
+"""The 2CH-TR as ONNX, and ONNX Runtime as an inference backend (issue 15, part 2).
+
+:func:`export_onnx` writes a model as one ``.onnx`` file with a dynamic batch axis and the model
+card's essentials in its ``metadata_props``, so the file says what it holds without the card beside
+it. :class:`OnnxForecaster` runs such a file in ONNX Runtime behind the two things
+:func:`vidforecast.forecast.predict` uses of a model (``model(x)`` and ``model.config``), so the
+forecaster works unchanged on either backend. :func:`cached_forecaster` is what ``run --backend onnx``
+loads: the chosen weights exported once into a cache folder keyed by their sha256.
+
+The exporter is torch's TorchScript-based one (``dynamo=False``): it needs only the ``onnx`` package
+(torch 2.13 imports it while writing), where the default torch.export-based one also needs
+onnxscript and onnx-ir and takes about five times as long. ``onnx`` and ``onnxruntime`` are imported
+inside the functions, so nothing else pays for them, and their absence is one sentence.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import tempfile
+import warnings
+from dataclasses import asdict, fields
+from pathlib import Path
+from types import ModuleType
+
+import torch
+from torch import Tensor
+
+from vidforecast.errors import InputError
+from vidforecast.io_utils import atomic_path, check_not_overwriting, check_output_file, ensure_writable_folder
+from vidforecast.model import ModelConfig, TwoChannelTransformer
+
+FORMAT = "vidforecast-2chtr-onnx-v1"
+INPUT, OUTPUT = "x", "x_hat"
+OPSET = 18  # LayerNormalization is a single operator from opset 17 on; ONNX Runtime 1.32 runs up to 23
+INSTALL = 'pip install "vidforecast[onnx]"'
+
+
+def require(module: str) -> ModuleType:
+    """``onnx`` or ``onnxruntime``, imported now; one sentence saying how to install it if it is missing."""
+    try:
+        return importlib.import_module(module)
+    except ImportError as err:
+        raise InputError(
+            None, f"the ONNX backend needs the {module} package, which is not installed: {INSTALL}"
+        ) from err
+
+
+def layout(config: ModelConfig) -> dict:
+    """The input and output tensors, as the metadata records them (see :mod:`vidforecast.model`)."""
+    shape = ["batch", config.n_frames, config.n_params]
+    return {
+        INPUT: {
+            "shape": shape,
+            "dtype": "float32",
+            "holds": f"{config.n_observed} observed frames in the canonical frame, padded to {config.n_frames} "
+            "by repeating the last (vidforecast.model.pad_observation)",
+        },
+        OUTPUT: {
+            "shape": shape,
+            "dtype": "float32",
+            "holds": f"rows 0-{config.n_observed - 1} reconstruct the observation, rows "
+            f"{config.n_observed}-{config.n_frames - 1} are the forecast, at 25 fps",
+        },
+    }
+
+
+def export_onnx(model: TwoChannelTransformer, path: Path, metadata: dict) -> Path:
+    """Write ``model`` to ``path`` as ONNX (batch axis dynamic; eval mode) with ``metadata`` (values
+    JSON-encoded unless strings) plus its format, configuration and layout in ``metadata_props``.
+
+    Written to a temporary file beside ``path`` and renamed, so a failed export leaves nothing."""
+    onnx = require("onnx")
+    c = model.config
+    props = {
+        **{k: v if isinstance(v, str) else json.dumps(v) for k, v in metadata.items()},
+        "format": FORMAT,
+        "config": json.dumps(asdict(c)),
+        "layout": json.dumps(layout(c)),
+    }
+    was_training = model.training
+    with atomic_path(Path(path)) as tmp:
+        try:
+            model.eval()
+            with warnings.catch_warnings():  # the legacy exporter's deprecation and tracer notes: not the user's
+                warnings.simplefilter("ignore")
+                torch.onnx.export(
+                    model,
+                    (torch.zeros(1, c.n_frames, c.n_params),),
+                    str(tmp),
+                    dynamo=False,
+                    input_names=[INPUT],
+                    output_names=[OUTPUT],
+                    dynamic_axes={INPUT: {0: "batch"}, OUTPUT: {0: "batch"}},
+                    opset_version=OPSET,
+                )
+        finally:
+            model.train(was_training)
+        proto = onnx.load(str(tmp))
+        for key, value in props.items():
+            proto.metadata_props.add(key=key, value=value)
+        onnx.checker.check_model(proto)
+        onnx.save(proto, str(tmp))
+    return Path(path)
+
+
+def card_metadata(weights: Path, sha256: str | None = None) -> dict:
+    """The model card's essentials for the ONNX metadata: the weights file, its sha256, its training."""
+    from vidforecast.weights import read_card, sha256_of
+
+    card = read_card(weights) or {}
+    training = card.get("training") if isinstance(card.get("training"), dict) else {}
+    return {
+        "model": str(card.get("model", "2CH-TR")),
+        "config_name": str(card.get("config_name", "")),
+        "weights": Path(weights).name,
+        "weights_sha256": sha256 or sha256_of(weights),
+        "training_steps": training.get("steps"),
+    }
+
+
+def export_weights(weights: Path, target: Path) -> tuple[TwoChannelTransformer, dict]:
+    """``export-model``: the weights file (checked as ``run`` checks it) written to ``target`` as ONNX.
+    Every problem is one sentence before anything is written; returns the model and the metadata."""
+    from vidforecast.weights import card_path, load_model
+
+    require("onnx")
+    check_output_file(Path(target), "--onnx")
+    check_not_overwriting(
+        [(Path(target), "--onnx")], [(Path(weights), "the weights file"), (card_path(weights), "its model card")]
+    )
+    model = load_model(weights)
+    ensure_writable_folder(Path(target))  # after the weights' checks: a failing call makes no folder
+    meta = card_metadata(weights)
+    export_onnx(model, target, meta)
+    return model, meta
+
+
+def _config_of(path: Path, meta: dict[str, str]) -> ModelConfig:
+    """The configuration in the metadata of an ONNX file :func:`export_onnx` wrote."""
+    if meta.get("format") != FORMAT or "config" not in meta:
+        raise InputError(path, f"is not a vidforecast 2CH-TR ONNX model (no '{FORMAT}' metadata)")
+    try:
+        raw = json.loads(meta["config"])
+        return ModelConfig(**{k: v for k, v in raw.items() if k in {f.name for f in fields(ModelConfig)}})
+    except (AttributeError, TypeError, ValueError) as err:
+        raise InputError(path, f"has an invalid model configuration in its metadata ({err})") from err
+
+
+class OnnxForecaster:
+    """An exported 2CH-TR in ONNX Runtime, called like the torch model: ``f(x)`` maps (B, T, P) float32
+    to (B, T, P) float32 on the input's device, and ``f.config`` is its :class:`ModelConfig`.
+
+    ``threads``: ONNX Runtime's intra-op threads (default: torch's, so both backends use the same
+    cores). Inter-op threads are 1: the graph is one chain, run sequentially. Idle pool threads do not
+    spin, so ``run``'s other stages between forecast batches keep their cores."""
+
+    def __init__(self, path: Path, threads: int | None = None):
+        ort = require("onnxruntime")
+        path = Path(path)
+        if not path.is_file():
+            raise InputError(path, "is missing: write one with `vidforecast export-model --onnx FILE`")
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = threads if threads is not None else torch.get_num_threads()
+        opts.inter_op_num_threads = 1
+        opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
+        try:
+            self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        except Exception as err:  # ONNX Runtime raises its own types (InvalidProtobuf, Fail, ...)
+            raise InputError(path, f"is not a model ONNX Runtime can load ({str(err).splitlines()[0]})") from err
+        self.path = path
+        self.metadata: dict[str, str] = dict(self.session.get_modelmeta().custom_metadata_map)
+        self.config = _config_of(path, self.metadata)
+
+    def __call__(self, x: Tensor) -> Tensor:
+        c = self.config
+        if x.dim() != 3 or tuple(x.shape[1:]) != (c.n_frames, c.n_params):
+            raise ValueError(f"expected (B, {c.n_frames}, {c.n_params}) padded input, got {tuple(x.shape)}")
+        arr = x.detach().to("cpu", torch.float32).contiguous().numpy()
+        (out,) = self.session.run([OUTPUT], {INPUT: arr})
+        return torch.from_numpy(out).to(x.device)
+
+
+def cache_dir() -> Path:
+    """Where ``run --backend onnx`` keeps its exports: ``$XDG_CACHE_HOME/vidforecast/onnx`` (~/.cache)."""
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "vidforecast" / "onnx"
+
+
+def cached_forecaster(weights: Path, expect: ModelConfig | None = None, threads: int | None = None) -> OnnxForecaster:
+    """The weights (checked as the torch backend checks them) in ONNX Runtime, from
+    ``cache_dir()/<sha256>.onnx``, exported there first when absent or not this file's export.
+    Where the cache cannot be written (a read-only home, another run writing the same file) the
+    export goes to a temporary folder instead, deleted once ONNX Runtime has read it."""
+    from vidforecast.weights import load_model, sha256_of
+
+    require("onnxruntime")
+    model = load_model(weights, expect=expect)
+    sha = sha256_of(weights)
+    cached = cache_dir() / f"{sha}.onnx"
+    if cached.is_file():
+        try:
+            found = OnnxForecaster(cached, threads)
+            if found.metadata.get("weights_sha256") == sha:
+                return found
+        except InputError:
+            pass  # damaged, or written by another version: made again below
+    meta = card_metadata(weights, sha)
+    try:
+        return OnnxForecaster(export_onnx(model, cached, meta), threads)
+    except InputError:
+        with tempfile.TemporaryDirectory(prefix="vidforecast-onnx-") as tmp:
+            return OnnxForecaster(export_onnx(model, Path(tmp) / f"{sha}.onnx", meta), threads)
