@@ -1,0 +1,42 @@
+"""The shipped weights on the real CC BY clip of ../shared/video, as `vidforecast score` sees them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from vidforecast.evaluation.score import score_file
+from vidforecast.inputs.blazepose import estimator_problem
+from vidforecast.pipeline import RunOptions, run_clip
+
+REAL_CLIP = Path(__file__).resolve().parents[2] / "shared" / "video" / "one-by-one-person-detection.mp4"
+
+
+@pytest.mark.slow
+def test_on_real_footage_moving_people_beat_holding_still_and_forecasts_start_where_observed(tmp_path):
+    """Figures of docs/results.md#real-footage, with a margin: the moving people's 2D error at 0.4 s
+    (11.7% against zero-velocity's 16.0%), the 90th percentile at 0.4 s (11.2% against 14.2%), the
+    first-frame jump (1.6x the observed step; 4.2x before the fine-tuning), the camera's pitch (27.7)."""
+    if not REAL_CLIP.exists():
+        pytest.skip("../shared/video is absent (a user machine has no shared footage)")
+    if estimator_problem() is not None:
+        pytest.skip(estimator_problem())
+    from vidforecast.inputs.estimate import estimate_video
+
+    estimate_video(REAL_CLIP, tmp_path / "mocap")
+    js = tmp_path / "real.json"
+    run_clip(REAL_CLIP, RunOptions(json_out=js, mocap_dir=tmp_path / "mocap", quiet=True))
+    res = score_file(js)
+    i04 = res["horizons_s"].index(0.4)
+    moving = res["by_motion"]["moving"]["models"]
+    ours, still = moving["2CH-TR"]["joints_2d_pct_bbox"], moving["zero-velocity"]["joints_2d_pct_bbox"]
+    assert ours["median"][i04] < 0.85 * still["median"][i04], (ours, still)
+    p90 = {m: res["models"][m]["joints_2d_pct_bbox"]["p90"][i04] for m in ("2CH-TR", "zero-velocity")}
+    assert p90["2CH-TR"] < p90["zero-velocity"], p90
+    jump = res["first_frame_jump"]
+    assert jump["median_mm"] < 2.0 * jump["observed_step_median_mm"], jump
+    import json
+
+    camera = json.loads(js.read_text())["camera"]
+    assert camera["up_source"] == "estimated" and 15 < camera["pitch_deg"] < 45, camera
