@@ -69,3 +69,31 @@ def test_too_few_detections_or_a_wild_estimate_fall_back_to_level_with_a_note():
     lying = estimate_up([np.array([_seen_by(upright_pose(0.0, rng), 85.0) for _ in range(40)])])
     assert lying.source == "level" and "from level" in lying.note
     assert "up_note" in lying.as_dict() and lying.as_dict()["up_source"] == "level"
+
+
+def test_run_records_the_up_direction_it_was_given_and_refuses_two_at_once(tmp_path):
+    import json
+    from pathlib import Path
+
+    from typer.testing import CliRunner
+
+    from vidforecast.cli import app
+
+    sample = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
+    base = ["run", str(sample), "--no-video", "--quiet"]
+    cases = [
+        (["--pitch", "20"], "--pitch/--roll", 20.0),
+        (["--up", "0,-1,0"], "--up", 0.0),
+        (["--level"], "level", 0.0),
+    ]
+    for k, (extra, source, pitch) in enumerate(cases):
+        js = tmp_path / f"{k}.json"
+        r = CliRunner().invoke(app, [*base, "--json", str(js), *extra])
+        assert r.exit_code == 0, r.output
+        camera = json.loads(js.read_text())["camera"]  # the document was checked against its schema
+        assert camera["up_source"] == source and camera["pitch_deg"] == pytest.approx(pitch, abs=1e-6)
+    r = CliRunner().invoke(app, [*base, "--json", str(tmp_path / "x.json"), "--level", "--pitch", "5"])
+    assert r.exit_code == 1 and "give only one of --up, --pitch/--roll and --level" in " ".join(r.output.split())
+    r = CliRunner().invoke(app, [*base, "--json", str(tmp_path / "x.json"), "--up", "0,0"])
+    assert r.exit_code == 1 and "is not three numbers" in " ".join(r.output.split())
+    assert not (tmp_path / "x.json").exists()
