@@ -27,6 +27,16 @@ def held_out_windows(data: Path, name: str, n_files: int, stride: int = 10) -> t
     return torch.from_numpy(np.stack(windows)).float()
 
 
+def mpjpe_at_400ms(model, data: Path, name: str, n_files: int) -> tuple[float, float, int]:
+    """MPJPE at 400 ms of ``model`` and of zero-velocity on a slice of a held-out split, and its windows."""
+    w = held_out_windows(data, name, n_files)
+    obs, fut = w[:, :10], w[:, 10:]
+    with torch.no_grad():
+        pred, _ = predict(model, obs)
+    i400 = HORIZONS_MS.index(400)
+    return errors(pred, fut).mpjpe_mm[i400], errors(zero_velocity(obs, 25), fut).mpjpe_mm[i400], len(w)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "name,n_files",
@@ -46,15 +56,10 @@ def held_out_windows(data: Path, name: str, n_files: int, stride: int = 10) -> t
 )
 def test_mpjpe_at_400ms_is_a_quarter_below_zero_velocity(shared_data, name, n_files):
     """The goal for clean input, met by the stage-1 weights kept for it (docs/results.md)."""
-    model = load_model(WEIGHTS_DIR / "2chtr_smpl_trans_mocap.safetensors")
-    w = held_out_windows(shared_data, name, n_files)
-    obs, fut = w[:, :10], w[:, 10:]
-    with torch.no_grad():
-        pred, _ = predict(model, obs)
-    i400 = HORIZONS_MS.index(400)
-    model_err = errors(pred, fut).mpjpe_mm[i400]
-    zero_err = errors(zero_velocity(obs, 25), fut).mpjpe_mm[i400]
-    assert model_err <= 0.75 * zero_err, (name, len(w), model_err, zero_err)
+    model_err, zero_err, n = mpjpe_at_400ms(
+        load_model(WEIGHTS_DIR / "2chtr_smpl_trans_mocap.safetensors"), shared_data, name, n_files
+    )
+    assert model_err <= 0.75 * zero_err, (name, n, model_err, zero_err)
 
 
 @pytest.mark.slow
@@ -62,15 +67,8 @@ def test_mpjpe_at_400ms_is_a_quarter_below_zero_velocity(shared_data, name, n_fi
 def test_the_default_weights_fine_tuned_for_video_stay_well_below_zero_velocity(shared_data, name, n_files, below):
     """Their price on clean input: H3.6M 23.6% below zero-velocity at 400 ms on the whole split (26.5%
     before the fine-tuning), Bandai-Namco 65.8% (68.0%)."""
-    model = load_model()
-    w = held_out_windows(shared_data, name, n_files)
-    obs, fut = w[:, :10], w[:, 10:]
-    with torch.no_grad():
-        pred, _ = predict(model, obs)
-    i400 = HORIZONS_MS.index(400)
-    model_err = errors(pred, fut).mpjpe_mm[i400]
-    zero_err = errors(zero_velocity(obs, 25), fut).mpjpe_mm[i400]
-    assert model_err <= (1 - below) * zero_err, (name, len(w), model_err, zero_err)
+    model_err, zero_err, n = mpjpe_at_400ms(load_model(), shared_data, name, n_files)
+    assert model_err <= (1 - below) * zero_err, (name, n, model_err, zero_err)
 
 
 def test_shipped_h36m_weights_load_as_the_99_value_model():

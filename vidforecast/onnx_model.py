@@ -20,7 +20,7 @@ import json
 import os
 import tempfile
 import warnings
-from dataclasses import asdict, fields
+from dataclasses import asdict
 from pathlib import Path
 from types import ModuleType
 
@@ -137,17 +137,6 @@ def export_weights(weights: Path, target: Path) -> tuple[TwoChannelTransformer, 
     return model, meta
 
 
-def _config_of(path: Path, meta: dict[str, str]) -> ModelConfig:
-    """The configuration in the metadata of an ONNX file :func:`export_onnx` wrote."""
-    if meta.get("format") != FORMAT or "config" not in meta:
-        raise InputError(path, f"is not a vidforecast 2CH-TR ONNX model (no '{FORMAT}' metadata)")
-    try:
-        raw = json.loads(meta["config"])
-        return ModelConfig(**{k: v for k, v in raw.items() if k in {f.name for f in fields(ModelConfig)}})
-    except (AttributeError, TypeError, ValueError) as err:
-        raise InputError(path, f"has an invalid model configuration in its metadata ({err})") from err
-
-
 class OnnxForecaster:
     """An exported 2CH-TR in ONNX Runtime, called like the torch model: ``f(x)`` maps (B, T, P) float32
     to (B, T, P) float32 on the input's device, and ``f.config`` is its :class:`ModelConfig`.
@@ -173,7 +162,9 @@ class OnnxForecaster:
             raise InputError(path, f"is not a model ONNX Runtime can load ({str(err).splitlines()[0]})") from err
         self.path = path
         self.metadata: dict[str, str] = dict(self.session.get_modelmeta().custom_metadata_map)
-        self.config = _config_of(path, self.metadata)
+        from vidforecast.weights import config_of
+
+        self.config = config_of(path, self.metadata, "ONNX model", FORMAT)
 
     def __call__(self, x: Tensor) -> Tensor:
         c = self.config

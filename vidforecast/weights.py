@@ -65,7 +65,7 @@ def load_model(
             "pass --weights FILE or train your own with `vidforecast train`",
         )
     meta, shapes = _read_header(path)
-    config = _config_of(path, meta)
+    config = config_of(path, meta)
     if expect is not None:
         _check_expected(path, config, expect)
     _check_shapes(path, config, shapes)
@@ -90,10 +90,12 @@ def _read_header(path: Path) -> tuple[dict[str, str], dict[str, tuple[int, ...]]
     return meta, shapes
 
 
-def _config_of(path: Path, meta: dict[str, str]) -> ModelConfig:
-    """The model configuration in the file's metadata, validated (sizes positive whole numbers)."""
-    if meta.get("format") != FORMAT or "config" not in meta:
-        raise InputError(path, f"is not a vidforecast 2CH-TR weights file (no '{FORMAT}' metadata)")
+def config_of(path: Path, meta: dict[str, str], what: str = "weights file", file_format: str = FORMAT) -> ModelConfig:
+    """The model configuration in a file's metadata (safetensors weights, or the ONNX models made from
+    them: ``what`` the file is, ``file_format`` its metadata's format), validated (sizes positive whole
+    numbers)."""
+    if meta.get("format") != file_format or "config" not in meta:
+        raise InputError(path, f"is not a vidforecast 2CH-TR {what} (no '{file_format}' metadata)")
     try:
         raw = json.loads(meta["config"])
     except json.JSONDecodeError as err:

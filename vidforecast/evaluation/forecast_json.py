@@ -8,14 +8,13 @@ a minute for 8 s of video); every entry's arrays are then checked for their shap
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from vidforecast.errors import InputError
-from vidforecast.outputs.export import SCHEMA_VERSION, schema
+from vidforecast.outputs.export import SCHEMA_VERSION, read_json, validate_sampled
 
 N_OBSERVED, N_FUTURE = 10, 25  # the schema's window
 
@@ -47,25 +46,7 @@ class RunForecasts:
     persons: list[PersonRun]
 
 
-def _read_json(path: Path) -> dict:
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError as err:
-        raise InputError(path, "does not exist") from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise InputError(path, f"cannot be read as text ({err})") from err
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as err:
-        raise InputError(path, f"is not JSON ({err.msg} at line {err.lineno}, column {err.colno})") from err
-    if not isinstance(doc, dict) or "schema_version" not in doc:
-        raise InputError(path, "is not a vidforecast forecast JSON (it has no schema_version)")
-    return doc
-
-
 def _check_version_and_schema(path: Path, doc: dict) -> None:
-    import jsonschema
-
     version = doc["schema_version"]
     if version == "1.0":
         raise InputError(
@@ -73,18 +54,7 @@ def _check_version_and_schema(path: Path, doc: dict) -> None:
         )
     if version != SCHEMA_VERSION:
         raise InputError(path, f"has schema_version {version!r}, not the {SCHEMA_VERSION} that score reads")
-    sample = doc
-    persons = doc.get("persons")
-    if isinstance(persons, list) and all(isinstance(p, dict) and isinstance(p.get("forecasts"), list) for p in persons):
-        sample = {**doc, "persons": [{**p, "forecasts": p["forecasts"][:1]} for p in persons]}
-    try:
-        jsonschema.validate(sample, schema())
-    except jsonschema.ValidationError as err:
-        where = "/".join(str(k) for k in err.absolute_path) or "the top level"
-        message = err.message if len(err.message) <= 120 else err.message[:117] + "..."
-        raise InputError(
-            path, f"does not follow the forecast schema {SCHEMA_VERSION} (at {where}: {message})"
-        ) from None
+    validate_sampled(path, doc)
 
 
 def _stack(path: Path, person: int, entries: list[dict], keys: tuple[str, str], shape: tuple[int, ...]) -> np.ndarray:
@@ -123,6 +93,6 @@ def _person(path: Path, p: dict) -> PersonRun:
 
 def load_run(path: Path) -> RunForecasts:
     """The forecasts of ``path``; :class:`InputError` if it is not a schema 2.0 forecast JSON."""
-    doc = _read_json(path)
+    doc = read_json(path, "forecast JSON")
     _check_version_and_schema(path, doc)
     return RunForecasts(str(path), float(doc["forecast_fps"]), [_person(path, p) for p in doc["persons"]])

@@ -33,7 +33,6 @@ seen from the camera's side when looking along Blender's +Y (the front view).
 
 from __future__ import annotations
 
-import json
 import math
 import warnings
 from dataclasses import dataclass
@@ -45,7 +44,7 @@ from scipy.spatial.transform import Rotation, Slerp
 from vidforecast import skeleton as smpl
 from vidforecast.camera_up import rotation_from_up
 from vidforecast.errors import InputError
-from vidforecast.outputs.export import SCHEMA_VERSION, schema
+from vidforecast.outputs.export import SCHEMA_VERSION, read_json, validate_sampled
 from vidforecast.trajectory import R_CW, camera_to_world
 
 ROTATION_ORDER = "ZXY"  # CHANNELS Zrotation Xrotation Yrotation; scipy's upper case = intrinsic
@@ -174,18 +173,7 @@ class ForecastRun:
 
 
 def _load_json(path: Path) -> dict:
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError as err:
-        raise InputError(path, "does not exist") from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise InputError(path, f"cannot be read as text ({err})") from err
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as err:
-        raise InputError(path, f"is not JSON ({err.msg} at line {err.lineno}, column {err.colno})") from err
-    if not isinstance(doc, dict) or "schema_version" not in doc:
-        raise InputError(path, "is not a vidforecast forecast export (it has no schema_version)")
+    doc = read_json(path, "forecast export")
     if doc["schema_version"] != SCHEMA_VERSION:
         raise InputError(
             path,
@@ -193,25 +181,6 @@ def _load_json(path: Path) -> dict:
             "re-run `vidforecast run VIDEO --json FILE`",
         )
     return doc
-
-
-def _check_schema(path: Path, doc: dict) -> None:
-    """The schema check on the document with each person's first forecast (as ``score`` does: all
-    entries take about a minute for 8 s of video); the arrays used are then checked one by one."""
-    import jsonschema
-
-    sample = doc
-    persons = doc.get("persons")
-    if isinstance(persons, list) and all(isinstance(p, dict) and isinstance(p.get("forecasts"), list) for p in persons):
-        sample = {**doc, "persons": [{**p, "forecasts": p["forecasts"][:1]} for p in persons]}
-    try:
-        jsonschema.validate(sample, schema())
-    except jsonschema.ValidationError as err:
-        where = "/".join(str(k) for k in err.absolute_path) or "the top level"
-        message = err.message if len(err.message) <= 120 else err.message[:117] + "..."
-        raise InputError(
-            path, f"does not follow the forecast schema {SCHEMA_VERSION} (at {where}: {message})"
-        ) from None
 
 
 def _array(path: Path, person: int, entry: dict, keys: tuple[str, str], shape: tuple[int, ...]) -> np.ndarray:
@@ -257,7 +226,7 @@ def read_forecasts(path: Path) -> ForecastRun:
     file, if it is not JSON, not a vidforecast forecast export or of another schema_version."""
     path = Path(path)
     doc = _load_json(path)
-    _check_schema(path, doc)
+    validate_sampled(path, doc)
     persons: dict[int, list[Window]] = {}
     for p in doc["persons"]:
         pid = int(p["id"])

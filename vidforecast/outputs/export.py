@@ -43,6 +43,47 @@ def validate(doc: dict) -> None:
     jsonschema.validate(doc, schema())
 
 
+def read_json(path: Path, what: str) -> dict:
+    """A forecast JSON's text parsed, one sentence when it cannot be read, is not JSON or has no
+    ``schema_version`` (``what``: how the reading command names the file)."""
+    from vidforecast.errors import InputError
+
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError as err:
+        raise InputError(path, "does not exist") from err
+    except (OSError, UnicodeDecodeError) as err:
+        raise InputError(path, f"cannot be read as text ({err})") from err
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise InputError(path, f"is not JSON ({err.msg} at line {err.lineno}, column {err.colno})") from err
+    if not isinstance(doc, dict) or "schema_version" not in doc:
+        raise InputError(path, f"is not a vidforecast {what} (it has no schema_version)")
+    return doc
+
+
+def validate_sampled(path: Path, doc: dict) -> None:
+    """The schema check on the document with each person's first forecast only (all entries take about
+    a minute for 8 s of video; readers check the arrays they use one by one); one sentence if it fails."""
+    import jsonschema
+
+    from vidforecast.errors import InputError
+
+    sample = doc
+    persons = doc.get("persons")
+    if isinstance(persons, list) and all(isinstance(p, dict) and isinstance(p.get("forecasts"), list) for p in persons):
+        sample = {**doc, "persons": [{**p, "forecasts": p["forecasts"][:1]} for p in persons]}
+    try:
+        jsonschema.validate(sample, schema())
+    except jsonschema.ValidationError as err:
+        where = "/".join(str(k) for k in err.absolute_path) or "the top level"
+        message = err.message if len(err.message) <= 120 else err.message[:117] + "..."
+        raise InputError(
+            path, f"does not follow the forecast schema {SCHEMA_VERSION} (at {where}: {message})"
+        ) from None
+
+
 def _r(a: np.ndarray, decimals: int) -> list:
     return np.round(np.asarray(a, dtype=np.float64), decimals).tolist()
 
