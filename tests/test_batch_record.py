@@ -26,6 +26,7 @@ def test_the_record_catches_a_pickle_rewritten_in_place_other_weights_options_an
     ran: list[str] = []
     monkeypatch.setattr(batch, "require_renderer", lambda hint: None)
     monkeypatch.setattr(batch, "run_clip", _fake_run(ran))
+    monkeypatch.setattr(batch, "_model", lambda weights: None)  # the fake run reads no weights (some are junk)
     src, out = tmp_path / "in", tmp_path / "out"
     (src / "a" / "mocap").mkdir(parents=True)
     (src / "a.mp4").write_bytes(b"video a")

@@ -20,13 +20,13 @@ def _person(k=3, frames_per=2, bad=None):
         "time_s": steps / 25,
         "observed_time_s": (steps[:, None] + np.arange(-9, 1)) / 25,
         "observed_pose_aa": np.zeros((k, 10, 72)),
-        "observed_translation_m": np.zeros((k, 10, 3)),
+        "observed_translation_m": np.tile([0.0, 0.0, 3.0], (k, 10, 1)),  # 3 m in front of the camera
         "observed_filled": np.zeros((k, 10), bool),
         "observed_joints_m": np.zeros((k, 10, 24, 3)),
         "observed_joints_px": np.zeros((k, 10, 24, 2)),
         "forecast_time_s": (steps[:, None] + np.arange(1, 26)) / 25,
         "pose_aa": np.zeros((k, 25, 72)),
-        "translation_m": np.zeros((k, 25, 3)),
+        "translation_m": np.tile([0.0, 0.0, 3.0], (k, 25, 1)),
         "joints_m": np.zeros((k, 25, 24, 3)),
         "joints_px": np.zeros((k, 25, 24, 2)),
     }

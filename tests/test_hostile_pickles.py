@@ -215,7 +215,10 @@ CASES: dict[str, tuple[Callable[[Path], None], str]] = {
         raw(PROTO2 + pickle.NONE + pickle.LONG_BINPUT + struct.pack("<I", 10**8) + pickle.STOP),
         "holds a NoneType, not the dict",  # read fine in a few bytes; the C unpickler took 1.5 GB for it
     ),
-    "list-copies": (raw(list_copies(200_000, 500)), "declares a list of 200,000 items"),
+    "list-copies": (  # each copy is small; together they pass the cap, and the sentence says so
+        raw(list_copies(200_000, 500)),
+        "declares a list of 200,000 items (12.2 MiB), which with what came before takes it past the 64.0 MiB",
+    ),
     "opcode-flood": (raw(PROTO2 + pickle.NONE * (MAX_OPCODES + 10) + pickle.STOP), f"more than {MAX_OPCODES:,}"),
     "str-of-shared-list": (raw(call_with_one("builtins", "str", body(laughs(9)))), "builtins.str of a list"),
     "dtype-of-shared-list": (raw(call_with_one("numpy", "dtype", body(laughs(9)))), "numpy.dtype of a list"),

@@ -1,21 +1,36 @@
-"""``vidforecast batch``: every video of a folder, one summary row each."""
+"""``vidforecast batch``: every video of a folder, one summary row each.
+
+This module is the part every engine shares: finding the videos, deciding which are up to date,
+the one function that runs a clip (:func:`_one`, in whatever process the engine gives it), the
+clean-up after a clip whose process was killed (:func:`sweep`), the progress bar and the table.
+The engines hand clips out: ``local`` (:mod:`vidforecast.batch_local`: this process or a pool on
+this machine) and ``ray`` (:mod:`vidforecast.batch_ray`: tasks on a Ray cluster).
+"""
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
+import glob
+import math
+import os
+import shutil
+import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from vidforecast.batch_record import made_from, up_to_date, write_record
+from vidforecast.batch_record import made_from, record_path, up_to_date, write_record
 from vidforecast.errors import InputError
-from vidforecast.io_utils import ensure_writable_folder, same_file
+from vidforecast.io_utils import claim_outputs, ensure_writable_folder, lock_path, release_output, same_file
 from vidforecast.outputs.overlay import require_renderer
-from vidforecast.pipeline import RunOptions, default_output, run_clip
+from vidforecast.pipeline import RUN_MODEL_SHAPE, RunOptions, default_output, run_clip
+from vidforecast.wording import count
 
 VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v")
+ENGINES = ("local", "ray")
 
 
 @dataclass
@@ -30,33 +45,103 @@ class BatchRow:
     reason: str = ""
 
 
+class ClipJob(NamedTuple):
+    """One clip to run, as plain values: it crosses to worker processes and Ray workers by pickle."""
+
+    video: str
+    out_dir: str
+    json_out: bool
+    weights: str | None
+    estimator: str
+
+
 def _outputs(video: Path, out_dir: Path, json_out: bool) -> list[Path]:
     """The clip's annotated video, then its JSON when asked: named as ``run`` names them."""
     outs = [default_output(video, out_dir)]
     return outs + [default_output(video, out_dir, ".json")] if json_out else outs
 
 
-def _one(args: tuple[str, str, bool, str | None, bool, str]) -> BatchRow:
-    """Run one clip (in a worker process when ``--jobs`` > 1): plain arguments, so they pickle."""
-    video, out_dir, json_out, weights, quiet, estimator = args
-    outs = _outputs(Path(video), Path(out_dir), json_out)
+# weights file -> (its size and modification time, the model): a worker runs many clips, one load
+_MODELS: dict[str, tuple[tuple[int, int], object]] = {}
+
+
+def _model(weights: str | None):
+    """The forecaster of ``weights``, loaded once per process and again only when the file changes;
+    None when the file cannot be read, so that ``run_clip`` says what is wrong with it."""
+    from vidforecast.weights import DEFAULT_WEIGHTS, load_model
+
+    path = Path(weights) if weights else DEFAULT_WEIGHTS
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    key, stamp = str(path.resolve()), (st.st_size, st.st_mtime_ns)
+    if key not in _MODELS or _MODELS[key][0] != stamp:
+        _MODELS[key] = (stamp, load_model(path, expect=RUN_MODEL_SHAPE))
+    return _MODELS[key][1]
+
+
+def _one(job: ClipJob) -> BatchRow:
+    """Run one clip and record what it was made from: what every engine runs, in this process, a
+    pool worker or a Ray worker. A clip that raises is a failed row; an interrupt is not caught."""
+    video = Path(job.video)
+    outs = _outputs(video, Path(job.out_dir), job.json_out)
     opts = RunOptions(
         out_video=outs[0],
-        json_out=outs[1] if json_out else None,
-        weights=Path(weights) if weights else None,
-        quiet=quiet,
-        estimator=estimator,
+        json_out=outs[1] if job.json_out else None,
+        weights=Path(job.weights) if job.weights else None,
+        quiet=True,  # the batch's bar over clips stands in for each clip's bars
+        estimator=job.estimator,
     )
     try:
-        s = run_clip(Path(video), opts, Console(stderr=True, quiet=quiet))
-        fingerprint = made_from(Path(video), opts.weights, _options(json_out, estimator))
+        s = run_clip(video, opts, Console(stderr=True, quiet=True), model=_model(job.weights))
+        fingerprint = made_from(video, opts.weights, _options(job.json_out, job.estimator))
         if fingerprint is not None:
             write_record(outs, fingerprint)
     except InputError as err:
-        return BatchRow(Path(video).name, "failed", reason=str(err))
+        return BatchRow(video.name, "failed", reason=str(err))
     except Exception as err:  # one broken clip must not stop the batch; say what happened
-        return BatchRow(Path(video).name, "failed", reason=f"{type(err).__name__}: {err}")
-    return BatchRow(Path(video).name, "done", s.persons, s.frames_forecast, round(s.wall_s, 1), "; ".join(s.notes))
+        return BatchRow(video.name, "failed", reason=f"{type(err).__name__}: {err}")
+    finally:  # a worker lives on to the next clip: a failed clip's locks (and lock files) go now, not at its exit
+        for out in outs:
+            release_output(out)
+    return BatchRow(video.name, "done", s.persons, s.frames_forecast, round(s.wall_s, 1), "; ".join(s.notes))
+
+
+def sweep(job: ClipJob, wait_s: float = 10.0) -> None:
+    """What a clip leaves when its process is killed (it cannot unwind), removed: the temporary files
+    beside each output (``.<name>.*``, as :mod:`vidforecast.io_utils` names them), their lock files
+    and a half-built estimate folder. Each output's lock is taken first, waiting up to ``wait_s`` for
+    a process still dying, so a file a live run is writing is never touched."""
+    outs = _outputs(Path(job.video), Path(job.out_dir), job.json_out)
+    for target in [*outs, record_path(outs[0])]:
+        if not _claim_within(target, wait_s):
+            continue
+        try:
+            for tmp in target.parent.glob(f".{glob.escape(target.name)}.*"):
+                if tmp.name != lock_path(target).name:
+                    tmp.unlink(missing_ok=True)
+        finally:
+            release_output(target)  # and its lock file
+    if job.estimator != "frankmocap":  # the estimate is built beside <video dir>/<stem>/mocap, or in the user cache
+        from vidforecast.inputs.frankmocap import mocap_dir_candidates, user_mocap_cache
+
+        for target in (mocap_dir_candidates(Path(job.video))[0], user_mocap_cache(Path(job.video))):
+            for partial in target.parent.glob(f".{glob.escape(target.name)}.partial-*"):
+                shutil.rmtree(partial, ignore_errors=True)
+
+
+def _claim_within(target: Path, wait_s: float) -> bool:
+    """Take ``target``'s lock, retrying while a killed process's lock is being released."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        try:
+            claim_outputs([target])
+            return True
+        except InputError:
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.1)
 
 
 def _options(json_out: bool, estimator: str) -> dict:
@@ -96,46 +181,98 @@ def _check_out_dir(out_dir: Path, first_output: Path) -> None:
     ensure_writable_folder(first_output)
 
 
+def _check_settings(jobs: int | None, engine: str, timeout_s: float | None) -> None:
+    if jobs is not None and jobs < 1:
+        raise InputError(None, f"--jobs must be at least 1 (got {jobs})")
+    if engine not in ENGINES:
+        raise InputError(None, f"--engine must be one of {', '.join(ENGINES)} (got {engine!r})")
+    if timeout_s is not None and not (math.isfinite(timeout_s) and timeout_s > 0):
+        raise InputError(None, f"--timeout-s must be a finite number of seconds above 0 (got {timeout_s})")
+
+
+class BatchProgress:
+    """The bar over a batch's clips. The engine starts it with where the clips run (the cluster's
+    size: its first line) and reports each clip's row as it comes back."""
+
+    def __init__(self, console: Console, quiet: bool, todo: int, skipped: int):
+        self.console, self.quiet, self.todo, self.skipped = console, quiet, todo, skipped
+        self.rows: list[BatchRow] = []
+        self._bar: Progress | None = None
+
+    def start(self, where: str) -> None:
+        if self.quiet:
+            return
+        up = f" ({self.skipped} up to date)" if self.skipped else ""
+        self.console.print(f"batch: {count(self.todo, 'clip')} to run{up} on {where}", highlight=False, soft_wrap=True)
+        columns = (TextColumn("clips"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+        self._bar = Progress(*columns, TextColumn("{task.description}"), console=self.console)
+        self._bar.add_task("", total=self.todo)
+        self._bar.start()
+
+    def done(self, row: BatchRow) -> None:
+        self.rows.append(row)
+        if self._bar is not None:
+            self._bar.update(self._bar.task_ids[0], advance=1, description=f"{row.clip} {row.status}")
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.stop()
+            self._bar = None
+
+
+def _plan(videos: list[Path], out_dir: Path, json_out: bool, force: bool, weights: Path | None, estimator: str):
+    """The rows of the clips already up to date, and the jobs of the others."""
+    skipped: dict[str, BatchRow] = {}
+    todo: list[ClipJob] = []
+    for v in videos:
+        if not force and up_to_date(
+            _outputs(v, out_dir, json_out), made_from(v, weights, _options(json_out, estimator))
+        ):
+            reason = "made from the same inputs, weights and options (--force redoes it)"
+            skipped[v.name] = BatchRow(v.name, "skipped", reason=reason)
+        else:
+            # absolute: a worker (a Ray worker on another machine) has its own working folder
+            weights_at = os.path.abspath(weights) if weights else None
+            todo.append(ClipJob(os.path.abspath(v), os.path.abspath(out_dir), json_out, weights_at, estimator))
+    return skipped, todo
+
+
 def run_batch(
     in_dir: Path,
     out_dir: Path,
-    jobs: int = 1,
+    jobs: int | None = None,
     json_out: bool = False,
     force: bool = False,
     weights: Path | None = None,
     quiet: bool = False,
     console: Console | None = None,
     estimator: str = "auto",
+    engine: str = "local",
+    address: str | None = None,
+    timeout_s: float | None = None,
 ) -> list[BatchRow]:
     """One row per video of ``in_dir``, in name order; clips whose outputs were made from the same
     inputs, weights and options (:mod:`vidforecast.batch_record`) are skipped unless ``force``, and a
-    failing clip is a row, not the end of the batch."""
+    failing clip (one that raises, whose process is killed, or that runs over ``timeout_s``) is a row,
+    not the end of the batch. ``jobs``: clips at once (local: default 1; ray: default one per CPU of
+    the cluster, and the CPUs of a local Ray started for the run)."""
     in_dir, out_dir = Path(in_dir), Path(out_dir)
-    if jobs < 1:
-        raise InputError(None, f"--jobs must be at least 1 (got {jobs})")
+    _check_settings(jobs, engine, timeout_s)
     videos = _videos(in_dir, out_dir)
     require_renderer("batch draws every clip's video; `vidforecast run --no-video` forecasts without drawing")
     _check_out_dir(out_dir, default_output(videos[0], out_dir))
-    rows: dict[str, BatchRow] = {}
-    todo = []
-    for v in videos:
-        outs = _outputs(v, out_dir, json_out)
-        if not force and up_to_date(outs, made_from(v, weights, _options(json_out, estimator))):
-            rows[v.name] = BatchRow(
-                v.name, "skipped", reason="made from the same inputs, weights and options (--force redoes it)"
-            )
+    rows, todo = _plan(videos, out_dir, json_out, force, weights, estimator)
+    if todo:
+        if engine == "ray":
+            from vidforecast.batch_ray import run_ray as run_engine
         else:
-            todo.append(
-                (str(v), str(out_dir), json_out, str(weights) if weights else None, quiet or jobs > 1, estimator)
-            )
-    if jobs > 1 and len(todo) > 1:
-        with ProcessPoolExecutor(jobs) as pool:
-            for row in pool.map(_one, todo):
-                rows[row.clip] = row
-    else:
-        for job in todo:
-            row = _one(job)
-            rows[row.clip] = row
+            from vidforecast.batch_local import run_local as run_engine
+        progress = BatchProgress(console or Console(stderr=True), quiet, len(todo), len(rows))
+        try:
+            run_engine(todo, progress, jobs=jobs, address=address, timeout_s=timeout_s)
+        finally:
+            progress.close()
+        rows.update({r.clip: r for r in progress.rows})
     return [rows[v.name] for v in videos]
 
 

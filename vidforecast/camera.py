@@ -196,16 +196,29 @@ def _windows(t: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
     return (np.searchsorted(t, t - half - 1e-9, side="left"), np.searchsorted(t, t + half + 1e-9, side="right"))
 
 
+_SHORT = 64  # up to this many samples, every window's median in one call (a K x K table)
+
+
 def _window_median(t: np.ndarray, x: np.ndarray, half: float) -> np.ndarray:
     lo, hi = _windows(t, half)
+    if len(t) <= _SHORT:  # the stream engine's past-only windows, one per frame: no loop per sample
+        k = np.arange(len(t))
+        inside = (k[None, :] >= lo[:, None]) & (k[None, :] < hi[:, None])
+        rows = np.sort(np.where(inside, x[None, :], np.inf), axis=1)  # each window's values first, in order
+        n = hi - lo
+        return 0.5 * (rows[k, (n - 1) // 2] + rows[k, n // 2])
     return np.array([np.median(x[a:b]) for a, b in zip(lo, hi)])
 
 
-def _local_linear(t: np.ndarray, x: np.ndarray, use: np.ndarray, half: float, sigma: float) -> np.ndarray:
-    """Gaussian-weighted local line through the ``use`` samples within +-half, read at each t."""
+def _local_linear(
+    t: np.ndarray, x: np.ndarray, use: np.ndarray, half: float, sigma: float, only_last: bool = False
+) -> np.ndarray:
+    """Gaussian-weighted local line through the ``use`` samples within +-half, read at each t (or the last)."""
     lo, hi = _windows(t, half)
     out = np.full(x.shape, np.nan)
     for i, (a, b) in enumerate(zip(lo, hi)):
+        if only_last and i < len(t) - 1:
+            continue
         keep = use[a:b]
         dt, xi = t[a:b][keep] - t[i], x[a:b][keep]
         if dt.size == 0:
@@ -222,7 +235,7 @@ def _local_linear(t: np.ndarray, x: np.ndarray, use: np.ndarray, half: float, si
     return out
 
 
-def smooth_scale(s, times_s, window_s: float = 0.3, outlier_rel: float = 0.05) -> np.ndarray:
+def smooth_scale(s, times_s, window_s: float = 0.3, outlier_rel: float = 0.05, only_last: bool = False) -> np.ndarray:
     """Robust temporal smoothing of the weak-perspective scale s (one track).
 
     Depth is proportional to 1/s, so 1/s is smoothed, on the sample times (frames missing from
@@ -239,6 +252,9 @@ def smooth_scale(s, times_s, window_s: float = 0.3, outlier_rel: float = 0.05) -
     Invalid entries (non-finite or <= 0) take no part and get the value interpolated in time (of
     1/s) from their neighbours, as do samples whose window holds no inlier. Returns s (same
     shape); all NaN if no entry is valid.
+
+    ``only_last``: only the last sample's value is wanted (the stream engine, which smooths over
+    the past): the others are then returned equal to it.
 
     Depth is 2 f / (s b), so where the crop side b changes from frame to frame (detector jitter,
     which s then partly undoes) smooth the product s * b (pixels per metre) instead and divide
@@ -261,7 +277,7 @@ def smooth_scale(s, times_s, window_s: float = 0.3, outlier_rel: float = 0.05) -
         resid = np.abs(inv - ref)
         sigma = _MAD_TO_SIGMA * np.median(resid)
         inlier = (resid <= _OUTLIER_SIGMAS * sigma) | (resid <= outlier_rel * np.abs(ref))
-        smooth = _local_linear(tv, inv, inlier, half, window_s / 4.0)
+        smooth = _local_linear(tv, inv, inlier, half, window_s / 4.0, only_last and valid[-1])
         ok = np.isfinite(smooth)
         if ok.any():
             tv, inv = tv[ok], smooth[ok]

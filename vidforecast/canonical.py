@@ -13,7 +13,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from vidforecast.torch_rotations import aa_to_matrix, matrix_to_aa, yaw_matrix
+from vidforecast.torch_rotations import aa_to_quat, quat_mul, quat_to_aa, yaw_matrix, yaw_quat
 
 POSE_DIMS = 72
 FORWARD = (0.0, 0.0, 1.0)
@@ -21,10 +21,12 @@ FORWARD = (0.0, 0.0, 1.0)
 
 @dataclass
 class CanonicalFrame:
-    """Per-sequence transform: world = heading @ canonical + origin. heading (B,3,3), origin_m (B,3)."""
+    """Per-sequence transform: world = heading @ canonical + origin. heading (B,3,3), origin_m (B,3);
+    yaw (B,) the heading's angle about y (rad)."""
 
     heading: Tensor
     origin_m: Tensor
+    yaw: Tensor
 
 
 def heading_of(rot_root: np.ndarray) -> np.ndarray:
@@ -42,16 +44,18 @@ def frame_at(x: Tensor, index: int) -> CanonicalFrame:
 
     Its heading is :func:`heading_of`'s yaw, computed in torch (batched, on the model's device).
     """
-    root = aa_to_matrix(x[:, index, :3])
-    fwd = root[..., :, 2]  # R @ (0, 0, 1)
-    yaw = torch.atan2(fwd[:, 0], fwd[:, 2])
-    return CanonicalFrame(yaw_matrix(yaw), x[:, index, POSE_DIMS : POSE_DIMS + 3].clone())
+    w, qx, qy, qz = aa_to_quat(x[:, index, :3]).unbind(-1)
+    # the body's forward R @ (0, 0, 1), from the quaternion: its x and z components
+    yaw = torch.atan2(2 * (qx * qz + w * qy), 1 - 2 * (qx * qx + qy * qy))
+    return CanonicalFrame(yaw_matrix(yaw), x[:, index, POSE_DIMS : POSE_DIMS + 3].clone(), yaw)
 
 
-def _apply(x: Tensor, rot: Tensor, shift_before: Tensor | None, shift_after: Tensor | None) -> Tensor:
+def _apply(x: Tensor, rot: Tensor, yaw: Tensor, shift_before: Tensor | None, shift_after: Tensor | None) -> Tensor:
+    """Turn sequences by ``rot`` (B, 3, 3), the yaw ``yaw`` (B,) about y, with the translation shifted
+    before or after. The root orientation turns as quaternions: a few tensor operations, where a
+    matrix round trip is dozens (each ~10 us on the stream engine's one-window batches)."""
     out = x.clone()
-    root = aa_to_matrix(x[..., :3])
-    out[..., :3] = matrix_to_aa(rot[:, None] @ root)
+    out[..., :3] = quat_to_aa(quat_mul(yaw_quat(yaw)[:, None], aa_to_quat(x[..., :3])))
     t = x[..., POSE_DIMS : POSE_DIMS + 3]
     if shift_before is not None:
         t = t - shift_before[:, None]
@@ -64,9 +68,9 @@ def _apply(x: Tensor, rot: Tensor, shift_before: Tensor | None, shift_after: Ten
 
 def to_canonical(x: Tensor, frame: CanonicalFrame) -> Tensor:
     """(B, F, 75) world -> canonical."""
-    return _apply(x, frame.heading.transpose(1, 2), frame.origin_m, None)
+    return _apply(x, frame.heading.transpose(1, 2), -frame.yaw, frame.origin_m, None)
 
 
 def from_canonical(x: Tensor, frame: CanonicalFrame) -> Tensor:
     """(B, F, 75) canonical -> world (the inverse of :func:`to_canonical`)."""
-    return _apply(x, frame.heading, None, frame.origin_m)
+    return _apply(x, frame.heading, frame.yaw, None, frame.origin_m)

@@ -14,6 +14,7 @@ from rich.console import Console
 from vidforecast.cli_common import console, fail, tables_console, write_json_atomic
 from vidforecast.cli_export import register as register_export
 from vidforecast.cli_model import EvalProtocol, TrainModel, TrainTask, register
+from vidforecast.cli_stream import register as register_stream
 from vidforecast.errors import InputError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
@@ -41,7 +42,35 @@ ESTIMATOR_OPT = typer.Option(
 )
 register(app)
 register_export(app)
+register_stream(app)
 __all__ = ["EvalProtocol", "TrainModel", "TrainTask", "app", "main"]
+
+
+RUN_OPTS = {
+    "focal": typer.Option(None, help="Focal length in pixels, finite and above 0 (default sqrt(W^2 + H^2))."),
+    "person": typer.Option(None, "--person", help="Only these track ids (repeatable)."),
+    "every": typer.Option(5, min=1, help="Draw every k-th observed and forecast frame."),
+    "json_every": typer.Option(1, min=1, help="Keep every k-th distinct forecast (25 fps grid time) in the JSON."),
+    "pitch": typer.Option(
+        None, help="The camera's pitch in degrees (positive: looking down), instead of estimating it from the people."
+    ),
+    "roll": typer.Option(None, help="The camera's roll in degrees (with or without --pitch)."),
+    "up": typer.Option(None, help="World up as X,Y,Z in camera axes (x right, y down, z forward)."),
+    "backend": typer.Option(
+        Backend.TORCH,
+        help="torch: PyTorch; onnx: ONNX Runtime on the same weights, exported to ONNX on first use "
+        "(cached in ~/.cache/vidforecast/onnx; needs the package's onnx extra, which `make install` installs).",
+    ),
+    "online": typer.Option(
+        False,
+        "--online",
+        help="Forecast causally, frame by frame, as a robot would (the stream engine: each forecast uses only "
+        "the detections up to its frame); the default sees each whole track.",
+    ),
+    "draw_map": typer.Option(
+        True, "--map/--no-map", help="Draw a top-down map of where people go and will go (where the frame has room)."
+    ),
+}
 
 
 @app.command()
@@ -52,28 +81,22 @@ def run(
     json_out: Path | None = typer.Option(
         None, "--json", help="Also export the forecasts as JSON (see `vidforecast schema`)."
     ),
-    focal: float | None = typer.Option(
-        None, help="Focal length in pixels, finite and above 0 (default sqrt(W^2 + H^2))."
-    ),
+    focal: float | None = RUN_OPTS["focal"],
     weights: Path | None = typer.Option(None, help="Weights file (default: the shipped weights)."),
     no_video: bool = typer.Option(False, "--no-video", help="Forecast only; write no video."),
-    person: list[int] | None = typer.Option(None, "--person", help="Only these track ids (repeatable)."),
-    every: int = typer.Option(5, min=1, help="Draw every k-th observed and forecast frame."),
-    json_every: int = typer.Option(1, min=1, help="Keep every k-th distinct forecast (25 fps grid time) in the JSON."),
+    person: list[int] | None = RUN_OPTS["person"],
+    every: int = RUN_OPTS["every"],
+    json_every: int = RUN_OPTS["json_every"],
     ids: bool = typer.Option(True, "--ids/--no-ids", help="Write each person's track id above their head."),
     quiet: bool = typer.Option(False, help="No progress bars."),
     estimator: Estimator = ESTIMATOR_OPT,
-    pitch: float | None = typer.Option(
-        None, help="The camera's pitch in degrees (positive: looking down), instead of estimating it from the people."
-    ),
-    roll: float | None = typer.Option(None, help="The camera's roll in degrees (with or without --pitch)."),
-    up: str | None = typer.Option(None, help="World up as X,Y,Z in camera axes (x right, y down, z forward)."),
+    pitch: float | None = RUN_OPTS["pitch"],
+    roll: float | None = RUN_OPTS["roll"],
+    up: str | None = RUN_OPTS["up"],
     level: bool = typer.Option(False, "--level", help="Assume a level camera (no pitch, no roll)."),
-    backend: Backend = typer.Option(
-        Backend.TORCH,
-        help="torch: PyTorch; onnx: ONNX Runtime on the same weights, exported to ONNX on first use "
-        "(cached in ~/.cache/vidforecast/onnx; needs the package's onnx extra, which `make install` installs).",
-    ),
+    backend: Backend = RUN_OPTS["backend"],
+    online: bool = RUN_OPTS["online"],
+    draw_map: bool = RUN_OPTS["draw_map"],
 ) -> None:
     """Forecast the next second of every person in VIDEO (from its FrankMocap outputs, or estimated on the CPU)."""
     from vidforecast.pipeline import RunOptions, default_output, run_clip
@@ -97,6 +120,8 @@ def run(
         roll_deg=roll,
         level=level,
         backend=backend.value,
+        online=online,
+        draw_map=draw_map,
     )
     try:
         s = run_clip(video, opts, console)
@@ -149,13 +174,18 @@ def estimate(
 def score(
     forecasts: Path = typer.Argument(..., help="A forecast JSON of `vidforecast run --json` (schema 2.0)."),
     json_out: Path | None = typer.Option(None, "--json", help="Also write the scores as JSON here."),
+    truth: Path | None = typer.Option(
+        None,
+        help="Score against another run's observations of the same clip (e.g. an offline run's, for an --online "
+        "one: both then face the same targets); people are matched by where they were.",
+    ),
 ) -> None:
     """Score a run's forecasts against what the same run observed later, beside zero-velocity and damped
     constant velocity (no ground truth needed)."""
     from vidforecast.evaluation.score import print_score_tables, score_file
 
     try:
-        result = score_file(forecasts)
+        result = score_file(forecasts, truth)
         print_score_tables(result, tables_console())
         if json_out:
             write_json_atomic(json_out, result)
@@ -167,12 +197,25 @@ def score(
 def batch(
     in_dir: Path = typer.Argument(..., help="Folder of videos, each with its FrankMocap outputs beside it."),
     out: Path = typer.Option(..., "--out", help="Output folder."),
-    jobs: int = typer.Option(1, min=1, help="Clips processed in parallel."),
+    jobs: int | None = typer.Option(
+        None, min=1, help="Clips processed in parallel (local: default 1; ray: default one per CPU of the cluster)."
+    ),
     json_out: bool = typer.Option(False, "--json", help="Also export each clip's forecasts as JSON."),
     force: bool = typer.Option(False, help="Redo clips already made from the same inputs, weights and options."),
     weights: Path | None = typer.Option(None, help="Weights file (default: the shipped weights)."),
     quiet: bool = typer.Option(False, help="No progress bars."),
     estimator: Estimator = ESTIMATOR_OPT,
+    engine: str = typer.Option(
+        "local",
+        help="local: this machine (a pool with --jobs > 1); ray: each clip a Ray task (pip install "
+        "vidforecast\\[ray]; inputs and outputs on a filesystem every machine shares).",
+    ),
+    address: str | None = typer.Option(
+        None, help="With --engine ray: the cluster's address (default: RAY_ADDRESS, else a local Ray for the run)."
+    ),
+    timeout_s: float | None = typer.Option(
+        None, help="A clip running longer than this many seconds is stopped and reported (default: no limit)."
+    ),
 ) -> None:
     """Run every video in IN_DIR; a failing clip does not stop the others; exit 0 only if all succeeded."""
     from vidforecast.batch import print_batch_table, run_batch
@@ -188,6 +231,9 @@ def batch(
             quiet=quiet,
             console=console,
             estimator=estimator.value,
+            engine=engine,
+            address=address,
+            timeout_s=timeout_s,
         )
     except InputError as err:
         fail(str(err))
@@ -233,3 +279,7 @@ def main() -> None:
             soft_wrap=True,
         )
         sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()

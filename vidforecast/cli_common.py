@@ -26,6 +26,11 @@ def fail(message: str) -> None:
 
 
 def write_json_atomic(path: Path, doc: dict) -> None:
+    """Write ``doc`` to ``path`` atomically; a path that cannot take it (a folder, a device) is one sentence."""
+    from vidforecast.errors import InputError
     from vidforecast.io_utils import write_text_atomic
 
-    write_text_atomic(path, json.dumps(doc, indent=2) + "\n")
+    try:
+        write_text_atomic(path, json.dumps(doc, indent=2) + "\n")
+    except InputError as err:
+        fail(str(err))

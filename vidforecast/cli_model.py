@@ -21,8 +21,12 @@ def _convert(
     data_dir: Path, json_out: Path | None, limit: int, workers: int, cache_dir: Path | None, write: bool
 ) -> None:
     from vidforecast.datasets.check import run_check
+    from vidforecast.io_utils import check_output_file, ensure_writable_folder
 
     try:
+        if json_out:  # refused before the work, not after the table
+            check_output_file(json_out, "--json")
+            ensure_writable_folder(json_out)
         reports = run_check(
             data_dir, limit=limit, workers=workers or None, console=console, cache_dir=cache_dir, write=write
         )

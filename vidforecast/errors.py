@@ -24,3 +24,8 @@ class InputError(Exception):
         self.problem = problem.rstrip(".")
         name = None if path is None else display_path(path)
         super().__init__(f"{name}: {self.problem}." if name else f"{self.problem}.")
+
+
+def a_or_an(noun: str) -> str:
+    """``noun`` after its indefinite article, chosen by its first letter: "an object", "a list"."""
+    return f"{'an' if noun[:1].lower() in 'aeiou' else 'a'} {noun}"

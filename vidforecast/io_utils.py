@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import atexit
+import hashlib
 import os
 import stat
 import tempfile
@@ -28,6 +29,22 @@ _KINDS = (
 )
 
 
+def check_regular_file(path: Path, what: str, max_bytes: int | None = None) -> None:
+    """InputError unless ``path`` (links followed) is a regular file, of at most ``max_bytes``: ``what`` it should be.
+    Checked before opening an input: a FIFO blocks the open or the read forever, a device never ends."""
+    try:
+        st = os.stat(path)
+    except OSError as err:
+        raise InputError(path, f"cannot be read ({err.strerror or err})") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise InputError(path, f"is a folder, not {what}")
+    kind = next((kind for test, kind in _KINDS if test(st.st_mode)), None if stat.S_ISREG(st.st_mode) else "no file")
+    if kind is not None:
+        raise InputError(path, f"is {kind}, not {what}, so it is not opened")
+    if max_bytes is not None and st.st_size > max_bytes:
+        raise InputError(path, f"is {st.st_size:,} bytes, more than {what} can be ({max_bytes:,}), so it is not read")
+
+
 def ensure_writable_folder(target: Path) -> Path:
     """The folder ``target`` will be written into, created if needed; InputError if it cannot be."""
     folder = Path(target).parent if str(Path(target).parent) else Path(".")
@@ -49,6 +66,8 @@ def check_output_file(target: Path, option: str = "an output") -> None:
     """InputError unless ``target`` is absent, a regular file, or a symlink to one (or to nothing): a
     folder, a device such as /dev/null, a FIFO or a socket is never replaced by an output file."""
     target = Path(target)
+    if str(target) == "-":  # read as standard output by many tools, but here it would be a file named "-"
+        raise InputError(None, f"{option} - names standard output, which is not supported; name a file")
     try:
         st = os.stat(target)  # follows a symlink
     except OSError:
@@ -59,6 +78,8 @@ def check_output_file(target: Path, option: str = "an output") -> None:
     for test, kind in _KINDS:
         if test(st.st_mode):
             raise InputError(target, f"{link} {kind}, not a regular file, so {option} cannot be written there")
+    if not os.access(target, os.W_OK):  # the rename would replace it anyway; even root cannot replace an immutable one
+        raise InputError(target, f"{link} read-only or immutable, so {option} does not replace it; name another file")
 
 
 def same_file(a: Path, b: Path) -> bool:
@@ -82,10 +103,19 @@ def check_not_overwriting(outs: list[tuple[Path, str]], inputs: list[tuple[Path 
                 raise InputError(out, f"is given as both {option} and {other_option}; name two different files")
 
 
+def _hidden_prefix(name: str, room: int) -> str:
+    """``.<name>.``, the start of a hidden file's name beside ``name``; cut, and told apart by a digest of the
+    whole, when ``room`` more bytes would take it past the 255 a file name may have (``name`` may have 255)."""
+    prefix = f".{name}."
+    if len(os.fsencode(prefix)) + room <= 255:
+        return prefix
+    return f".{name[:40]}-{hashlib.sha1(os.fsencode(name)).hexdigest()[:12]}."
+
+
 def lock_path(target: Path) -> Path:
-    """The advisory lock file of an output: ``.<name>.lock`` beside it (in its resolved folder)."""
-    target = Path(target)
-    return target.parent.resolve() / f".{target.name}.lock"
+    """The advisory lock file of an output: ``.<name>.lock`` beside the file it names (links followed)."""
+    real = Path(os.path.realpath(target))
+    return real.parent / f"{_hidden_prefix(real.name, 4)}lock"
 
 
 def _lock(lock: Path, target: Path) -> int | None:
@@ -166,9 +196,10 @@ def _release_all() -> None:
 @contextmanager
 def atomic_path(target: Path, suffix: str | None = None) -> Iterator[Path]:
     """Yield a temporary path beside ``target``; rename it onto ``target`` only if the block succeeds.
-    The target's advisory lock is held from before the temporary file exists until after the rename."""
-    target = Path(target)
+    The target's advisory lock is held from before the temporary file exists until after the rename. A symlink
+    is written through: the file it names is replaced, the link kept."""
     check_output_file(target)
+    target = Path(os.path.realpath(target)) if Path(target).is_symlink() else Path(target)
     folder = ensure_writable_folder(target)
     claim_outputs([target])
     try:
@@ -181,7 +212,9 @@ def atomic_path(target: Path, suffix: str | None = None) -> Iterator[Path]:
 @contextmanager
 def _renamed_onto(target: Path, folder: Path, suffix: str | None) -> Iterator[Path]:
     try:
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{target.name}.", suffix=suffix or target.suffix)
+        suffix = suffix or target.suffix  # mkstemp puts 8 random characters before it
+        prefix = _hidden_prefix(target.name, 8 + len(os.fsencode(suffix)))
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=prefix, suffix=suffix)
     except OSError as err:
         raise InputError(folder, f"is not a writable folder ({err.strerror})") from err
     os.close(fd)

@@ -15,9 +15,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -26,18 +24,25 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from vidforecast.camera import Intrinsics
 from vidforecast.camera_up import LEVEL_UP, CameraUp, estimate_up, up_from_pitch_roll
-from vidforecast.errors import InputError
+from vidforecast.errors import InputError, display_path
 from vidforecast.forecast import PersonForecasts
 from vidforecast.inputs.frankmocap import MocapFrames, load_mocap
-from vidforecast.io_utils import check_not_overwriting, check_output_file, claim_outputs, ensure_writable_folder
+from vidforecast.io_utils import (
+    check_not_overwriting,
+    check_output_file,
+    claim_outputs,
+    ensure_writable_folder,
+    release_output,
+)
 from vidforecast.model import ModelConfig, TwoChannelTransformer
 from vidforecast.motion import FPS
 from vidforecast.outputs.export import document, write_document
+from vidforecast.run_summary import ClipSummary, PersonSummary
 from vidforecast.track_forecast import forecast_track
 from vidforecast.tracking import Track, track
 from vidforecast.trajectory import Trajectory, trajectory_of
 from vidforecast.video import VideoInfo, probe
-from vidforecast.wording import count
+from vidforecast.wording import unknown_persons
 
 # The window the forecasts' JSON schema holds (P = 75: SMPL pose + translation, N = 10, T' = 25).
 RUN_MODEL_SHAPE = ModelConfig()
@@ -58,6 +63,7 @@ class RunOptions:
     every: int = 5
     json_every: int = 1
     show_ids: bool = True
+    draw_map: bool = True  # the top-down map inset in the video, where the frame has room
     quiet: bool = False
     estimator: str = "auto"  # where detections come from without --mocap: auto | frankmocap | mediapipe
     # the camera's up direction (``camera_up``): given as a vector in camera axes, or as pitch/roll
@@ -67,57 +73,7 @@ class RunOptions:
     roll_deg: float | None = None
     level: bool = False
     backend: str = "torch"  # what runs the 2CH-TR: torch | onnx (ONNX Runtime, vidforecast.onnx_model)
-
-
-@dataclass
-class PersonSummary:
-    """One tracked person of a run: its track id, the video frames its track holds, its distinct forecasts."""
-
-    id: int
-    frames_tracked: int
-    forecasts: int
-
-
-@dataclass
-class ClipSummary:
-    """What one clip's run did and how long each stage took (``stage_s``: seconds by stage name)."""
-
-    video: str
-    persons: int = 0
-    frames_forecast: int = 0
-    video_s: float = 0.0
-    wall_s: float = 0.0
-    notes: list[str] = field(default_factory=list)
-    stage_s: dict[str, float] = field(default_factory=dict)
-    people: list[PersonSummary] = field(default_factory=list)
-
-    @property
-    def realtime_factor(self) -> float:
-        return self.video_s / self.wall_s if self.wall_s > 0 else float("inf")
-
-    @contextmanager
-    def stage(self, name: str) -> Iterator[None]:
-        """Time the block as stage ``name`` (ms per frame of each stage is what ``bench`` reports)."""
-        t0 = time.perf_counter()
-        yield
-        self.stage_s[name] = round(time.perf_counter() - t0, 3)
-
-    def lines(self, wrote: list[Path]) -> list[str]:
-        """What ``run`` prints (rich markup): the notes, one line per person, the totals."""
-        out = [f"[yellow]note[/yellow] {note}" for note in self.notes]
-        out += [
-            f"person {p.id}: {count(p.frames_tracked, 'frame')} tracked, {count(p.forecasts, 'forecast')}"
-            for p in self.people
-        ]
-        written = ", ".join(str(p) for p in wrote)
-        why = "" if self.persons else f" ({self.notes[-1] if self.notes else 'nobody was found'})"
-        out.append(
-            f"{count(self.persons, 'person')} tracked{why}, {count(self.frames_forecast, 'frame')} forecast, "
-            f"{self.wall_s:.1f} s wall for "
-            f"{self.video_s:.1f} s of video (real-time factor {self.realtime_factor:.2f})"
-            + (f"; wrote {written}" if written else "")
-        )
-        return out
+    online: bool = False  # the causal stream engine (vidforecast.stream) instead of whole tracks at once
 
 
 def default_output(video: Path, out_dir: Path | None = None, suffix: str = ".mp4") -> Path:
@@ -208,23 +164,25 @@ def _tracks(mocap: MocapFrames, info: VideoInfo, persons: tuple[int, ...] | None
     tracks = [replace(t, id=k) for k, t in enumerate(kept)]
     if persons is None:
         return tracks, notes
-    unknown = sorted(set(persons) - {t.id for t in tracks})
-    if unknown:
-        ids = ", ".join(str(t.id) for t in tracks) or "none"
-        notes.append(f"--person {', '.join(map(str, unknown))} matches no track (the track ids are: {ids})")
+    if (note := unknown_persons(persons, [t.id for t in tracks])) is not None:
+        notes.append(note)
     return [t for t in tracks if t.id in persons], notes
 
 
-def camera_up_of(trajectories: list[Trajectory], opts: RunOptions) -> CameraUp:
-    """The up direction the user gave (``--up``, ``--pitch``/``--roll``), else the clip's own
-    (:func:`~vidforecast.camera_up.estimate_up`) unless ``--level``."""
+def given_up(opts: RunOptions) -> CameraUp | None:
+    """The up direction the user gave (``--up``, ``--pitch``/``--roll``, ``--level``), or None."""
     if opts.up is not None:
         return CameraUp(np.asarray(opts.up, dtype=np.float64) / np.linalg.norm(opts.up), "--up")
     if opts.pitch_deg is not None or opts.roll_deg is not None:
         return CameraUp(up_from_pitch_roll(opts.pitch_deg or 0.0, opts.roll_deg or 0.0), "--pitch/--roll")
     if opts.level:
         return CameraUp(LEVEL_UP, "level", note="--level")
-    return estimate_up([t.pose_aa for t in trajectories])
+    return None
+
+
+def camera_up_of(trajectories: list[Trajectory], opts: RunOptions) -> CameraUp:
+    """The up direction the user gave, else the clip's own (:func:`~vidforecast.camera_up.estimate_up`)."""
+    return given_up(opts) or estimate_up([t.pose_aa for t in trajectories])
 
 
 def _forecast_all(
@@ -246,16 +204,64 @@ def _forecast_all(
     return persons, notes, up
 
 
+def _forecast(
+    model: TwoChannelTransformer,
+    mocap: MocapFrames,
+    info: VideoInfo,
+    intr: Intrinsics,
+    opts: RunOptions,
+    summary: ClipSummary,
+) -> tuple[list[PersonForecasts], CameraUp]:
+    """Track and forecast offline (each whole track at once), or online (``--online``: the causal
+    stream engine, frame by frame); the people, notes and stage times go on ``summary``."""
+    if opts.online:
+        from vidforecast.stream_run import forecast_online
+
+        with summary.stage("forecast"):
+            online = forecast_online(model, mocap, info, opts.focal_px, given_up(opts), opts.persons)
+        summary.notes += online.notes
+        summary.people = [
+            PersonSummary(p.person_id, online.detections[p.person_id], p.n_forecasts) for p in online.persons
+        ]
+        return online.persons, online.up
+    with summary.stage("track"):
+        tracks, notes = _tracks(mocap, info, opts.persons)
+    summary.notes += notes
+    with summary.stage("forecast"):
+        persons, notes, up = _forecast_all(model, tracks, info, intr, opts)
+    summary.notes += notes
+    forecasts = {p.person_id: p.n_forecasts for p in persons}
+    summary.people = [PersonSummary(t.id, len(t.frames), forecasts.get(t.id, 0)) for t in tracks]
+    return persons, up
+
+
 def _render(
-    video: Path, opts: RunOptions, info: VideoInfo, intr: Intrinsics, persons: list[PersonForecasts], console: Console
+    video: Path,
+    opts: RunOptions,
+    info: VideoInfo,
+    intr: Intrinsics,
+    persons: list[PersonForecasts],
+    up: CameraUp,
+    console: Console,
 ) -> None:
-    """The annotated video, with a progress bar unless ``quiet``."""
+    """The annotated video, with a progress bar unless ``quiet``; its map's ground is the run's ``up``."""
     from vidforecast.outputs.overlay import render_video
 
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
     with Progress(*columns, console=console, transient=True, disable=opts.quiet) as progress:
         by_frame = [p.per_frame() for p in persons]  # the renderer indexes forecasts by video frame
-        render_video(Path(video), Path(opts.out_video), info, intr, by_frame, opts.every, progress, opts.show_ids)
+        render_video(
+            Path(video),
+            Path(opts.out_video),
+            info,
+            intr,
+            by_frame,
+            opts.every,
+            progress,
+            opts.show_ids,
+            opts.draw_map,
+            up.up_camera,
+        )
 
 
 def _write_json(
@@ -272,7 +278,7 @@ def _write_json(
 
     doc = document(
         video={
-            "path": str(video),
+            "path": display_path(video),
             "fps": info.fps,
             "width": info.width,
             "height": info.height,
@@ -300,8 +306,20 @@ def run_clip(
     """Run every stage on one video; raises :class:`InputError` on bad input (nothing half-written)."""
     console = console or Console(stderr=True)
     start = time.perf_counter()
-    summary = ClipSummary(video=str(video))
     _check_outputs(opts, Path(video))
+    try:
+        return _run_checked(video, opts, console, model, start)
+    except BaseException:  # the outputs' locks go with the run, not with the process (batch, a caller's loop)
+        for out in (opts.out_video, opts.json_out):
+            if out is not None:
+                release_output(Path(out))
+        raise
+
+
+def _run_checked(
+    video: Path, opts: RunOptions, console: Console, model: TwoChannelTransformer | None, start: float
+) -> ClipSummary:
+    summary = ClipSummary(video=str(video))
     with summary.stage("load"):
         info = probe(video)
         model, weights = _load_model(opts, model)
@@ -314,24 +332,19 @@ def run_clip(
         )
     if (note := info.count_note()) is not None:
         summary.notes.append(f"{note}; forecasting its first {info.n_frames} frames only")
+    if (note := info.timing_note()) is not None:
+        summary.notes.append(note)
     if not mocap.frames:
         summary.notes.append(f"nobody was found in {video}")
     summary.notes += [f"skipped {Path(folder) / name}: {reason}" for name, reason in mocap.skipped]
-    with summary.stage("track"):
-        intr = Intrinsics.default(info.width, info.height, opts.focal_px)
-        tracks, notes = _tracks(mocap, info, opts.persons)
-    summary.notes += notes
-    with summary.stage("forecast"):
-        persons, notes, up = _forecast_all(model, tracks, info, intr, opts)
-    summary.notes += notes
-    forecasts = {p.person_id: p.n_forecasts for p in persons}
-    summary.people = [PersonSummary(t.id, len(t.frames), forecasts.get(t.id, 0)) for t in tracks]
+    intr = Intrinsics.default(info.width, info.height, opts.focal_px)
+    persons, up = _forecast(model, mocap, info, intr, opts, summary)
     summary.persons = len(persons)
     summary.frames_forecast = int(sum(len(p.frames) for p in persons))
     summary.video_s = info.n_frames / info.fps
     if opts.out_video is not None:
         with summary.stage("render"):
-            _render(video, opts, info, intr, persons, console)
+            _render(video, opts, info, intr, persons, up, console)
     if opts.json_out is not None:
         with summary.stage("json"):
             _write_json(video, opts, info, intr, weights, persons, up)

@@ -25,6 +25,21 @@ def matrix_to_aa(mat: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(flat).as_rotvec().reshape(mat.shape[:-2] + (3,))
 
 
+def slerp_aa(aa_from: np.ndarray, aa_to: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """Shortest-path interpolation between rotation pairs, what ``scipy``'s ``Slerp`` gives between
+    two key rotations: (..., 3) axis-angle pairs and (...,) weights (0: ``aa_from``, 1: ``aa_to``),
+    broadcast against each other -> (..., 3); all pairs at once (a ``Slerp`` per joint costs ~50 us
+    to build, too slow for the stream engine's frames)."""
+    a, b = np.asarray(aa_from, dtype=np.float64), np.asarray(aa_to, dtype=np.float64)
+    w = np.asarray(weight, dtype=np.float64)
+    shape = np.broadcast_shapes(a.shape, b.shape, w.shape + (3,))
+    r0 = Rotation.from_rotvec(np.array(np.broadcast_to(a, shape)).reshape(-1, 3))
+    r1 = Rotation.from_rotvec(np.array(np.broadcast_to(b, shape)).reshape(-1, 3))
+    w = np.broadcast_to(w[..., None], shape[:-1] + (1,)).reshape(-1, 1)
+    step = Rotation.from_rotvec((r0.inv() * r1).as_rotvec() * w)
+    return (r0 * step).as_rotvec().reshape(shape)
+
+
 def axis_rotation(axis: str, angle_rad: float | np.ndarray) -> np.ndarray:
     """Rotation matrix (or stack) about one of the coordinate axes 'x', 'y', 'z'."""
     return Rotation.from_euler(axis, np.atleast_1d(angle_rad)).as_matrix().squeeze()

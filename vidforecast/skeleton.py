@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from scipy.spatial.transform import Rotation
 from smplx.lbs import batch_rigid_transform, batch_rodrigues
 
 from vidforecast.errors import InputError
@@ -135,10 +136,23 @@ def forward_kinematics(
 
 
 def forward_kinematics_np(pose_aa: np.ndarray, translation_m: np.ndarray | None = None) -> np.ndarray:
-    """Numpy convenience: (..., 72) [+ (..., 3)] -> (..., 24, 3) joint positions in metres."""
-    pose = torch.as_tensor(np.asarray(pose_aa, dtype=np.float64))
-    trans = None if translation_m is None else torch.as_tensor(np.asarray(translation_m, dtype=np.float64))
-    return forward_kinematics(pose, trans).joints_m.numpy()
+    """Numpy form of :func:`forward_kinematics` (mean shape): (..., 72) [+ (..., 3)] -> (..., 24, 3)
+    joint positions in metres. The same chain walked in numpy: on the few poses of one forecast a
+    torch call per joint costs more than the arithmetic (the stream engine's per-frame budget)."""
+    pose = np.asarray(pose_aa, dtype=np.float64)
+    batch_shape = pose.shape[:-1]
+    rot = Rotation.from_rotvec(pose.reshape(-1, 3)).as_matrix().reshape(-1, N_JOINTS, 3, 3)
+    offsets = REST_JOINTS_M - REST_JOINTS_M[PARENTS.clip(0)]
+    glob = np.empty_like(rot)
+    joints = np.empty(rot.shape[:2] + (3,))
+    glob[:, 0], joints[:, 0] = rot[:, 0], 0.0
+    for j in range(1, N_JOINTS):
+        p = PARENTS[j]
+        glob[:, j] = glob[:, p] @ rot[:, j]
+        joints[:, j] = joints[:, p] + glob[:, p] @ offsets[j]
+    if translation_m is not None:
+        joints = joints + np.asarray(translation_m, dtype=np.float64).reshape(-1, 1, 3)
+    return joints.reshape(batch_shape + (N_JOINTS, 3))
 
 
 def user_rest_joints(model_path: str | Path, betas: np.ndarray | None = None, gender: str = "neutral") -> np.ndarray:

@@ -41,6 +41,44 @@ def matrix_to_aa(mat: Tensor) -> Tensor:
     return (vec * scale).reshape(mat.shape[:-2] + (3,))
 
 
+def aa_to_quat(aa: Tensor) -> Tensor:
+    """(..., 3) axis-angle -> (..., 4) unit quaternions (w, x, y, z)."""
+    half = aa.norm(dim=-1, keepdim=True) / 2
+    # sin(half) / (2 half) without the 0 / 0 at the identity: torch.sinc(u) = sin(pi u) / (pi u)
+    return torch.cat([torch.cos(half), aa * (0.5 * torch.sinc(half / torch.pi))], dim=-1)
+
+
+def quat_to_aa(q: Tensor) -> Tensor:
+    """(..., 4) unit quaternions (w, x, y, z) -> (..., 3) axis-angle, angle in [0, pi]."""
+    q = q * torch.where(q[..., :1] < 0, -1.0, 1.0)
+    vec = q[..., 1:]
+    sin_half = vec.norm(dim=-1, keepdim=True)
+    angle = 2 * torch.atan2(sin_half, q[..., :1])
+    scale = torch.where(sin_half > 1e-8, angle / sin_half.clamp_min(1e-12), 2.0 / q[..., :1].clamp_min(1e-12))
+    return vec * scale
+
+
+def quat_mul(a: Tensor, b: Tensor) -> Tensor:
+    """Hamilton product a * b of (..., 4) quaternions (w, x, y, z): the rotation b, then a."""
+    aw, ax, ay, az = a.unbind(-1)
+    bw, bx, by, bz = b.unbind(-1)
+    return torch.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        dim=-1,
+    )
+
+
+def yaw_quat(yaw: Tensor) -> Tensor:
+    """(...,) rotation angle about +y -> (..., 4) quaternions."""
+    zero = torch.zeros_like(yaw)
+    return torch.stack([torch.cos(yaw / 2), zero, torch.sin(yaw / 2), zero], dim=-1)
+
+
 def yaw_matrix(yaw: Tensor) -> Tensor:
     """(...,) rotation angle about +y -> (..., 3, 3)."""
     c, s = torch.cos(yaw), torch.sin(yaw)

@@ -69,7 +69,7 @@ def _windows(tr: Track, grid: Resampled, video_fps: float, n_observed: int) -> W
     return Windows(ends, idx, frames[ok], g[ok] - (n_observed - 1))
 
 
-def _to_camera(motion_w: np.ndarray, intr: Intrinsics, r_cw: np.ndarray) -> tuple[np.ndarray, ...]:
+def to_camera(motion_w: np.ndarray, intr: Intrinsics, r_cw: np.ndarray) -> tuple[np.ndarray, ...]:
     """World-frame (K, n, 75) motion -> camera-frame pose (K, n, 72), translation (K, n, 3),
     joints (K, n, 24, 3) and their pixels (K, n, 24, 2)."""
     k, n = motion_w.shape[:2]
@@ -103,8 +103,8 @@ def forecast_track(
     missing = torch.from_numpy(~grid.observed[w.idx[seen]])[..., None].expand(-1, -1, 75)
     if seen.any():
         fut_w[seen], obs_w[seen] = _predict_batched(model, motion[torch.from_numpy(w.idx[seen])], missing)
-    obs_pose, obs_trans, obs_joints, obs_px = _to_camera(obs_w, intr, r_cw)
-    pose, trans, joints, px = _to_camera(fut_w, intr, r_cw)
+    obs_pose, obs_trans, obs_joints, obs_px = to_camera(obs_w, intr, r_cw)
+    pose, trans, joints, px = to_camera(fut_w, intr, r_cw)
     steps = int(round(grid.times_s[0] * FPS)) + w.ends
     p = PersonForecasts(
         person_id=tr.id,

@@ -158,14 +158,6 @@ def _rotmats(det: Detection) -> np.ndarray:
     return aa_to_matrix(np.asarray(det.pose_aa, dtype=np.float64).reshape(24, 3))
 
 
-def _close_stale(open_tracks: list[_Open], closed: list[_Open], frame: int, max_gap_frames: float) -> list[_Open]:
-    """The tracks still open at ``frame``; those unseen for longer than the gap go to ``closed``."""
-    still = []
-    for tr in open_tracks:
-        (still if frame - tr.frames[-1] <= max_gap_frames + _FRAME_EPS else closed).append(tr)
-    return still
-
-
 def _pair_cost(
     tr: _Open, pred: np.ndarray, frame: int, gap_s: float, box: np.ndarray, rots: np.ndarray, cfg: TrackerConfig
 ) -> float:
@@ -223,15 +215,15 @@ def _assign(
     dets: list[Detection],
     boxes: list[np.ndarray],
     rots: list[np.ndarray],
-) -> set[int]:
-    """Extend the open tracks by the cheapest one-to-one links; the indices of the linked detections."""
-    taken: set[int] = set()
+) -> dict[int, _Open]:
+    """Extend the open tracks by the cheapest one-to-one links; detection index -> the track it joined."""
+    taken: dict[int, _Open] = {}
     if open_tracks:
         rows, cols = linear_sum_assignment(cost)
         for i, j in zip(rows, cols):
             if cost[i, j] < _INFEASIBLE:
                 open_tracks[i].add(frame, dets[j], boxes[j], rots[j])
-                taken.add(j)
+                taken[j] = open_tracks[i]
     return taken
 
 
@@ -242,6 +234,47 @@ def _numbered(tracks: list[_Open], min_frames: int) -> list[Track]:
         Track(id=k, frames=np.asarray(t.frames, dtype=np.int64), detections=list(t.detections))
         for k, t in enumerate(kept)
     ]
+
+
+class OnlineTracker:
+    """The tracker one frame at a time: what :func:`track` runs over a clip, and the stream engine
+    (:mod:`vidforecast.stream`) live. ``frame`` is the video frame index (times are frame / fps; a
+    live source may give fractional ones). ``keep_history=False`` keeps only what the linking uses
+    (the last boxes, the last pose) and forgets closed tracks, so memory stays flat on a long stream."""
+
+    def __init__(self, fps: float, cfg: TrackerConfig | None = None, keep_history: bool = True):
+        if not fps > 0:
+            raise ValueError(f"fps must be positive, not {fps}")
+        self.fps, self.cfg, self.keep_history = fps, cfg or TrackerConfig(), keep_history
+        self.open: list[_Open] = []
+        self.closed: list[_Open] = []
+        self.n_made = 0
+
+    def step(self, frame: float, dets: list[Detection]) -> list[_Open]:
+        """Link one frame's detections to the open tracks (closing those unseen for longer than the
+        gap); the track each detection joined or started, in the order of ``dets``."""
+        cfg, fps = self.cfg, self.fps
+        still, closed = [], self.closed if self.keep_history else []
+        for tr in self.open:
+            (still if frame - tr.frames[-1] <= cfg.max_gap_s * fps + _FRAME_EPS else closed).append(tr)
+        self.open = still
+        if not dets:
+            return []
+        boxes = [_box(d) for d in dets]
+        rots = [_rotmats(d) for d in dets]
+        cost = _cost_matrix(self.open, frame, boxes, rots, fps, cfg)
+        joined = _assign(self.open, cost, frame, dets, boxes, rots)
+        for j, det in enumerate(dets):
+            if j not in joined:
+                tr = _Open(order=self.n_made)
+                self.n_made += 1
+                tr.add(frame, det, boxes[j], rots[j])
+                self.open.append(tr)
+                joined[j] = tr
+        if not self.keep_history:
+            for tr in joined.values():
+                del tr.frames[:-_PREDICT_MAX_BOXES], tr.boxes[:-_PREDICT_MAX_BOXES], tr.detections[:-1]
+        return [joined[j] for j in range(len(dets))]
 
 
 def track(
@@ -272,8 +305,6 @@ def track(
         who cross while both are hidden).
     The gates and the gap cost are :class:`TrackerConfig`'s defaults.
     """
-    if not fps > 0:
-        raise ValueError(f"fps must be positive, not {fps}")
     cfg = TrackerConfig(
         max_gap_s=max_gap_s,
         min_frames=min_frames,
@@ -284,21 +315,7 @@ def track(
         w_pose=w_pose,
         stop_penalty=stop_penalty,
     )
-    open_tracks: list[_Open] = []
-    closed: list[_Open] = []
-    n_made = 0
+    tracker = OnlineTracker(fps, cfg)
     for frame in sorted(mocap.frames):
-        open_tracks = _close_stale(open_tracks, closed, frame, cfg.max_gap_s * fps)
-        dets = mocap.frames[frame]
-        if not dets:
-            continue
-        boxes = [_box(d) for d in dets]
-        rots = [_rotmats(d) for d in dets]
-        taken = _assign(open_tracks, _cost_matrix(open_tracks, frame, boxes, rots, fps, cfg), frame, dets, boxes, rots)
-        for j, det in enumerate(dets):
-            if j not in taken:
-                tr = _Open(order=n_made)
-                n_made += 1
-                tr.add(frame, det, boxes[j], rots[j])
-                open_tracks.append(tr)
-    return _numbered(closed + open_tracks, cfg.min_frames)
+        tracker.step(frame, mocap.frames[frame])
+    return _numbered(tracker.closed + tracker.open, cfg.min_frames)

@@ -21,7 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
 from vidforecast.camera import (
     Intrinsics,
@@ -32,7 +31,7 @@ from vidforecast.camera import (
     smooth_scale,
 )
 from vidforecast.motion import FPS
-from vidforecast.rotations import aa_to_matrix, matrix_to_aa
+from vidforecast.rotations import aa_to_matrix, matrix_to_aa, slerp_aa
 from vidforecast.tracking import Track
 
 R_CW = np.diag([1.0, -1.0, -1.0])  # camera -> world (a rotation by 180 degrees about x); its own inverse
@@ -67,6 +66,59 @@ class Trajectory:
         return int(self.frames.shape[0])
 
 
+@dataclass
+class DetectionGeometry:
+    """What the camera model reads from K detections of one track (pixels; ``px_per_m`` in pixels per metre).
+
+    centres (K, 2), sides (K,): the crops (:func:`~vidforecast.camera.crop_geometry`); cams (K, 3): the
+    weak-perspective cameras; px_per_m (K,): the body's scale s * b, whose inverse depth is; cut (K,):
+    the box reaches the image's left or right edge (:func:`cut_by_frame_edge`); pelvis_px (K, 2);
+    pose_aa (K, 72): camera-frame SMPL pose, the global orientation turned by the crop's viewing ray.
+    """
+
+    centres: np.ndarray
+    sides: np.ndarray
+    cams: np.ndarray
+    px_per_m: np.ndarray
+    cut: np.ndarray
+    pelvis_px: np.ndarray
+    pose_aa: np.ndarray
+
+    def translation_m(self, px_per_m: np.ndarray, intr: Intrinsics) -> np.ndarray:
+        """(K, 3) camera-frame pelvis positions for the body scales ``px_per_m`` (e.g. smoothed ones)."""
+        cams = self.cams.copy()
+        cams[:, 0] = np.asarray(px_per_m, dtype=np.float64) / self.sides
+        return pelvis_translation(cams, self.centres, self.sides, self.pelvis_px, intr).reshape(-1, 3)
+
+
+def detection_geometry(dets: list, intr: Intrinsics) -> DetectionGeometry:
+    """The per-detection arrays of :class:`DetectionGeometry`, for ``trajectory_of`` and the stream engine."""
+    geometry = [crop_geometry(d) for d in dets]
+    centres = np.array([g[0] for g in geometry]).reshape(-1, 2)
+    sides = np.array([g[1] for g in geometry], dtype=np.float64)
+    cams = np.array([d.camera_wp for d in dets], dtype=np.float64).reshape(-1, 3)
+    cut = cut_by_frame_edge(np.array([d.bbox_xywh for d in dets], dtype=np.float64).reshape(-1, 4), intr)
+    pose = np.array([d.pose_aa for d in dets], dtype=np.float64).reshape(-1, 72)
+    if len(dets):
+        r_ray = crop_ray_rotation(centres, intr).reshape(-1, 3, 3)
+        pose[:, :3] = matrix_to_aa(r_ray @ aa_to_matrix(pose[:, :3]))
+    pelvis_px = np.array([pelvis_pixel(d) for d in dets]).reshape(-1, 2)
+    return DetectionGeometry(centres, sides, cams, cams[:, 0] * sides, cut, pelvis_px, pose)
+
+
+def smoothed_scale(
+    geo: DetectionGeometry, times_s: np.ndarray, smooth_window_s: float, only_last: bool = False
+) -> np.ndarray:
+    """(K,) body scales smoothed over time (:func:`~vidforecast.camera.smooth_scale`, ``only_last``
+    as there), those of boxes cut by the frame's edge taken from the others (unless every one is cut)."""
+    px_per_m = geo.px_per_m.copy()
+    if geo.cut.any() and not geo.cut.all():
+        px_per_m[geo.cut] = np.nan  # the box of a half-visible body says little of its size: from the neighbours
+    if len(px_per_m) > 1 and (smooth_window_s > 0 or np.isnan(px_per_m).any()):
+        px_per_m = smooth_scale(px_per_m, times_s, smooth_window_s, only_last=only_last)  # window 0: fills gaps
+    return px_per_m
+
+
 def trajectory_of(
     track: Track, fps: float, intr: Intrinsics, focal_known: bool, smooth_window_s: float = 0.3
 ) -> Trajectory:
@@ -78,39 +130,22 @@ def trajectory_of(
     (:func:`~vidforecast.camera.pelvis_translation`). Depth jitter comes from the product s * b
     (the body's scale in pixels per metre; s alone partly undoes the detector's box jitter), so
     that product is smoothed over the track's times (:func:`~vidforecast.camera.smooth_scale`,
-    ``smooth_window_s``; 0 turns smoothing off). Detections whose box reaches the image's left or
-    right edge (a person entering or leaving) take their depth from the track's other detections
-    (interpolated in time by the smoother, held at the ends), unless every one of them is cut.
+    ``smooth_window_s``, centred; 0 turns smoothing off). Detections whose box reaches the image's
+    left or right edge (a person entering or leaving) take their depth from the track's other
+    detections (interpolated in time by the smoother, held at the ends), unless every one of them is cut.
     """
     if not fps > 0:
         raise ValueError(f"fps must be positive, not {fps}")
     dets = track.detections
     frames = np.asarray(track.frames, dtype=np.int64)
     times = frames / float(fps)
-    geometry = [crop_geometry(d) for d in dets]
-    centres = np.array([g[0] for g in geometry]).reshape(-1, 2)
-    sides = np.array([g[1] for g in geometry], dtype=np.float64)
-    cams = np.array([d.camera_wp for d in dets], dtype=np.float64).reshape(-1, 3)
-    px_per_m = cams[:, 0] * sides
-    cut = cut_by_frame_edge(np.array([d.bbox_xywh for d in dets], dtype=np.float64).reshape(-1, 4), intr)
-    if cut.any() and not cut.all():
-        px_per_m[cut] = np.nan  # the box of a half-visible body says little of its size: from the neighbours
-    if len(dets) > 1 and (smooth_window_s > 0 or np.isnan(px_per_m).any()):
-        px_per_m = smooth_scale(px_per_m, times, smooth_window_s)  # with window 0 it only fills the gaps
-    cams_smooth = cams.copy()
-    cams_smooth[:, 0] = px_per_m / sides
-    pelvis_px = np.array([pelvis_pixel(d) for d in dets]).reshape(-1, 2)
-    translation = pelvis_translation(cams_smooth, centres, sides, pelvis_px, intr)
-    pose = np.array([d.pose_aa for d in dets], dtype=np.float64).reshape(-1, 72)
-    if len(dets):
-        r_ray = crop_ray_rotation(centres, intr).reshape(-1, 3, 3)
-        pose[:, :3] = matrix_to_aa(r_ray @ aa_to_matrix(pose[:, :3]))
+    geo = detection_geometry(dets, intr)
     return Trajectory(
         track_id=int(track.id),
         frames=frames,
         times_s=times,
-        pose_aa=pose,
-        translation_m=translation.reshape(-1, 3),
+        pose_aa=geo.pose_aa,
+        translation_m=geo.translation_m(smoothed_scale(geo, times, smooth_window_s), intr),
         betas=np.array([d.betas for d in dets], dtype=np.float32).reshape(-1, 10),
         focal_known=bool(focal_known),
     )
@@ -183,7 +218,7 @@ def resample_to(pose_aa, translation_m, times_s, fps_out: float = FPS, max_gap_s
     """Resample (K, 72) poses and (K, 3) translations sampled at ``times_s`` onto a 1/fps_out grid.
 
     The grid is every multiple of 1 / fps_out from the first sample time to the last (both within
-    1e-9 s). Rotations: per-joint slerp (``scipy.spatial.transform.Slerp``) between the two
+    1e-9 s). Rotations: per-joint slerp (:func:`~vidforecast.rotations.slerp_aa`) between the two
     neighbouring samples; translation: linear. Any frame (camera or world) works, rotations and
     translations just have to be in the same one.
     """
@@ -211,14 +246,12 @@ def resample_to(pose_aa, translation_m, times_s, fps_out: float = FPS, max_gap_s
         return Resampled(
             grid, np.repeat(pose, grid.size, 0), np.repeat(trans, grid.size, 0), np.ones(grid.size, dtype=bool), fps_out
         )
-    out_pose = np.empty((grid.size, 72))
-    for j in range(24):
-        slerp = Slerp(t, Rotation.from_rotvec(pose[:, 3 * j : 3 * j + 3]))
-        out_pose[:, 3 * j : 3 * j + 3] = slerp(query).as_rotvec()
-    out_trans = np.stack([np.interp(query, t, trans[:, k]) for k in range(3)], axis=1)
-    # a grid point is observed when it sits on a sample or between two samples at most max_gap_s apart
     hi = np.clip(np.searchsorted(t, query, side="left"), 1, t.size - 1)
     lo = hi - 1
+    w = (query - t[lo]) / (t[hi] - t[lo])
+    out_pose = slerp_aa(pose[lo].reshape(-1, 24, 3), pose[hi].reshape(-1, 24, 3), w[:, None]).reshape(-1, 72)
+    out_trans = trans[lo] + (trans[hi] - trans[lo]) * w[:, None]
+    # a grid point is observed when it sits on a sample or between two samples at most max_gap_s apart
     on_sample = (np.abs(query - t[lo]) <= eps) | (np.abs(query - t[hi]) <= eps)
     observed = on_sample | (t[hi] - t[lo] <= max_gap_s + eps)
     return Resampled(grid, out_pose, out_trans, observed, fps_out)

@@ -1,12 +1,9 @@
 """Reading and writing video files.
 
-Reading goes through OpenCV. Writing prefers H.264 (libx264, yuv420p, ``+faststart``), which
-every browser plays, through the ffmpeg binary that the ``imageio-ffmpeg`` wheel ships; where
-that is missing it falls back to OpenCV's MPEG-4 Part 2 ('mp4v') encoder with a warning (such
-a file plays in VLC and most desktop players, but not in most browsers).
-
-A :class:`VideoWriter` writes to a temporary file beside its target and renames it onto the
-target only when it is closed without error, so a crash never leaves a half-written video.
+Reading goes through OpenCV. Writing prefers H.264 (libx264, yuv420p, ``+faststart``), which every browser
+plays, through the ffmpeg binary of the ``imageio-ffmpeg`` wheel; without it, OpenCV's MPEG-4 Part 2 ('mp4v')
+with a warning (VLC and most desktop players play it, most browsers do not). A :class:`VideoWriter` writes
+to a temporary file beside its target, renamed onto it only when closed without error.
 """
 
 from __future__ import annotations
@@ -29,14 +26,14 @@ import cv2
 import numpy as np
 
 from vidforecast.errors import InputError, display_path
-from vidforecast.io_utils import atomic_path
+from vidforecast.io_utils import atomic_path, check_regular_file
 
 log = logging.getLogger(__name__)
 
 ENCODER_X264 = "libx264 (imageio-ffmpeg)"
 ENCODER_MP4V = "mp4v (OpenCV)"
 MIN_FPS, MAX_FPS = 1.0, 240.0
-MAX_CLAIMED_FRAMES = 100_000_000  # a container's count above this (or <= 0) is no count: see _frame_count
+MAX_CLAIMED_FRAMES = 100_000_000  # a container's count above this (or <= 0) is no count: see _frame_times
 # FFmpeg's demuxers for streams without a container: no timestamps, so FFmpeg makes up 25 fps.
 RAW_STREAM_FORMATS = frozenset(
     ("h264", "hevc", "vvc", "m4v", "mpegvideo", "h261", "h263", "mjpeg", "obu", "cavsvideo", "dirac", "vc1", "avs2")
@@ -46,12 +43,10 @@ RAW_STREAM_FORMATS = frozenset(
 os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # AV_LOG_QUIET, read when OpenCV first opens a video
 if "OPENCV_LOG_LEVEL" not in os.environ:
     cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
-# libx264 settings. Encoding shares the CPU with software rendering, and on a 2-core machine
-# it decides whether `run` keeps up with 30 fps at 720p. Measured side by side on this
-# project's machine (`run` on the bench clip, real-time factor / file size): superfast CRF 20
-# 0.94-0.98 / 4.6 MB; the same with yuv420p piping 1.01-1.04 / 4.8 MB; ultrafast CRF 23 with
-# yuv420p piping 1.07-1.20 / 5.7 MB. CRF 23 keeps ultrafast's files near superfast's, and thin
-# skeletons over a video need no more.
+# libx264 settings. Encoding shares the CPU with software rendering, and on a 2-core machine it decides
+# whether `run` keeps up with 30 fps at 720p. Measured side by side (`run` on the bench clip, real-time
+# factor / file size): superfast CRF 20 0.94-0.98 / 4.6 MB; the same with yuv420p piping 1.01-1.04 / 4.8 MB;
+# ultrafast CRF 23 with yuv420p piping 1.07-1.20 / 5.7 MB. CRF 23 keeps ultrafast's files near superfast's.
 X264_PRESET = "ultrafast"
 X264_CRF = 23
 
@@ -64,6 +59,7 @@ class VideoInfo:
     height: int
     n_frames: int  # frames that decode: what read_frames yields
     container_frames: int | None = None  # what the container claims (0: no usable count); None: not probed
+    frame_gaps_ms: tuple[float, float] | None = None  # (shortest, longest) time between frames when they vary
 
     def count_note(self) -> str | None:
         """A note for the run when fewer frames decode than the container claims, else None."""
@@ -71,6 +67,16 @@ class VideoInfo:
         if claimed <= n:
             return None
         return f"{display_path(self.path)} claims {claimed} frames but only {n} decode (truncated or damaged?)"
+
+    def timing_note(self) -> str | None:
+        """A note for the run when the frames are not evenly spaced (a variable frame rate), else None."""
+        if self.frame_gaps_ms is None:
+            return None
+        (lo, hi), fps = self.frame_gaps_ms, self.fps
+        return (
+            f"{display_path(self.path)} has a variable frame rate (frames {lo:.0f} to {hi:.0f} ms apart), forecast as "
+            f"if {1000 / fps:.0f} ms apart ({fps:g} fps); re-encode it at a fixed rate (`ffmpeg -i IN -r 30 OUT.mp4`)"
+        )
 
 
 def _utf8(text: str) -> bool:
@@ -97,8 +103,7 @@ def _capture(path: Path) -> Iterator[cv2.VideoCapture]:
     """An open capture of ``path``, released after the block; :class:`InputError` if there is none."""
     if not path.exists():
         raise InputError(path, "does not exist")
-    if path.is_dir():
-        raise InputError(path, "is a folder, not a video file")
+    check_regular_file(path, "a video file")  # a FIFO would block OpenCV's open forever
     if not os.access(path, os.R_OK):
         raise InputError(path, "is not readable (permission denied)")
     with _opencv_name(path) as name:
@@ -130,18 +135,16 @@ def probe(path: str | Path) -> VideoInfo:
         )
     # no duration in the container gives a huge negative count, an estimate from it a fraction
     container = int(claimed) if math.isfinite(claimed) and 0 < claimed <= MAX_CLAIMED_FRAMES else 0
-    n_frames = _frame_count(path, container)
-    return VideoInfo(path, fps, width, height, n_frames=n_frames, container_frames=container)
+    times = _frame_times(path, container)
+    return VideoInfo(path, fps, width, height, len(times), container, _variable_gaps(times))
 
 
-def _frame_count(path: Path, container: int) -> int:
-    """The container's count when it holds that many video packets (read, not decoded: about 10 ms
-    for the 251-frame sample), else the frames counted by decoding them all; :class:`InputError`
-    for a raw stream, whose frame rate FFmpeg makes up."""
-    if container and _count(path, packets=True) == container:
-        return container
-    fmt = _raw_stream_format(path)
-    if fmt:
+def _frame_times(path: Path, container: int) -> list[float]:
+    """Every frame's time (ms): from the packets when as many as the container claims (read, not decoded: 10 ms
+    for the 251-frame sample), else decoded; :class:`InputError` for a raw stream (FFmpeg makes up its rate)."""
+    if container and len(times := _count(path, packets=True) or []) == container:
+        return times
+    if fmt := _raw_stream_format(path):
         raise InputError(
             path,
             f"is a raw {fmt} stream with no container, so it has no frame rate or frame count to go by "
@@ -150,15 +153,26 @@ def _frame_count(path: Path, container: int) -> int:
     return _count(path)
 
 
-def _count(path: Path, packets: bool = False) -> int | None:
-    """Video packets (``packets``) or decoded frames of ``path`` (None: packets cannot be read alone)."""
-    n = 0
+def _count(path: Path, packets: bool = False) -> list[float] | None:
+    """The time (ms) of each packet (``packets``: decoding order) or decoded frame (None: no packets alone)."""
+    times = []
     with _capture(path) as cap:
         if packets and not cap.set(cv2.CAP_PROP_FORMAT, -1):  # then grab() reads packets, decoding nothing
             return None
         while cap.grab():  # decodes (unless ``packets``) without converting to BGR
-            n += 1
-    return n
+            times.append(cap.get(cv2.CAP_PROP_POS_MSEC))
+    return times
+
+
+def _variable_gaps(times: list[float]) -> tuple[float, float] | None:
+    """(shortest, longest) ms between frames when over 2% of the gaps stray from their median, else None."""
+    gaps = np.diff(np.sort(times))
+    gaps = gaps[gaps > 0]
+    if gaps.size < 2:
+        return None
+    median = float(np.median(gaps))
+    off = np.abs(gaps - median) > max(0.25 * median, 1.5)  # 1.5 ms: a 1 ms time base gives 33 and 34 for 33.3
+    return (float(gaps.min()), float(gaps.max())) if off.mean() > 0.02 else None
 
 
 def _raw_stream_format(path: Path) -> str | None:
@@ -222,17 +236,11 @@ def encoder_available() -> str:
 
 
 class VideoWriter:
-    """Write BGR uint8 frames to a video file, atomically.
+    """Write BGR uint8 frames to a video file, atomically: as a context manager (or :meth:`close`, or
+    :meth:`abort` to discard), ``with VideoWriter("out.mp4", 30, 1280, 720) as w: w.write(frame)``.
 
-    Use as a context manager (or call :meth:`close`, or :meth:`abort` to discard)::
-
-        with VideoWriter("out.mp4", fps=30, width=1280, height=720) as w:
-            for frame in frames:
-                w.write(frame)
-
-    The target appears only when the block ends without an exception. H.264 in yuv420p needs
-    even dimensions: an odd width or height is padded by one replicated column or row, so the
-    file's size is ``(out_width, out_height)``.
+    The target appears only when the block ends without an exception. H.264 in yuv420p needs even
+    dimensions: an odd width or height is padded by one replicated column or row (``out_width``, ``out_height``).
     """
 
     def __init__(self, path: str | Path, fps: float, width: int, height: int):
@@ -370,13 +378,8 @@ class VideoWriter:
         if self._cv is not None:
             self._cv.release()
         self._release()
-        try:
-            raise _Aborted()
-        except _Aborted as err:
-            # atomic_path removes its temporary file when the block raises; this exception is ours
-            # and goes no further.
-            with contextlib.suppress(_Aborted):
-                self._atomic.__exit__(_Aborted, err, err.__traceback__)
+        with contextlib.suppress(_Aborted):  # atomic_path removes its temporary file when its block raises
+            self._atomic.__exit__(_Aborted, _Aborted(), None)
 
     def _release(self) -> None:
         if self._proc is not None and self._proc.stdin and not self._proc.stdin.closed:
@@ -388,12 +391,9 @@ class VideoWriter:
         self._names.close()
 
     def __del__(self):
-        # A writer dropped without close() leaves no temporary file behind.
-        try:
+        with contextlib.suppress(Exception):  # a writer dropped without close() leaves no temporary file behind
             if not self._closed:
                 self.abort()
-        except Exception:
-            pass
 
 
 class _Aborted(Exception):

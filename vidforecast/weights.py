@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import re
 from dataclasses import asdict, fields
 from importlib import resources
@@ -13,8 +14,8 @@ import torch
 from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 
-from vidforecast.errors import InputError
-from vidforecast.io_utils import atomic_path, write_text_atomic
+from vidforecast.errors import InputError, a_or_an
+from vidforecast.io_utils import atomic_path, check_regular_file, write_text_atomic
 from vidforecast.model import ModelConfig, TwoChannelTransformer
 
 
@@ -30,6 +31,8 @@ WEIGHTS_DIR = _weights_dir()
 DEFAULT_WEIGHTS = WEIGHTS_DIR / "2chtr_smpl_trans.safetensors"
 H36M_WEIGHTS = WEIGHTS_DIR / "2chtr_h36m.safetensors"  # the P = 99 exp-map model of the benchmark
 FORMAT = "vidforecast-2chtr-v1"
+MAX_CARD_BYTES = 16 * 2**20  # the shipped cards are a few KB
+MAX_WEIGHTS = 100_000_000  # 40x the paper's configuration (2.4 million): a bigger file would fill memory to load
 
 
 def card_path(weights: Path) -> Path:
@@ -64,6 +67,7 @@ def load_model(
             "is missing: the default weights ship in the repository's weights/ folder; "
             "pass --weights FILE or train your own with `vidforecast train`",
         )
+    check_regular_file(path, "a weights file")
     meta, shapes = _read_header(path)
     config = config_of(path, meta)
     if expect is not None:
@@ -138,6 +142,9 @@ def _check_expected(path: Path, config: ModelConfig, expect: ModelConfig) -> Non
 
 def _check_shapes(path: Path, config: ModelConfig, shapes: dict[str, tuple[int, ...]]) -> None:
     """The tensors the configuration asks for, by name and shape, are the file's (from the header)."""
+    total = sum(math.prod(shape) for shape in shapes.values())
+    if total > MAX_WEIGHTS:
+        raise InputError(path, f"holds {total:,} weights, more than the {MAX_WEIGHTS:,} it may, so it is not loaded")
     layers = {int(m.group(1)) for k in shapes if (m := re.match(r"(?:temporal|spatial)_channel\.blocks\.(\d+)\.", k))}
     if len(layers) != config.n_layers:
         problem = f"n_layers={config.n_layers}, but it holds {len(layers)} layers per channel"
@@ -174,6 +181,7 @@ def _read_tensors(path: Path, device: str) -> dict[str, torch.Tensor]:
 
 
 def sha256_of(path: Path) -> str:
+    check_regular_file(path, "a weights file")
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for chunk in iter(lambda: f.read(1 << 20), b""):
@@ -186,12 +194,13 @@ def read_card(weights: Path) -> dict | None:
     p = card_path(weights)
     if not p.exists():
         return None
+    check_regular_file(p, "a JSON model card", MAX_CARD_BYTES)
     try:
         card = json.loads(p.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise InputError(p, f"is not a valid JSON model card ({err})") from err
     if not isinstance(card, dict):
-        raise InputError(p, f"is not a JSON model card (a {type(card).__name__}, not an object)")
+        raise InputError(p, f"is not a JSON model card ({a_or_an(type(card).__name__)}, not an object)")
     return card
 
 

@@ -96,3 +96,25 @@ def load_run(path: Path) -> RunForecasts:
     doc = read_json(path, "forecast JSON")
     _check_version_and_schema(path, doc)
     return RunForecasts(str(path), float(doc["forecast_fps"]), [_person(path, p) for p in doc["persons"]])
+
+
+MATCH_MIN_STEPS = 10  # grid steps two runs must share to call two of their people one
+MATCH_MAX_PCT_BOX = 10.0  # and the median distance of their pelvis pixels there, in % of box height
+
+
+def matching_person(p: PersonRun, other: RunForecasts) -> PersonRun | None:
+    """The person of ``other`` who is ``p`` (two runs of one clip number people their own way): the
+    one whose observed pelvis pixels are nearest ``p``'s at the grid steps both saw, if near enough."""
+    mine = {int(s): k for k, s in enumerate(p.steps)}
+    best, best_pct = None, MATCH_MAX_PCT_BOX
+    for q in other.persons:
+        shared = [(mine[int(s)], k) for k, s in enumerate(q.steps) if int(s) in mine]
+        if len(shared) < MATCH_MIN_STEPS:
+            continue
+        a, b = (np.array(i) for i in zip(*shared))
+        height = np.ptp(q.observed_px[b, -1, :, 1], axis=-1)
+        dist = np.linalg.norm(p.observed_px[a, -1, 0] - q.observed_px[b, -1, 0], axis=-1)
+        pct = float(np.median(100.0 * dist / np.maximum(height, 1e-9)))
+        if pct < best_pct:
+            best, best_pct = q, pct
+    return best

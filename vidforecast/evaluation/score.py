@@ -40,7 +40,7 @@ from rich.console import Console
 from rich.table import Table
 
 from vidforecast.evaluation.baselines import damped_constant_velocity, zero_velocity
-from vidforecast.evaluation.forecast_json import PersonRun, RunForecasts, load_run
+from vidforecast.evaluation.forecast_json import PersonRun, RunForecasts, load_run, matching_person
 
 HORIZONS_S = (0.2, 0.4, 0.6, 0.8, 1.0)
 MODELS = ("2CH-TR", "zero-velocity", "damped-const-velocity")
@@ -115,10 +115,12 @@ def observed_motion_pct(p: PersonRun) -> np.ndarray:
     return 100.0 * moved / np.maximum(height, 1e-9)
 
 
-def person_samples(p: PersonRun, fps: float, keep: np.ndarray | None = None) -> dict[str, dict[str, list[np.ndarray]]]:
+def person_samples(
+    p: PersonRun, fps: float, keep: np.ndarray | None = None, truth: PersonRun | None = None
+) -> dict[str, dict[str, list[np.ndarray]]]:
     """model -> measure -> per horizon, the errors of every forecast (of those ``keep`` selects)
-    with a seen target there."""
-    rows, obs_m, obs_px, obs_filled = _targets(p)
+    with a seen target there; the targets are ``truth``'s observations when given."""
+    rows, obs_m, obs_px, obs_filled = _targets(truth or p)
     models = _forecasts(p)
     out: dict[str, dict[str, list[np.ndarray]]] = {m: {k: [] for k in MEASURES} for m in models}
     for h in HORIZONS_S:
@@ -184,13 +186,15 @@ def _pooled_or_empty(samples: list[dict[str, dict[str, list[np.ndarray]]]]) -> d
     return _pooled(samples) if samples else {m: {k: [np.zeros(0)] * len(HORIZONS_S) for k in MEASURES} for m in MODELS}
 
 
-def _by_motion(run: RunForecasts) -> dict:
+def _by_motion(run: RunForecasts, truths: list[PersonRun | None]) -> dict:
     """The same scores for the forecasts of people who stood still in their observation (moved under
     ``STILL_PCT_BOX`` % of their box height) and for the rest: where a forecaster wins and loses."""
     out = {}
     for group in ("still", "moving"):
         picks = [(observed_motion_pct(p) < STILL_PCT_BOX) == (group == "still") for p in run.persons]
-        pooled = _pooled_or_empty([person_samples(p, run.forecast_fps, k) for p, k in zip(run.persons, picks)])
+        pooled = _pooled_or_empty(
+            [person_samples(p, run.forecast_fps, k, t) for p, k, t in zip(run.persons, picks, truths)]
+        )
         out[group] = {
             "forecasts": int(sum(k.sum() for k in picks)),
             "compared": _counts(pooled),
@@ -199,10 +203,18 @@ def _by_motion(run: RunForecasts) -> dict:
     return out
 
 
-def score_file(path: Path) -> dict:
-    """The scores of every forecast in a run's JSON (see the module's docstring for what is measured)."""
+def score_file(path: Path, truth: Path | None = None) -> dict:
+    """The scores of every forecast in a run's JSON (see the module's docstring for what is measured);
+    with ``truth``, another run's JSON of the same clip, against what that run observed (the people
+    matched by :func:`~vidforecast.evaluation.forecast_json.matching_person`; people without a match
+    are left out): online and offline forecasts scored against one set of observations."""
     run = load_run(Path(path))
-    samples = [person_samples(p, run.forecast_fps) for p in run.persons]
+    other = load_run(Path(truth)) if truth is not None else None
+    truths = [matching_person(p, other) if other else p for p in run.persons]
+    unmatched = [p.id for p, t in zip(run.persons, truths) if t is None]
+    run.persons = [p for p, t in zip(run.persons, truths) if t is not None]
+    truths = [t for t in truths if t is not None]
+    samples = [person_samples(p, run.forecast_fps, truth=t) for p, t in zip(run.persons, truths)]
     jumps = [first_frame_jump(p) for p in run.persons]
     pooled = _pooled_or_empty(samples)
     persons = [
@@ -222,7 +234,9 @@ def score_file(path: Path) -> dict:
         "models": summarise(pooled),
         "first_frame_jump": _jump_json(jumps),
         "persons": persons,
-        "by_motion": _by_motion(run),
+        "by_motion": _by_motion(run, truths),
+        "truth": str(truth) if truth is not None else None,
+        "unmatched_persons": unmatched,
         "still_pct_box": STILL_PCT_BOX,
     }
 
@@ -236,7 +250,8 @@ def print_score_tables(result: dict, console: Console | None = None) -> None:
     """One table over all persons (median / p90 per horizon), then each person's 1 s medians."""
     console = console or Console()
     counts = ", ".join(str(n) for n in result["compared"])
-    table = Table(title=f"{result['file']}: forecast vs later observation, median / p90 ({counts} compared)")
+    against = f"{result['truth']}'s observation" if result.get("truth") else "later observation"
+    table = Table(title=f"{result['file']}: forecast vs {against}, median / p90 ({counts} compared)")
     table.box = box.SIMPLE_HEAD
     table.add_column("measure", no_wrap=True)
     table.add_column("model", no_wrap=True)
@@ -248,6 +263,9 @@ def print_score_tables(result: dict, console: Console | None = None) -> None:
             cells = [_cell(stats, i, digits) for i in range(len(result["horizons_s"]))]
             table.add_row(label if j == 0 else "", model, *cells, end_section=model == MODELS[-1])
     console.print(table)
+    if result.get("unmatched_persons"):
+        ids = ", ".join(map(str, result["unmatched_persons"]))
+        console.print(f"left out: person {ids}, not found in {result['truth']}", highlight=False)
     jump = result["first_frame_jump"]
     if jump["median_mm"] is not None:
         console.print(

@@ -22,7 +22,19 @@ from typing import Any
 import numpy as np
 
 from vidforecast.errors import InputError
-from vidforecast.inputs.safe_pickle import UnloadedTorchTensor, load_pickle
+from vidforecast.inputs.frankmocap_values import (
+    MAX_AA,
+    MAX_BETA,
+    MAX_CROP,
+    MAX_PX,
+    RATIO_RANGE,
+    SCALE_RANGE,
+    checked_array,
+    checked_scalar,
+    type_name,
+)
+from vidforecast.inputs.safe_pickle import load_pickle
+from vidforecast.wording import count
 
 SUFFIX = "_prediction_result.pkl"
 N_BODY_JOINTS_IMG = 49
@@ -141,95 +153,52 @@ def _frame_indices(files: list[Path]) -> tuple[dict[Path, int], bool]:
     matches = {f: _INDEX_NAME.match(n) for f, n in names.items()}
     if all(matches.values()):
         return {f: int(m.group(1)) for f, m in matches.items()}, True
+    numbered = next((f for f, m in matches.items() if m), None)
+    if numbered is not None:  # numbering all by sorted name would shift the numbered files' frames
+        other = next(f for f, m in matches.items() if not m)
+        raise InputError(
+            numbered.parent,
+            f"mixes frame-numbered file names ({numbered.name}) with others ({other.name}), so which frame "
+            "each file is for is unknown; keep one run per folder",
+        )
     ordered = sorted(files, key=lambda f: _natural_key(names[f]))
     return {f: i for i, f in enumerate(ordered)}, False
 
 
-def _type_name(value: Any) -> str:
-    if isinstance(value, UnloadedTorchTensor):
-        return "a torch tensor"
-    return f"a {type(value).__name__}"
-
-
-def _array(
-    path: Path, where: str, value: Any, shapes: tuple[tuple[int, ...], ...], out_shape: tuple[int, ...], dtype: type
-) -> np.ndarray:
-    """``value`` as a finite numeric array of one of ``shapes``, reshaped to ``out_shape``."""
-    if isinstance(value, (list, tuple)):
-        if not any(_nested_fits(value, shape) for shape in shapes):
-            want = " or ".join(str(s) for s in shapes)
-            raise InputError(path, f"has {where} as a list that is not {want} numbers")
-        value = np.asarray(value)
-    if not isinstance(value, np.ndarray):
-        raise InputError(path, f"has {_type_name(value)} in {where} where a numeric array belongs")
-    if value.dtype.kind not in "iuf":
-        raise InputError(path, f"has a {value.dtype} array in {where} where a numeric array belongs")
-    if value.shape not in shapes:
-        want = " or ".join(str(s) for s in shapes)
-        raise InputError(path, f"has {where} of shape {value.shape}, expected {want}")
-    if value.dtype.kind == "f" and not np.isfinite(value).all():
-        raise InputError(path, f"has NaN or infinite values in {where}")
-    return value.reshape(out_shape).astype(dtype)
-
-
-def _nested_fits(value: Any, shape: tuple[int, ...]) -> bool:
-    """Whether nested lists ``value`` are exactly ``shape``, numbers at the leaves. Checked before ``np.asarray``:
-    a pickle can share one list many times over, so a 2 KB list can stand for 10^9 numbers ("billion laughs");
-    this walk stops at the first length that differs, so it visits at most the shape's few numbers."""
-    if not shape:
-        return isinstance(value, (int, float, np.generic))
-    return (
-        isinstance(value, (list, tuple)) and len(value) == shape[0] and all(_nested_fits(v, shape[1:]) for v in value)
-    )
-
-
-def _scalar(path: Path, where: str, value: Any) -> float:
-    if isinstance(value, np.ndarray) and value.size == 1 and value.dtype.kind in "iuf":
-        value = value.reshape(()).item()
-    if isinstance(value, np.generic) and value.dtype.kind in "iuf":
-        value = value.item()
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InputError(path, f"has {_type_name(value)} in {where} where a number belongs")
-    try:
-        value = float(value)
-    except OverflowError:  # an int past 1.8e308
-        raise InputError(path, f"has a {where} too large for a float") from None
-    if not np.isfinite(value):
-        raise InputError(path, f"has a NaN or infinite {where}")
-    if value <= 0:
-        raise InputError(path, f"has a non-positive {where} ({value:g})")
-    return value
+# the person dict's arrays: key -> (the shapes accepted, dtype, largest magnitude)
+_FIELDS = {
+    "pred_body_pose": (((1, 72), (72,)), np.float32, MAX_AA),
+    "pred_betas": (((1, 10), (10,)), np.float32, MAX_BETA),
+    "pred_camera": (((3,), (1, 3)), np.float64, MAX_CROP),
+    "bbox_top_left": (((2,), (1, 2)), np.float64, MAX_PX),
+}
 
 
 def _detection(path: Path, k: int, person: Any, bbox: Any) -> Detection:
     where = f"pred_output_list[{k}]"
     if not isinstance(person, dict):
-        raise InputError(path, f"has {_type_name(person)} in {where} where a person's dict belongs")
-    for key in ("pred_body_pose", "pred_betas", "pred_camera", "bbox_top_left", "bbox_scale_ratio"):
+        raise InputError(path, f"has {type_name(person)} in {where} where a person's dict belongs")
+    for key in (*_FIELDS, "bbox_scale_ratio"):
         if key not in person:
             raise InputError(path, f"has no '{key}' in {where}")
+    box = checked_array(path, f"body_bbox_list[{k}]", bbox, ((4,), (1, 4)), np.float64, MAX_PX)
+    if box[2] < 0 or box[3] < 0:
+        raise InputError(path, f"has a box of negative size in body_bbox_list[{k}] ({box[2]:g} x {box[3]:g} px)")
+    arrays = {key: checked_array(path, f"{where}['{key}']", person[key], *spec) for key, spec in _FIELDS.items()}
+    checked_scalar(path, f"weak-perspective scale s in {where}['pred_camera']", arrays["pred_camera"][0], SCALE_RANGE)
     joints_key = next((key for key in ("pred_body_joints_img", "pred_joints_img") if key in person), None)
     joints = None
     if joints_key is not None and person[joints_key] is not None:
-        joints = _array(
-            path,
-            f"{where}['{joints_key}']",
-            person[joints_key],
-            ((N_BODY_JOINTS_IMG, 3),),
-            (N_BODY_JOINTS_IMG, 3),
-            np.float64,
+        joints = checked_array(
+            path, f"{where}['{joints_key}']", person[joints_key], ((N_BODY_JOINTS_IMG, 3),), np.float64, MAX_PX
         )
     return Detection(
-        bbox_xywh=_array(path, f"body_bbox_list[{k}]", bbox, ((4,), (1, 4)), (4,), np.float64),
-        pose_aa=_array(
-            path, f"{where}['pred_body_pose']", person["pred_body_pose"], ((1, 72), (72,)), (72,), np.float32
-        ),
-        betas=_array(path, f"{where}['pred_betas']", person["pred_betas"], ((1, 10), (10,)), (10,), np.float32),
-        camera_wp=_array(path, f"{where}['pred_camera']", person["pred_camera"], ((3,), (1, 3)), (3,), np.float64),
-        bbox_top_left=_array(
-            path, f"{where}['bbox_top_left']", person["bbox_top_left"], ((2,), (1, 2)), (2,), np.float64
-        ),
-        bbox_scale_ratio=_scalar(path, f"{where}['bbox_scale_ratio']", person["bbox_scale_ratio"]),
+        bbox_xywh=box,
+        pose_aa=arrays["pred_body_pose"],
+        betas=arrays["pred_betas"],
+        camera_wp=arrays["pred_camera"],
+        bbox_top_left=arrays["bbox_top_left"],
+        bbox_scale_ratio=checked_scalar(path, f"{where}['bbox_scale_ratio']", person["bbox_scale_ratio"], RATIO_RANGE),
         joints_img=joints,
     )
 
@@ -250,15 +219,15 @@ def read_frame_file(path: Path) -> tuple[str, list[Detection]]:
 def _frame_contents(path: Path, data: Any) -> tuple[str, list[Detection]]:
     """What :func:`read_frame_file` returns, from the unpickled ``data``: each field checked before it is used."""
     if not isinstance(data, dict):
-        raise InputError(path, f"holds {_type_name(data)}, not the dict a FrankMocap prediction file holds")
+        raise InputError(path, f"holds {type_name(data)}, not the dict a FrankMocap prediction file holds")
     if "pred_output_list" not in data:
         raise InputError(path, "has no 'pred_output_list', so it is not a FrankMocap prediction file")
     demo_type = data.get("demo_type")
     if not isinstance(demo_type, (str, type(None))):  # an array would compare elementwise, a list print endlessly
-        raise InputError(path, f"has {_type_name(demo_type)} as demo_type where 'body' or 'frank' belongs")
+        raise InputError(path, f"has {type_name(demo_type)} as demo_type where 'body' or 'frank' belongs")
     outputs = data["pred_output_list"]
     if not isinstance(outputs, (list, tuple)):
-        raise InputError(path, f"has {_type_name(outputs)} as 'pred_output_list' where a list belongs")
+        raise InputError(path, f"has {type_name(outputs)} as 'pred_output_list' where a list belongs")
     if demo_type is None:  # not written by save_pred_to_pkl; guess from the keys
         first = next((p for p in outputs if isinstance(p, dict)), {})
         demo_type = "hand" if "left_hand" in first else "frank" if "pred_body_joints_img" in first else "body"
@@ -330,9 +299,8 @@ def _check_indices(files: list[Path], indices: dict[Path, int], from_names: bool
         for f in files:
             if indices[f] >= n_video_frames:
                 what = f"frame {indices[f]}" if from_names else f"file number {indices[f] + 1} in sorted order"
-                raise InputError(
-                    f, f"is for {what}, but the video has only {n_video_frames} frames (0 to {n_video_frames - 1})"
-                )
+                has = f"{count(n_video_frames, 'frame')} (0 to {n_video_frames - 1})"
+                raise InputError(f, f"is for {what}, but the video has only {has}")
 
 
 @dataclass

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from vidforecast.errors import InputError
+from vidforecast.errors import InputError, a_or_an
 
 __all__ = ["RestrictedUnpickler", "UnloadedTorchTensor", "load_pickle", "loads_pickle", "TORCH_TENSOR_NAMES"]
 
@@ -103,7 +103,7 @@ def _numpy_module(leaf: str) -> Any:
 
 def _latin1_encode(obj: Any, encoding: Any = "utf-8", errors: str = "strict") -> bytes:
     """``_codecs.encode`` as protocol-2 pickles use it: ``encode(str, 'latin1')`` -> bytes."""
-    shown = repr(encoding[:40]) if isinstance(encoding, str) else f"a {type(encoding).__name__}"  # never a long repr
+    shown = repr(encoding[:40]) if isinstance(encoding, str) else a_or_an(type(encoding).__name__)  # never long
     if not isinstance(obj, str) or shown.lower().replace("-", "") not in ("'latin1'", "'iso88591'"):
         raise _Refused(f"_codecs.encode with encoding {shown}")
     return obj.encode("latin1")
@@ -128,7 +128,7 @@ def _dims(shape: Any) -> tuple[int, ...]:
 def _plain_dtype(value: Any) -> np.dtype:
     """``value`` as a dtype without fields or subarrays: FrankMocap writes none, and they hide what arrays allocate."""
     if not isinstance(value, (np.dtype, str, bytes)):
-        raise _Refused(f"a numpy dtype described by a {type(value).__name__}")
+        raise _Refused(f"a numpy dtype described by {a_or_an(type(value).__name__)}")
     dtype = value if isinstance(value, np.dtype) else np.dtype(value)
     if dtype.fields is not None or dtype.subdtype is not None:
         raise _Refused("a structured or subarray numpy dtype")
@@ -185,7 +185,7 @@ def _check_items(u: Any, op: int) -> None:
     else:  # ADDITEMS, FROZENSET: the items since the mark
         target, keys = {}, u.stack
     if not isinstance(target, dict):
-        raise _Refused(f"item assignment into a {type(target).__name__}")
+        raise _Refused(f"item assignment into {a_or_an(type(target).__name__)}")
     _check_keys(keys)
 
 
@@ -226,7 +226,7 @@ def _resolver_table() -> dict[tuple[str, str], Callable[[RestrictedUnpickler], A
 def _text(*args: Any) -> str:
     """``builtins.str`` for text, bytes and numbers only: ``str(list)`` would spell out a shared-reference list."""
     if args and not isinstance(args[0], (str, bytes, bytearray, int, float, complex)):
-        raise _Refused(f"builtins.str of a {type(args[0]).__name__}")
+        raise _Refused(f"builtins.str of {a_or_an(type(args[0]).__name__)}")
     return str(*args)
 
 
@@ -263,7 +263,8 @@ class RestrictedUnpickler(pickle._Unpickler):
         self.bytes_left -= nbytes
         if self.bytes_left < 0:
             cap = f"the {_size(MAX_FRAME_BYTES)} of arrays and buffers one frame file may hold"
-            raise _Unsafe(f"declares {what()} ({_size(nbytes)}), beyond {cap}, so it is not loaded")
+            past = "beyond" if nbytes > MAX_FRAME_BYTES else "which with what came before takes it past"
+            raise _Unsafe(f"declares {what()} ({_size(nbytes)}), {past} {cap}, so it is not loaded")
 
     def charge_array(self, dims: tuple[int, ...], dtype: np.dtype) -> None:
         count = math.prod(dims)  # at least a byte an element: a zero-size dtype would still cost its count
@@ -272,7 +273,7 @@ class RestrictedUnpickler(pickle._Unpickler):
     # The admitted callables that allocate, each checked first.
     def reconstruct(self, subtype: Any, shape: Any, typecode: Any) -> np.ndarray:
         if subtype is not _ndarray_called:
-            raise _Refused(f"numpy's _reconstruct of a {type(subtype).__name__}")
+            raise _Refused(f"numpy's _reconstruct of {a_or_an(type(subtype).__name__)}")
         dims, dtype = _dims(shape), _plain_dtype(typecode)
         self.charge_array(dims, dtype)
         return _numpy_module("multiarray")._reconstruct(np.ndarray, dims, dtype)
@@ -283,7 +284,7 @@ class RestrictedUnpickler(pickle._Unpickler):
 
     def dtype(self, value: Any, *args: Any) -> np.dtype:
         if not isinstance(value, (str, bytes)):  # a list would be parsed as fields, a shared one without end
-            raise _Refused(f"numpy.dtype of a {type(value).__name__}")
+            raise _Refused(f"numpy.dtype of {a_or_an(type(value).__name__)}")
         return _plain_dtype(np.dtype(value, *args))
 
     def counted(self, ctor: Callable) -> Callable:
@@ -296,7 +297,7 @@ class RestrictedUnpickler(pickle._Unpickler):
             if ctor in (set, frozenset, dict, OrderedDict) and args and isinstance(args[0], (list, tuple)):
                 pairs = ctor in (dict, OrderedDict)  # dict([(key, value), ...]) hashes the first of each pair
                 _check_keys(p[0] if pairs and isinstance(p, (list, tuple)) and p else p for p in args[0])
-            what = f"{count:,} bytes in a {ctor.__name__}" if buffer else f"a {ctor.__name__} of {count:,} items"
+            what = f"{count:,} bytes in a {ctor.__name__}" if buffer else f"{a_or_an(ctor.__name__)} of {count:,} items"
             self.charge(count if buffer else count * _OBJECT_BYTES, lambda: what)
             return ctor(*args, **kwargs)
 

@@ -11,6 +11,24 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+BGR = tuple[int, int, int]
+# One colour per track id, in turn: the id label over the video and the track's paths on the top-down
+# map (topdown_map.py) take the same one, so a path on the map is found in the video by its colour.
+# None is red or green, the skeletons' colours, and all read on the video and on the map's dark ground.
+TRACK_COLOURS_BGR: tuple[BGR, ...] = (
+    (255, 191, 0),  # sky blue
+    (255, 0, 255),  # magenta
+    (0, 215, 255),  # gold
+    (0, 140, 255),  # orange
+    (180, 105, 255),  # pink
+    (255, 255, 0),  # cyan
+)
+
+
+def track_colour_bgr(track_id: int) -> BGR:
+    """The colour of track ``track_id`` (its label and its map paths)."""
+    return TRACK_COLOURS_BGR[int(track_id) % len(TRACK_COLOURS_BGR)]
+
 
 @dataclass
 class OverlayCrop:
@@ -73,9 +91,11 @@ def composite(frame_bgr: np.ndarray, overlay: np.ndarray | OverlayCrop) -> np.nd
     return out
 
 
-def draw_label(frame_bgr: np.ndarray, text: str, centre_px: tuple[float, float]) -> None:
-    """Write ``text`` in white with a dark outline, centred on a pixel, in place; kept inside the
-    frame, skipped if the pixel is not finite."""
+def draw_label(
+    frame_bgr: np.ndarray, text: str, centre_px: tuple[float, float], colour_bgr: BGR = (255, 255, 255)
+) -> None:
+    """Write ``text`` in ``colour_bgr`` (a track's, :func:`track_colour_bgr`) with a dark outline, centred
+    on a pixel, in place; kept inside the frame, skipped if the pixel is not finite."""
     if not np.all(np.isfinite(centre_px)):
         return
     h, w = frame_bgr.shape[:2]
@@ -85,4 +105,4 @@ def draw_label(frame_bgr: np.ndarray, text: str, centre_px: tuple[float, float])
     x = int(np.clip(centre_px[0] - tw / 2, 2, max(2, w - tw - 2)))
     y = int(np.clip(centre_px[1] + th / 2, th + 2, h - 3))
     cv2.putText(frame_bgr, text, (x, y), font, scale, (20, 20, 20), thick + 2, cv2.LINE_AA)
-    cv2.putText(frame_bgr, text, (x, y), font, scale, (255, 255, 255), thick, cv2.LINE_AA)
+    cv2.putText(frame_bgr, text, (x, y), font, scale, colour_bgr, thick, cv2.LINE_AA)

@@ -47,7 +47,10 @@ def read_json(path: Path, what: str) -> dict:
     """A forecast JSON's text parsed, one sentence when it cannot be read, is not JSON or has no
     ``schema_version`` (``what``: how the reading command names the file)."""
     from vidforecast.errors import InputError
+    from vidforecast.io_utils import check_regular_file
 
+    if Path(path).exists():  # a FIFO would block the read forever, a link to /dev/zero fill memory
+        check_regular_file(path, f"a {what} file")
     try:
         text = Path(path).read_text(encoding="utf-8")
     except FileNotFoundError as err:
@@ -169,14 +172,14 @@ def drop_forecasts(p: PersonForecasts, reasons: dict[str, np.ndarray]) -> tuple[
         new = np.asarray(mask, dtype=bool) & ~dropped
         if new.any():
             frames = np.asarray(p.frames)[new[np.asarray(p.frame_forecast, dtype=np.int64)]]
-            shown = f" (frames {_ranges(frames)})" if len(frames) else ""
+            shown = f" (frames {frame_ranges(frames)})" if len(frames) else ""
             plural = "s" if new.sum() > 1 else ""
             notes.append(f"person {p.person_id}: {int(new.sum())} forecast{plural} dropped{shown}: {reason}")
         dropped |= new
     return (keep_forecasts(p, ~dropped) if dropped.any() else p), notes
 
 
-def _ranges(frames: np.ndarray) -> str:
+def frame_ranges(frames: np.ndarray) -> str:
     """Sorted frame numbers as ranges: [3, 4, 5, 9] -> '3-5, 9'."""
     f = np.asarray(frames, dtype=np.int64)
     starts = np.r_[0, np.flatnonzero(np.diff(f) > 1) + 1]
@@ -184,7 +187,8 @@ def _ranges(frames: np.ndarray) -> str:
     return ", ".join(str(f[a]) if a == b else f"{f[a]}-{f[b]}" for a, b in zip(starts, ends))
 
 
-def _forecast_json(p: PersonForecasts, k: int, frames: list[int]) -> dict:
+def forecast_json(p: PersonForecasts, k: int, frames: list[int]) -> dict:
+    """Forecast ``k`` of ``p`` as one JSON entry (``vidforecast schema``), shown at ``frames``."""
     return {
         "id": int(p.steps[k]),
         "time_s": round(float(p.time_s[k]), 4),
@@ -213,7 +217,7 @@ def person_json(p: PersonForecasts, every: int = 1) -> dict:
     for f, k in zip(np.asarray(p.frames).tolist(), np.asarray(p.frame_forecast).tolist()):
         shown.setdefault(int(k), []).append(int(f))
     keep = range(0, len(p.steps), max(1, every))
-    return {"id": int(p.person_id), "forecasts": [_forecast_json(p, k, shown.get(k, [])) for k in keep]}
+    return {"id": int(p.person_id), "forecasts": [forecast_json(p, k, shown.get(k, [])) for k in keep]}
 
 
 def document(
@@ -221,6 +225,9 @@ def document(
 ) -> dict:
     for p in persons:
         check_shapes(p)
+        refused = {why: int(mask.sum()) for why, mask in refusals(p, video["width"], video["height"]).items()}
+        if any(refused.values()):  # run drops these first (drop_forecasts); a caller that did not is stopped here
+            raise ValueError(f"person {p.person_id}: forecasts no camera could show: {refused}")
     doc = {
         "schema_version": SCHEMA_VERSION,
         "video": video,

@@ -2,10 +2,12 @@
 
 What ``run`` draws over each video frame, for every person with a forecast there: the last
 observed 400 ms (every ``every``-th frame) in red, the forecast 1 s (every ``every``-th step)
-from light to dark green, and the person's track id above the head of the newest observed
-skeleton. The skeletons are drawn by :class:`~vidforecast.outputs.render.SkeletonRenderer` and
-composited with :func:`~vidforecast.outputs.composite.composite`; decoding and encoding overlap
-the drawing (:mod:`vidforecast.outputs.overlap`).
+from light to dark green, and the person's track id, in the track's colour, above the head of
+the newest observed skeleton. The skeletons are drawn by
+:class:`~vidforecast.outputs.render.SkeletonRenderer` and composited with
+:func:`~vidforecast.outputs.composite.composite`; decoding and encoding overlap
+the drawing (:mod:`vidforecast.outputs.overlap`). Where the frame has room, a top-down map of the
+ground in a corner (:mod:`vidforecast.outputs.topdown_map`) shows each person's path and forecast path.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import numpy as np
 from vidforecast import skeleton as smpl
 from vidforecast.camera import Intrinsics, project
 from vidforecast.errors import InputError
-from vidforecast.outputs.composite import composite, draw_label
+from vidforecast.outputs.composite import composite, draw_label, track_colour_bgr
 from vidforecast.outputs.render import RGBA, SkeletonRenderer, renderer_available
 
 if TYPE_CHECKING:  # types only: this module draws, it loads no model
@@ -27,6 +29,7 @@ if TYPE_CHECKING:  # types only: this module draws, it loads no model
 
     from vidforecast.forecast import PersonForecasts
     from vidforecast.outputs.composite import OverlayCrop
+    from vidforecast.outputs.topdown_map import MapInset
     from vidforecast.video import VideoInfo
 
 OBSERVED_RGBA: RGBA = (0.90, 0.08, 0.08, 1.0)
@@ -92,6 +95,7 @@ class FrameDrawer:
     steps: DrawnSteps
     intr: Intrinsics
     show_ids: bool = True
+    inset: MapInset | None = None  # the top-down map, over the skeletons
     by_frame: list[dict[int, int]] = field(init=False)
     observed: list[np.ndarray] = field(init=False)
     _last_key: tuple | None = field(init=False, default=None)
@@ -120,11 +124,33 @@ class FrameDrawer:
             self._overlay = renderer.render_crop(skeletons) if skeletons else None
             self._last_key = key
         out = composite(frame, self._overlay) if self._overlay is not None else frame
+        if self.inset is not None:  # under the labels: an id stays readable where its person is under the map
+            self.inset.draw(out, shown)
         if self.show_ids:
             for i, k in shown:  # above the head of the last observed skeleton
                 head = self.observed[i][k][-1][HEAD_JOINT] + LABEL_ABOVE_HEAD_M
-                draw_label(out, f"id {self.persons[i].person_id}", tuple(project(head, self.intr)))
+                pid = self.persons[i].person_id
+                draw_label(out, f"id {pid}", tuple(project(head, self.intr)), track_colour_bgr(pid))
         return out
+
+
+def map_inset(
+    persons: list[PersonForecasts], info: VideoInfo, intr: Intrinsics, up_camera: np.ndarray | None
+) -> MapInset | None:
+    """The top-down map for ``persons`` (the renderer's layout), None where the frame has no room or
+    there is nobody to show.
+
+    Its ground is the world of ``up_camera`` (world up in camera axes: the one the forecasts were made
+    in); without one, the up direction the people's own observed poses give, as ``run`` estimates it.
+    """
+    from vidforecast.camera_up import estimate_up, rotation_from_up
+    from vidforecast.outputs.topdown_map import build_inset
+
+    if not persons:
+        return None
+    if up_camera is None:
+        up_camera = estimate_up([np.asarray(p.observed_pose_aa)[:, -1] for p in persons]).up_camera
+    return build_inset(persons, info.width, info.height, intr.fx, intr.cx, rotation_from_up(up_camera))
 
 
 def render_video(
@@ -136,13 +162,17 @@ def render_video(
     every: int,
     progress: Progress | None,
     show_ids: bool = True,
+    draw_map: bool = True,
+    up_camera: np.ndarray | None = None,
 ) -> None:
-    """Write ``out``: every frame of ``video`` with the forecasts shown at it drawn over it."""
+    """Write ``out``: every frame of ``video`` with the forecasts shown at it drawn over it, and the
+    top-down map where ``draw_map`` and the frame has room (:func:`map_inset`)."""
     from vidforecast.outputs.overlap import WriteBehind, read_ahead
     from vidforecast.video import VideoWriter, read_frames
 
     n_observed = persons[0].observed_pose_aa.shape[1] if persons else N_OBSERVED
-    drawer = FrameDrawer(persons, DrawnSteps.every(every, n_observed), intr, show_ids)
+    inset = map_inset(persons, info, intr, up_camera) if draw_map else None
+    drawer = FrameDrawer(persons, DrawnSteps.every(every, n_observed), intr, show_ids, inset)
     task = progress.add_task("render", total=info.n_frames) if progress else None
     with (
         SkeletonRenderer(intr, smpl.PARENTS) as renderer,

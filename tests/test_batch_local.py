@@ -1,0 +1,71 @@
+"""The local engine's pool: a worker killed mid-clip or a clip over ``--timeout-s`` fails that clip
+alone, with its reason, leaves no temporary file, and the rerun finishes only what is missing."""
+
+import os
+import signal
+from pathlib import Path
+
+import pytest
+from test_batch_signals import batch_cli, clip_copies, hidden, holder, needs_render, start_batch, table_rows, wait_until
+
+from vidforecast.batch import ClipJob, sweep
+from vidforecast.io_utils import lock_path
+
+
+@needs_render
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="finding the worker's process needs /proc")
+def test_a_killed_pool_worker_fails_its_clip_only_and_the_rerun_finishes_it(tmp_path):
+    in_dir, out = clip_copies(tmp_path / "in", ["a", "b"], frames=60, broken=("c",)), tmp_path / "out"
+    proc = start_batch(in_dir, out, "--jobs", "2")
+    wait_until(proc, lambda: any(".a_forecast.mp4." in n and n.endswith(".mp4") for n in hidden(out)), "a's render")
+    worker = holder(Path(os.path.realpath(out)) / ".a_forecast.mp4.lock")
+    assert worker is not None and worker != proc.pid
+    os.kill(worker, signal.SIGKILL)
+    stdout, stderr = proc.communicate(timeout=600)
+    rows = table_rows(stdout)
+    assert proc.returncode == 1, stderr.decode()
+    assert rows["a.mp4"][2:] == ("failed", "its worker process ended mid-clip (killed by SIGKILL)")
+    assert rows["b.mp4"][2] == "done" and rows["c.mp4"][2] == "failed"
+    assert hidden(out) == [] and not (out / "a_forecast.mp4").exists()
+    code, again, err = batch_cli(in_dir, out, "--jobs", "2")
+    assert code == 1 and [r[2] for r in again.values()] == ["done", "skipped", "failed"], err
+    assert hidden(out) == []
+
+
+@needs_render
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_a_clip_over_the_time_limit_is_stopped_and_the_others_go_on(tmp_path, jobs):
+    """The full-length copies each run for longer than 3 s; the broken clip fails at once, for its own reason."""
+    in_dir, out = clip_copies(tmp_path / "in", ["a", "b"], broken=("c",)), tmp_path / "out"
+    code, rows, err = batch_cli(in_dir, out, "--jobs", jobs, "--timeout-s", "3")
+    assert code == 1, err
+    for clip in ("a.mp4", "b.mp4"):
+        assert rows[clip][2:] == ("failed", "ran over --timeout-s 3 and was stopped")
+    assert "cannot be opened as a video" in rows["c.mp4"][3]
+    assert hidden(out) == [] and not list(out.glob("*_forecast.*"))
+
+
+def test_sweep_removes_what_a_killed_clip_left_and_nothing_a_live_run_holds(tmp_path):
+    fcntl = pytest.importorskip("fcntl")
+    in_dir, out = tmp_path / "in", tmp_path / "out"
+    (in_dir / "a").mkdir(parents=True)
+    out.mkdir()
+    left = [".a_forecast.mp4.k2j3.mp4", ".a_forecast.mp4.lock", ".a_forecast.json.x9.json"]
+    left += [".a_forecast.made_from.json.q1.json", ".a_forecast.made_from.json.lock"]
+    for name in [*left, ".b_forecast.mp4.live.mp4", "a_forecast.mp4", "b_forecast.mp4"]:
+        (out / name).write_bytes(b"x")
+    (in_dir / "a" / ".mocap.partial-1234").mkdir()
+    (in_dir / "a" / ".mocap.partial-1234" / "00000_prediction_result.pkl").write_bytes(b"x")
+    held = os.open(lock_path(out / "b_forecast.mp4"), os.O_RDWR | os.O_CREAT, 0o666)  # a live run writing b
+    fcntl.flock(held, fcntl.LOCK_EX)
+    try:
+        for clip in ("a", "b"):
+            sweep(ClipJob(str(in_dir / f"{clip}.mp4"), str(out), True, None, "auto"), wait_s=0.3)
+    finally:
+        os.close(held)
+    assert sorted(p.name for p in out.iterdir()) == [".b_forecast.mp4.live.mp4", ".b_forecast.mp4.lock"] + [
+        "a_forecast.mp4",
+        "b_forecast.mp4",
+    ]
+    assert list((in_dir / "a").iterdir()) == []

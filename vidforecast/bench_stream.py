@@ -1,0 +1,103 @@
+"""``vidforecast bench``'s stream figures: the causal engine's cost per frame, one thread, estimation excluded.
+
+One frame's cost is a :meth:`~vidforecast.stream.ForecastStream.push`: its detections in, every
+person's forecast out (tracking, causal depth, the 25 fps grid, one model call for all, back to the
+camera, the checks), JSON entries made. The people are the bundled sample's longest track, copied
+side by side across the frame (each copy its own person to the tracker), so 1, 2 and 4 people move
+alike; the torch and ONNX Runtime backends run on the same frames, interleaved, medians reported.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+from rich.table import Table
+
+from vidforecast.inputs.frankmocap import Detection, load_mocap
+from vidforecast.stream import ForecastStream
+from vidforecast.tracking import track
+from vidforecast.video import probe
+
+SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
+
+
+def _shifted(det: Detection, dx_px: float) -> Detection:
+    """The detection moved sideways by ``dx_px`` in the image (box, crop and joints alike)."""
+    shift = np.array([dx_px, 0.0])
+    joints = None if det.joints_img is None else det.joints_img + np.r_[shift, 0.0]
+    return replace(
+        det,
+        bbox_xywh=det.bbox_xywh + np.r_[shift, 0.0, 0.0],
+        bbox_top_left=det.bbox_top_left + shift,
+        joints_img=joints,
+    )
+
+
+def people_frames(n_people: int, sample: Path = SAMPLE) -> tuple[list[list[Detection]], float, int, int]:
+    """Per frame, ``n_people`` copies of the sample's longest track, spread across the frame; fps, size."""
+    info = probe(sample)
+    mocap = load_mocap(sample.parent / sample.stem / "mocap", info.n_frames)
+    longest = max(track(mocap, info.fps), key=len)
+    spread = info.width / (n_people + 1)
+    centre = float(np.median([d.bbox_xywh[0] + d.bbox_xywh[2] / 2 for d in longest.detections]))
+    frames: list[list[Detection]] = [[] for _ in range(int(longest.frames[-1]) + 1)]
+    for f, det in zip(longest.frames.tolist(), longest.detections):
+        frames[f] = [_shifted(det, spread * (k + 1) - centre) for k in range(n_people)]
+    return frames, info.fps, info.width, info.height
+
+
+def _push_ms(model, frames: list[list[Detection]], fps: float, width: int, height: int) -> np.ndarray:
+    """ms per pushed frame that gave at least one forecast (the frames before 400 ms of history cost less)."""
+    import time
+
+    stream = ForecastStream(model, fps, width, height)
+    out = []
+    for f, dets in enumerate(frames):
+        t0 = time.perf_counter()
+        shown = stream.push(dets, f / fps, f)
+        _ = [s.as_json() for s in shown]
+        if shown:
+            out.append((time.perf_counter() - t0) * 1000)
+    return np.array(out)
+
+
+def bench_stream(people: tuple[int, ...] = (1, 2, 4), rounds: int = 3, weights: Path | None = None) -> dict:
+    """Median and p90 ms per frame by backend and number of people, one thread."""
+    from vidforecast.onnx_model import cached_forecaster
+    from vidforecast.weights import DEFAULT_WEIGHTS, load_model
+
+    weights = weights or DEFAULT_WEIGHTS
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        models = {"torch": load_model(weights), "onnx": cached_forecaster(weights, threads=1)}
+        result: dict = {"threads": 1, "rounds": rounds, "ms_per_frame": {}}
+        for n in people:
+            frames, fps, width, height = people_frames(n)
+            times: dict[str, list[np.ndarray]] = {name: [] for name in models}
+            for _ in range(rounds):  # interleaved, so both backends meet the same machine load
+                for name, model in models.items():
+                    times[name].append(_push_ms(model, frames, fps, width, height))
+            result["ms_per_frame"][str(n)] = {
+                name: {
+                    "median": round(float(np.median(np.concatenate(t))), 3),
+                    "p90": round(float(np.percentile(np.concatenate(t), 90)), 3),
+                }
+                for name, t in times.items()
+            }
+    finally:
+        torch.set_num_threads(threads)
+    return result
+
+
+def stream_table(result: dict) -> Table:
+    table = Table(title="stream engine: ms per frame (push to forecasts out), one thread, no estimation")
+    table.add_column("people", justify="right")
+    for name in ("torch", "onnx"):
+        table.add_column(f"{name} median / p90", justify="right")
+    for n, by_backend in result["ms_per_frame"].items():
+        table.add_row(n, *(f"{by_backend[b]['median']:.2f} / {by_backend[b]['p90']:.2f}" for b in ("torch", "onnx")))
+    return table

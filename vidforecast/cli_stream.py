@@ -1,0 +1,51 @@
+"""The ``stream`` command: the causal engine's forecasts as JSON lines, as another process (a robot's
+controller) would read them. Registered on the main app by :func:`register`; the work is
+:func:`vidforecast.stream_run.stream_video`."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import typer
+
+from vidforecast.cli_common import console, fail
+from vidforecast.errors import InputError
+
+
+def stream(
+    video: Path = typer.Argument(..., help="The video (its FrankMocap outputs beside it, or estimated on the CPU)."),
+    mocap: Path | None = typer.Option(None, help="FrankMocap output folder (default: searched beside the video)."),
+    weights: Path | None = typer.Option(None, help="Weights file (default: the shipped weights)."),
+    backend: str = typer.Option("torch", help="torch or onnx (ONNX Runtime), as for `run`."),
+    focal: float | None = typer.Option(None, help="Focal length in pixels (default sqrt(W^2 + H^2))."),
+    pitch: float | None = typer.Option(None, help="The camera's pitch in degrees (default: learnt from the people)."),
+    level: bool = typer.Option(False, "--level", help="Assume a level camera."),
+    person: list[int] | None = typer.Option(None, "--person", help="Only these track ids (repeatable)."),
+    realtime: bool = typer.Option(False, "--realtime", help="Pace the frames at the video's own frame rate."),
+) -> None:
+    """Print one JSON line per forecast (the fields of a JSON forecast entry, plus "person") as each frame's
+    detections are pushed into the causal stream engine: every line uses only the frames up to its own."""
+    from vidforecast.pipeline import RunOptions
+    from vidforecast.stream_run import stream_video
+
+    opts = RunOptions(
+        mocap_dir=mocap,
+        weights=weights,
+        backend=backend,
+        focal_px=focal,
+        pitch_deg=pitch,
+        level=level,
+        persons=tuple(person) if person else None,
+        quiet=True,
+    )
+    try:
+        stream_video(video, opts, sys.stdout, realtime, console)
+    except BrokenPipeError:  # the reader stopped (`| head`): not an error of ours
+        sys.stderr.close()
+    except InputError as err:
+        fail(str(err))
+
+
+def register(app: typer.Typer) -> None:
+    app.command("stream")(stream)

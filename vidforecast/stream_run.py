@@ -1,0 +1,117 @@
+"""The stream engine over a clip: ``run --online`` (the forecasts gathered into the same
+:class:`~vidforecast.forecast.PersonForecasts` the offline forecaster makes, so that the renderer,
+the JSON export and ``score`` take either) and ``vidforecast stream`` (one JSON line per forecast
+as each frame is pushed).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, TextIO
+
+import numpy as np
+from rich.console import Console
+
+from vidforecast.camera_up import CameraUp
+from vidforecast.forecast import PersonForecasts
+from vidforecast.inputs.frankmocap import MocapFrames, load_mocap
+from vidforecast.model import TwoChannelTransformer
+from vidforecast.online_track import DEPTH_WINDOW_S
+from vidforecast.outputs.export import frame_ranges
+from vidforecast.stream import ForecastStream, StreamForecast
+from vidforecast.video import VideoInfo, probe
+from vidforecast.wording import count, unknown_persons
+
+if TYPE_CHECKING:
+    from vidforecast.pipeline import RunOptions
+
+
+@dataclass
+class OnlineRun:
+    """What the engine made of a clip: ``persons`` (only those asked for), notes, the up direction it
+    ended with, and person id -> detections in their track."""
+
+    persons: list[PersonForecasts]
+    notes: list[str]
+    up: CameraUp
+    detections: dict[int, int] = field(default_factory=dict)
+
+
+def gather(person_id: int, shown: list[StreamForecast]) -> PersonForecasts:
+    """One person's stream forecasts, in frame order, as one :class:`PersonForecasts`: each distinct
+    forecast once (a grid step's forecast remade when a late detection filled its window: the later
+    one), every frame pointing at the one it showed last."""
+    rows: dict[int, int] = {}  # grid step -> row
+    kept: list[PersonForecasts] = []
+    frames, frame_row = [], []
+    for s in shown:
+        step = int(s.forecast.steps[0])
+        if step in rows:
+            kept[rows[step]] = s.forecast
+        else:
+            rows[step] = len(kept)
+            kept.append(s.forecast)
+        frames.append(s.frame)
+        frame_row.append(rows[step])
+    arrays = {name: np.concatenate([getattr(p, name) for p in kept]) for name in PersonForecasts.PER_FORECAST}
+    return PersonForecasts(person_id, np.array(frames), np.array(frame_row), **arrays)
+
+
+def forecast_online(
+    model: TwoChannelTransformer,
+    mocap: MocapFrames,
+    info: VideoInfo,
+    focal_px: float | None,
+    up: CameraUp | None,
+    persons: tuple[int, ...] | None = None,
+    depth_window_s: float = DEPTH_WINDOW_S,
+) -> OnlineRun:
+    """Push every video frame's detections, in order, into one :class:`ForecastStream`."""
+    stream = ForecastStream(model, info.fps, info.width, info.height, focal_px, up, depth_window_s)
+    shown: dict[int, list[StreamForecast]] = {}
+    for frame in range(info.n_frames):
+        for f in stream.push(mocap.frames.get(frame, []), frame / info.fps, frame):
+            shown.setdefault(f.person_id, []).append(f)
+    notes = [
+        f"{count(len(frames), 'forecast')} dropped (frames {frame_ranges(np.array(frames))}): {why}"
+        for why, frames in stream.dropped.items()
+    ]
+    ids = sorted(shown)
+    if (note := unknown_persons(persons, ids)) is not None:
+        notes.append(note)
+    if persons is not None:
+        ids = [i for i in ids if i in persons]
+    kept = {i: stream.detections.get(i, 0) for i in ids}
+    return OnlineRun([gather(i, shown[i]) for i in ids], notes, stream.up.up, kept)
+
+
+def stream_video(
+    video: Path, opts: RunOptions, out: TextIO, realtime: bool = False, console: Console | None = None
+) -> int:
+    """``vidforecast stream``: the engine over VIDEO's detections (found, given or estimated as for
+    ``run``), one JSON line per forecast on ``out`` as each frame is pushed; ``realtime`` paces the
+    frames at the video's own rate, as a live source would deliver them. Returns the lines written."""
+    from vidforecast.pipeline import _check_options, _find_or_estimate, _is_estimated, _load_model, given_up
+
+    console = console or Console(stderr=True)
+    _check_options(opts)
+    info = probe(video)
+    model, _ = _load_model(opts, None)
+    folder = opts.mocap_dir or _find_or_estimate(Path(video), opts, console)
+    mocap = load_mocap(folder, max(info.container_frames or 0, info.n_frames), allow_empty=_is_estimated(folder))
+    for name, reason in mocap.skipped:
+        console.print(f"[yellow]note[/yellow] skipped {Path(folder) / name}: {reason}", highlight=False)
+    stream = ForecastStream(model, info.fps, info.width, info.height, opts.focal_px, given_up(opts))
+    start, lines = time.perf_counter(), 0
+    for frame in range(info.n_frames):
+        if realtime and (wait := start + frame / info.fps - time.perf_counter()) > 0:
+            time.sleep(wait)
+        for f in stream.push(mocap.frames.get(frame, []), frame / info.fps, frame):
+            if opts.persons is None or f.person_id in opts.persons:
+                out.write(json.dumps(f.as_json(), separators=(",", ":")) + "\n")
+                lines += 1
+        out.flush()
+    return lines
