@@ -225,3 +225,20 @@ def test_forecasts_are_split_into_people_standing_still_and_moving(tmp_path):
     assert moving["by_motion"]["still"]["compared"] == [0] * 5
     still = _score(tmp_path, _still_or_moving(np.zeros(3), exact=False))
     assert still["by_motion"]["still"]["forecasts"] == 51 and still["by_motion"]["moving"]["forecasts"] == 0
+
+
+def test_a_run_scored_against_itself_as_truth_scores_the_same_and_people_are_matched(
+    sample_json, sample_score, tmp_path
+):
+    same = score_file(sample_json, truth=sample_json)
+    assert same["models"] == sample_score["models"] and same["unmatched_persons"] == []
+    doc = json.loads(sample_json.read_text())
+    doc["persons"] = doc["persons"][::-1]  # other ids in another order: matched by where they are
+    for new_id, person in enumerate(doc["persons"]):
+        person["id"] = new_id
+    other = tmp_path / "renumbered.json"
+    other.write_text(json.dumps(doc))
+    assert score_file(sample_json, truth=other)["models"] == sample_score["models"]
+    doc["persons"] = doc["persons"][:1]  # the first person has nobody to match in a run without them
+    other.write_text(json.dumps(doc))
+    assert score_file(sample_json, truth=other)["unmatched_persons"] == [0]

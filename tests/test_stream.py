@@ -57,7 +57,7 @@ def test_forecasts_up_to_a_frame_do_not_change_when_the_later_detections_are_del
 
 def crossing_with_gaps() -> MocapFrames:
     """Two people crossing at the same depth, one of them missed for 9 frames, the other for 14."""
-    a = {f: d for f, d in enumerate(walker(90, (-1.2, 1.2), (5.0, 5.0), 0.6, seed=1))}
+    a = dict(enumerate(walker(90, (-1.2, 1.2), (5.0, 5.0), 0.6, seed=1)))
     b = {f + 5: d for f, d in enumerate(walker(85, (1.2, -1.2), (5.2, 5.2), -0.6, seed=2))}
     for f in range(40, 49):
         a.pop(f)
@@ -96,6 +96,7 @@ def test_memory_stays_flat_on_a_long_stream(model):
     assert len(person._grid) == 10 and person.n_detections == 400
 
 
+@pytest.mark.slow  # two runs of the sample: minutes on a busy 2-core machine
 def test_run_online_writes_the_schema_and_scores_near_offline(tmp_path):
     from vidforecast.evaluation.score import score_file
     from vidforecast.outputs.export import validate

@@ -108,14 +108,14 @@ def _one(job: ClipJob) -> BatchRow:
     return BatchRow(video.name, "done", s.persons, s.frames_forecast, round(s.wall_s, 1), "; ".join(s.notes))
 
 
-def sweep(job: ClipJob, wait_s: float = 10.0) -> None:
+def sweep(job: ClipJob, wait_s: float = 10.0, estimates: bool = True) -> None:
     """What a clip leaves when its process is killed (it cannot unwind), removed: the temporary files
     beside each output (``.<name>.*``, as :mod:`vidforecast.io_utils` names them), their lock files
-    and a half-built estimate folder. Each output's lock is taken first, waiting up to ``wait_s`` for
-    a process still dying, so a file a live run is writing is never touched."""
+    and (``estimates``) a half-built estimate folder. Each output's lock is taken first, waiting up to
+    ``wait_s`` for a process still dying, so a file a live run is writing is never touched."""
     outs = _outputs(Path(job.video), Path(job.out_dir), job.json_out)
     for target in [*outs, record_path(outs[0])]:
-        if not _claim_within(target, wait_s):
+        if not list(target.parent.glob(f".{glob.escape(target.name)}.*")) or not _claim_within(target, wait_s):
             continue
         try:
             for tmp in target.parent.glob(f".{glob.escape(target.name)}.*"):
@@ -123,7 +123,7 @@ def sweep(job: ClipJob, wait_s: float = 10.0) -> None:
                     tmp.unlink(missing_ok=True)
         finally:
             release_output(target)  # and its lock file
-    if job.estimator != "frankmocap":  # the estimate is built beside <video dir>/<stem>/mocap, or in the user cache
+    if estimates and job.estimator != "frankmocap":  # built beside <video dir>/<stem>/mocap, or in the cache
         from vidforecast.inputs.frankmocap import mocap_dir_candidates, user_mocap_cache
 
         for target in (mocap_dir_candidates(Path(job.video))[0], user_mocap_cache(Path(job.video))):
@@ -234,6 +234,9 @@ def _plan(videos: list[Path], out_dir: Path, json_out: bool, force: bool, weight
             # absolute: a worker (a Ray worker on another machine) has its own working folder
             weights_at = os.path.abspath(weights) if weights else None
             todo.append(ClipJob(os.path.abspath(v), os.path.abspath(out_dir), json_out, weights_at, estimator))
+            # an earlier run's worker killed mid-clip may have left temporaries (no estimate folder: those
+            # have no lock that would tell a live run's apart)
+            sweep(todo[-1], wait_s=0.0, estimates=False)
     return skipped, todo
 
 

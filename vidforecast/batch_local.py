@@ -4,24 +4,25 @@ pool of worker processes on this machine.
 The pool is its own, not a ``ProcessPoolExecutor``: each worker is handed one clip at a time, so no
 clip waits in a worker's queue (after Ctrl-C or SIGTERM none starts), and a worker that is killed
 or stopped for running over ``--timeout-s`` fails its own clip only and is replaced (an executor's
-pool breaks as a whole). Ctrl-C reaches every process of the terminal's process group: workers
-ignore it, and the parent, which gets it too, stops them with SIGTERM, which unwinds each clip's
-open outputs (their temporary files are removed); what a worker that had to be killed left behind,
-:func:`vidforecast.batch.sweep` removes. Workers are forked from a fork server that has imported the
-pipeline once (quick to start, and no fork of a process running threads: the progress bar's, torch's).
+pool breaks as a whole). Workers are fresh interpreters in a session of their own, not forks: the
+terminal's Ctrl-C (sent to its foreground process group) reaches only this process, which decides,
+and nothing is forked from a process whose threads (the renderer's, the progress bar's) may hold
+locks. Stopping a worker is SIGTERM, which unwinds its clip's open outputs (their temporary files
+are removed); what a worker that had to be killed left behind, :func:`vidforecast.batch.sweep` removes.
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 from collections import deque
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
-from multiprocessing.connection import wait
+from multiprocessing.connection import Connection, wait
 
 from vidforecast import batch
 from vidforecast.batch import BatchProgress, BatchRow, ClipJob
@@ -29,13 +30,15 @@ from vidforecast.wording import count
 
 STOP_GRACE_S = 5.0  # how long a stopped worker has to unwind before it is killed
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_READY = "ready"
+_SERVE = "from vidforecast.batch_local import serve; serve()"
 
 
 @contextmanager
 def signals_deferred() -> Iterator[None]:
-    """SIGINT and SIGTERM wait until the block has run (a worker started and recorded, the workers
-    stopped and their clips swept), then act as they would have. Handlers, not a signal mask: a
-    mask holds one thread, and any other thread (the progress bar's, Ray's) would take the signal."""
+    """SIGINT and SIGTERM wait until the block has run (the workers stopped and their clips swept),
+    then act as they would have. Handlers, not a signal mask: a mask holds one thread, and any other
+    thread (the progress bar's, Ray's) would take the signal."""
     if threading.current_thread() is not threading.main_thread():  # only the main thread sets handlers
         yield
         return
@@ -54,47 +57,62 @@ def _end_by_signal(signum: int, _frame) -> None:
     raise SystemExit(128 + signum)
 
 
-def _serve(conn, threads: int) -> None:
-    """A worker: one clip at a time until told to stop (None) or stopped (SIGTERM unwinds the clip)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides what Ctrl-C does
+def serve() -> None:
+    """A worker: clips from stdin, one at a time, each row written back, until stdin ends (or says
+    None), or SIGTERM unwinds the clip. ``sys.argv[1]``: its torch threads."""
     signal.signal(signal.SIGTERM, _end_by_signal)
+    rows = Connection(os.dup(1), readable=False)
+    os.dup2(2, 1)  # what a library prints goes to stderr, not into the rows
+    jobs = Connection(os.dup(0), writable=False)
     import torch
 
-    torch.set_num_threads(threads)  # the pool's clips share the CPUs, as Ray's one-CPU tasks do
-    try:
-        while (job := conn.recv()) is not None:
-            conn.send(batch._one(job))
-    except EOFError:  # the parent is gone
-        pass
+    torch.set_num_threads(int(sys.argv[1]))  # the pool's clips share the CPUs, as Ray's one-CPU tasks do
+    rows.send(_READY)
+    with suppress(EOFError):  # the parent is gone
+        while (job := jobs.recv()) is not None:
+            rows.send(batch._one(job))
 
 
 class _Worker:
-    """A worker process and the clip it holds, if any."""
+    """A worker process, whether it has started, and the clip it holds, if any."""
 
-    def __init__(self, ctx, threads: int):
-        self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_serve, args=(child, threads), daemon=True, name="vidforecast batch worker")
-        self.proc.start()
-        child.close()
+    def __init__(self, threads: int):
+        session = {"start_new_session": True} if os.name == "posix" else {"creationflags": 0x200}  # new group
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", _SERVE, str(threads)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, **session
+        )
+        self.jobs = Connection(os.dup(self.proc.stdin.fileno()), readable=False)
+        self.conn = Connection(os.dup(self.proc.stdout.fileno()), writable=False)
+        self.proc.stdin.close()
+        self.proc.stdout.close()
+        self.ready = False
         self.job: ClipJob | None = None
         self.since = 0.0
 
     def give(self, job: ClipJob) -> None:
         self.job, self.since = job, time.monotonic()
         with suppress(OSError):  # a worker that ended meanwhile: collect() reports it
-            self.conn.send(job)
+            self.jobs.send(job)
+
+    def started(self, ready: list) -> None:
+        """Ready once it has imported the pipeline (a clip's time limit starts after that)."""
+        if self.conn in ready:
+            try:
+                self.ready = self.conn.recv() == _READY
+            except (EOFError, OSError):
+                self.proc.wait()
+                raise RuntimeError(f"a batch worker process could not start ({_how(self.proc.returncode)})") from None
 
     def collect(self, ready: list, timeout_s: float | None) -> BatchRow | None:
         """The clip's row once there is one: sent back, or failed because the worker ended or ran
         over the time; None while it works."""
         job = self.job
-        if self.conn in ready or self.proc.sentinel in ready:
+        if self.conn in ready:
             try:
                 row = self.conn.recv()
             except (EOFError, OSError):
-                self.proc.join(STOP_GRACE_S)
-                row = _failed(job, f"its worker process ended mid-clip ({_how(self.proc.exitcode)})")
-                batch.sweep(job)
+                self.stop()  # reaps it; its clip is swept
+                row = _failed(job, f"its worker process ended mid-clip ({_how(self.proc.returncode)})")
         elif timeout_s is not None and time.monotonic() - self.since > timeout_s:
             self.stop()
             row = _failed(job, f"ran over --timeout-s {timeout_s:g} and was stopped")
@@ -105,12 +123,21 @@ class _Worker:
 
     def stop(self) -> None:
         """End the worker (its clip unwinds; if it cannot in time, it is killed and swept)."""
-        self.proc.terminate()
-        self.proc.join(STOP_GRACE_S)
-        if self.proc.is_alive():
+        if self.proc.poll() is None:
+            self.proc.terminate()
+        try:
+            self.proc.wait(STOP_GRACE_S)
+        except subprocess.TimeoutExpired:
             self.proc.kill()
-            self.proc.join()
+            self.proc.wait()
+        self.jobs.close()
+        self.conn.close()
         if self.job is not None:
+            # what it started lives on in its process group (an ffmpeg encoder would write a header
+            # into the output's temporary file after the sweep): end it first
+            if hasattr(os, "killpg"):
+                with suppress(OSError):
+                    os.killpg(self.proc.pid, signal.SIGKILL)
             batch.sweep(self.job)
 
 
@@ -118,13 +145,13 @@ def _failed(job: ClipJob, reason: str) -> BatchRow:
     return BatchRow(os.path.basename(job.video), "failed", reason=reason)
 
 
-def _how(exitcode: int | None) -> str:
-    if exitcode is not None and exitcode < 0:
+def _how(returncode: int | None) -> str:
+    if returncode is not None and returncode < 0:
         try:
-            return f"killed by {signal.Signals(-exitcode).name}"
+            return f"killed by {signal.Signals(-returncode).name}"
         except ValueError:
-            return f"killed by signal {-exitcode}"
-    return f"exit code {exitcode}"
+            return f"killed by signal {-returncode}"
+    return f"exit code {returncode}"
 
 
 def run_local(
@@ -142,57 +169,45 @@ def run_local(
     _pool(todo, n, timeout_s, progress)
 
 
-def _context():
-    """A fork server that has imported the pipeline, where there is one; else spawn."""
-    if "forkserver" not in multiprocessing.get_all_start_methods():
-        return multiprocessing.get_context("spawn")
-    ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload([__name__])
-    return ctx
-
-
 def _pool(todo: list[ClipJob], n: int, timeout_s: float | None, progress: BatchProgress) -> None:
-    ctx = _context()
     threads = max(1, (os.cpu_count() or 1) // n)
     queue = deque(todo)
     workers: list[_Worker] = []
     try:
         while queue or any(w.job is not None for w in workers):
-            workers = [w for w in workers if w.proc.is_alive()]  # one that ended or was stopped is replaced
+            workers = [w for w in workers if w.proc.poll() is None]  # one that ended or was stopped is replaced
+            while len(workers) < min(n, len(queue) + sum(w.job is not None for w in workers)):
+                workers.append(_Worker(threads))
             for w in workers:
-                if w.job is None and queue:
+                if w.ready and w.job is None and queue:
                     w.give(queue.popleft())
-            while len(workers) < n and queue:
-                with signals_deferred():
-                    workers.append(_Worker(ctx, threads))
-                workers[-1].give(queue.popleft())
-            busy = [w for w in workers if w.job is not None]
-            ready = wait([w.conn for w in busy] + [w.proc.sentinel for w in busy], _wait_s(busy, timeout_s))
-            for w in busy:
-                if (row := w.collect(ready, timeout_s)) is not None:
+            watched = [w for w in workers if w.job is not None or not w.ready]
+            ready = wait([w.conn for w in watched], _wait_s(watched, timeout_s))
+            for w in watched:
+                if not w.ready:
+                    w.started(ready)
+                elif (row := w.collect(ready, timeout_s)) is not None:
                     progress.done(row)
     finally:
         with signals_deferred():
             _stop_all(workers)
 
 
-def _wait_s(busy: list[_Worker], timeout_s: float | None) -> float | None:
-    """Until the first busy worker's clip runs out of time (None: no limit)."""
-    if timeout_s is None:
+def _wait_s(watched: list[_Worker], timeout_s: float | None) -> float | None:
+    """Until the first clip runs out of time (None: no limit, or no clip yet)."""
+    started = [w.since for w in watched if w.job is not None]
+    if timeout_s is None or not started:
         return None
-    return max(0.0, min(w.since for w in busy) + timeout_s - time.monotonic()) + 0.01
+    return max(0.0, min(started) + timeout_s - time.monotonic()) + 0.01
 
 
 def _stop_all(workers: list[_Worker]) -> None:
-    """Idle workers are told to exit; busy ones (an interrupt) are stopped, all at once."""
+    """Idle workers are told to exit; busy or starting ones (an interrupt) are stopped, all at once."""
     for w in workers:
-        if w.job is None:
+        if w.ready and w.job is None:
             with suppress(OSError):  # it has ended already
-                w.conn.send(None)
-        else:
+                w.jobs.send(None)
+        elif w.proc.poll() is None:
             w.proc.terminate()
-    deadline = time.monotonic() + STOP_GRACE_S
     for w in workers:
-        w.proc.join(max(0.0, deadline - time.monotonic()))
-    for w in workers:
-        w.stop()  # a worker that did not end in time is killed, and its clip swept
+        w.stop()  # waits; one that did not end in time is killed, and its clip swept

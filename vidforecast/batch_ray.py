@@ -5,9 +5,10 @@ and shut down after it. Every worker runs what the local engine runs (:func:`vid
 in a process Ray reuses from clip to clip, so the model is loaded once per worker (the module keeps
 it), and reads and writes the same paths: inputs and outputs must be on a filesystem every machine
 shares, under the same absolute paths. At most one clip per CPU is handed to the cluster at a
-time, so a clip's time limit runs from when it starts, and after Ctrl-C or SIGTERM no queued clip
-starts: the running ones are cancelled (their workers killed) and what they left is swept
-(:func:`vidforecast.batch.sweep`). Ray is imported only here, only for ``--engine ray``.
+time, each to a worker a warm-up task has readied, so a clip's time limit runs from when it
+starts, and after Ctrl-C or SIGTERM no queued clip starts: the running ones are cancelled (their
+workers killed) and what they left is swept (:func:`vidforecast.batch.sweep`). Ray is imported
+only here, only for ``--engine ray``.
 """
 
 from __future__ import annotations
@@ -152,29 +153,31 @@ def _run_tasks(ray, todo: list[ClipJob], progress: BatchProgress, slots: int, ti
     # object ref -> (its clip, when it was handed out); (None, 0) for a warm-up, which holds a slot
     # until its worker is ready: at the start, and in place of a worker a clip's end killed
     running: dict = {warm.remote(todo[0].weights): (None, 0.0) for _ in range(min(slots, len(todo)))}
+    gone: list[ClipJob] = []  # clips whose worker was killed
     try:
         while queue or running:
             while queue and len(running) < slots:
                 job = queue.pop(0)
                 running[clip.remote(job)] = (job, time.monotonic())
             ready, _ = ray.wait(list(running), num_returns=1, timeout=_wait_s(running, timeout_s))
-            ended: list[tuple[BatchRow, bool]] = []  # each clip's row, and whether its worker is gone
-            for ref in ready:
-                job, _ = running.pop(ref)
-                if job is not None:
-                    ended.append(_row(ray, ref, job))
+            ended = [(job, *_row(ray, ref, job)) for ref in ready if (job := running.pop(ref)[0]) is not None]
             for ref, (job, since) in list(running.items()):
                 if job is not None and timeout_s is not None and time.monotonic() - since > timeout_s:
                     _cancel(ray, {ref: running.pop(ref)})
-                    ended.append((BatchRow(os.path.basename(job.video), "failed", reason=_over(timeout_s)), True))
-            for row, worker_gone in ended:
+                    ended.append((job, BatchRow(os.path.basename(job.video), "failed", reason=_over(timeout_s)), True))
+            for job, row, worker_gone in ended:
                 progress.done(row)
-                if worker_gone and queue:
-                    running[warm.remote(todo[0].weights)] = (None, 0.0)
+                if worker_gone:
+                    gone.append(job)
+                    if queue:
+                        running[warm.remote(todo[0].weights)] = (None, 0.0)
     finally:
-        if running:
-            with signals_deferred():
-                _cancel(ray, running)
+        with signals_deferred():
+            _cancel(ray, running)
+            # swept when each died, and once more now: an encoder the killed worker had just started
+            # lives on and may have made its temporary file again (it exits when its input ends)
+            for job in gone + [job for job, _ in running.values() if job is not None]:
+                batch.sweep(job, wait_s=1.0)
 
 
 def _over(timeout_s: float) -> str:
@@ -204,6 +207,8 @@ def _row(ray, ref, job: ClipJob) -> tuple[BatchRow, bool]:
 def _cancel(ray, running: dict) -> None:
     """Cancel the tasks (their workers are killed), wait for them to end, sweep what they left."""
     refs = list(running)
+    if not refs:
+        return
     for ref in refs:
         ray.cancel(ref, force=True)
     ray.wait(refs, num_returns=len(refs), timeout=STOP_GRACE_S)

@@ -288,13 +288,40 @@ def print_bench_tables(result: dict, console: Console) -> None:
     if "pipeline" in result:
         console.print(_pipeline_table(result["pipeline"]))
     if "estimator" in result:
-        e = result["estimator"]
-        c = e["clip"]
-        table = Table(
-            title=f"vidforecast estimate on a generated {c['width']}x{c['height']}, {c['fps']:g} fps clip, 1 person"
-        )
-        for col in ("ms per frame (median)", "runs", "real-time factor", "redetect every s"):
-            table.add_column(col, justify="right")
-        runs = " ".join(f"{x:.1f}" for x in e["ms_per_frame_runs"])
-        table.add_row(f"{e['ms_per_frame']:.1f}", runs, f"{e['realtime_factor']:.2f}", f"{e['redetect_every_s']:g}")
-        console.print(table)
+        console.print(_estimator_table(result["estimator"]))
+
+
+def _estimator_table(e: dict) -> Table:
+    c = e["clip"]
+    table = Table(
+        title=f"vidforecast estimate on a generated {c['width']}x{c['height']}, {c['fps']:g} fps clip, 1 person"
+    )
+    for col in ("ms per frame (median)", "runs", "real-time factor", "redetect every s"):
+        table.add_column(col, justify="right")
+    runs = " ".join(f"{x:.1f}" for x in e["ms_per_frame_runs"])
+    table.add_row(f"{e['ms_per_frame']:.1f}", runs, f"{e['realtime_factor']:.2f}", f"{e['redetect_every_s']:g}")
+    return table
+
+
+def bench_sections(weights=None) -> dict:
+    """The slower parts of ``bench`` after the configurations: name -> (measure, its table). A measure
+    returns None where it cannot run here (no estimator models, no Ray)."""
+    from vidforecast.bench_batch import batch_engines_table, bench_batch_engines
+    from vidforecast.bench_map import bench_map, map_table
+    from vidforecast.bench_memory import bench_long_clip, long_clip_table
+    from vidforecast.bench_stream import bench_stream, stream_table
+    from vidforecast.inputs.blazepose import estimator_problem
+
+    def batch_engines():
+        import importlib.util
+
+        return bench_batch_engines() if importlib.util.find_spec("ray") else None
+
+    return {
+        "pipeline": (lambda: bench_pipeline(weights=weights), _pipeline_table),
+        "estimator": (lambda: bench_estimator() if estimator_problem() is None else None, _estimator_table),
+        "stream": (lambda: bench_stream(weights=weights), stream_table),
+        "map": (lambda: bench_map(weights=weights), map_table),
+        "batch_engines": (batch_engines, batch_engines_table),
+        "long_clip": (bench_long_clip, long_clip_table),
+    }

@@ -9,6 +9,7 @@ alike; the torch and ONNX Runtime backends run on the same frames, interleaved, 
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -50,15 +51,13 @@ def people_frames(n_people: int, sample: Path = SAMPLE) -> tuple[list[list[Detec
 
 
 def _push_ms(model, frames: list[list[Detection]], fps: float, width: int, height: int) -> np.ndarray:
-    """ms per pushed frame that gave at least one forecast (the frames before 400 ms of history cost less)."""
-    import time
-
+    """ms per pushed frame that gave at least one forecast (the frames before 400 ms of history cost
+    less): the forecasts out as arrays; their JSON lines (``stream``) are the caller's and not counted."""
     stream = ForecastStream(model, fps, width, height)
     out = []
     for f, dets in enumerate(frames):
         t0 = time.perf_counter()
         shown = stream.push(dets, f / fps, f)
-        _ = [s.as_json() for s in shown]
         if shown:
             out.append((time.perf_counter() - t0) * 1000)
     return np.array(out)

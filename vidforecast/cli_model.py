@@ -256,23 +256,34 @@ def bench(
     weights: Path | None = typer.Option(None, help="Weights for the pipeline timing (default: the shipped weights)."),
     update_card: bool = typer.Option(False, help="Write the figures into the weights' model card."),
     estimator: bool = typer.Option(True, help="Also time `estimate` on a generated 720p, 30 fps clip of one person."),
+    stream: bool = typer.Option(True, help="Also time the stream engine per frame, 1, 2 and 4 people, one thread."),
+    draw_map: bool = typer.Option(
+        True, "--map/--no-map", help="Also time `run` on the sample with the map and without."
+    ),
+    batch_engines: bool = typer.Option(
+        True, help="Also time `batch` on 6 copies of the sample, --engine local --jobs 2 and ray (if installed)."
+    ),
+    long_clip: bool = typer.Option(True, help="Also measure `run`'s peak memory and time on 1- and 2-minute clips."),
 ) -> None:
     """Latency (batch 1, one thread and all threads) and batch-256 throughput of every configuration,
-    the real-time factor of `run` with and without rendering, and of the CPU pose estimator."""
-    from vidforecast.bench import bench_all, bench_estimator, bench_pipeline, print_bench_tables
-    from vidforecast.inputs.blazepose import estimator_problem
+    the real-time factor of `run` with and without rendering, and of the CPU pose estimator; the stream
+    engine's cost per frame; the map's cost; the batch engines; `run`'s memory on long clips."""
+    from vidforecast.bench import bench_all, bench_sections, print_bench_tables
 
     result = bench_all(repeats)
     print_bench_tables(result, tables_console())  # the configurations first: the pipeline timing takes a minute more
-    if pipeline:
+    wanted = {"pipeline": pipeline, "estimator": estimator, "stream": stream, "map": draw_map}
+    wanted |= {"batch_engines": batch_engines, "long_clip": long_clip}
+    for name, (measure, table) in bench_sections(weights).items():
+        if not wanted[name]:
+            continue
         try:
-            result["pipeline"] = bench_pipeline(weights=weights)
+            section = measure()
         except InputError as err:
             fail(str(err))
-        print_bench_tables({"pipeline": result["pipeline"]}, tables_console())
-    if estimator and estimator_problem() is None:
-        result["estimator"] = bench_estimator()
-        print_bench_tables({"estimator": result["estimator"]}, tables_console())
+        if section is not None:
+            result[name] = section
+            tables_console().print(table(section))
     if json_out:
         write_json_atomic(json_out, result)
     if update_card:

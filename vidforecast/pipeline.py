@@ -36,7 +36,7 @@ from vidforecast.io_utils import (
 )
 from vidforecast.model import ModelConfig, TwoChannelTransformer
 from vidforecast.motion import FPS
-from vidforecast.outputs.export import document, write_document
+from vidforecast.outputs.export import write_forecasts
 from vidforecast.run_summary import ClipSummary, PersonSummary
 from vidforecast.track_forecast import forecast_track
 from vidforecast.tracking import Track, track
@@ -249,13 +249,12 @@ def _render(
 
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
     with Progress(*columns, console=console, transient=True, disable=opts.quiet) as progress:
-        by_frame = [p.per_frame() for p in persons]  # the renderer indexes forecasts by video frame
         render_video(
             Path(video),
             Path(opts.out_video),
             info,
             intr,
-            by_frame,
+            persons,
             opts.every,
             progress,
             opts.show_ids,
@@ -276,7 +275,8 @@ def _write_json(
     """The forecasts' JSON document, with what made them: the video, the camera and the model."""
     from vidforecast.weights import sha256_of
 
-    doc = document(
+    write_forecasts(
+        Path(opts.json_out),
         video={
             "path": display_path(video),
             "fps": info.fps,
@@ -297,7 +297,6 @@ def _write_json(
         persons=persons,
         every=opts.json_every,
     )
-    write_document(Path(opts.json_out), doc)
 
 
 def run_clip(

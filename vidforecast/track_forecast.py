@@ -33,18 +33,6 @@ def world_grid(traj: Trajectory, r_cw: np.ndarray = R_CW) -> Resampled:
     return resample_to(pose_w, trans_w, traj.times_s, FPS)
 
 
-def _predict_batched(
-    model: TwoChannelTransformer, observed: torch.Tensor, missing: torch.Tensor
-) -> tuple[np.ndarray, np.ndarray]:
-    """Forecasts and recovered observations (world frame, float64) of all windows, ``BATCH`` at a time."""
-    fut, obs = [], []
-    for i in range(0, len(observed), BATCH):
-        f, o = predict(model, observed[i : i + BATCH], missing[i : i + BATCH], "model")
-        fut.append(f)
-        obs.append(o)
-    return torch.cat(fut).double().numpy(), torch.cat(obs).double().numpy()
-
-
 @dataclass
 class Windows:
     """The forecast windows of one track on its 25 fps grid: ``ends`` (K,) the grid index of each
@@ -71,11 +59,40 @@ def _windows(tr: Track, grid: Resampled, video_fps: float, n_observed: int) -> W
 
 def to_camera(motion_w: np.ndarray, intr: Intrinsics, r_cw: np.ndarray) -> tuple[np.ndarray, ...]:
     """World-frame (K, n, 75) motion -> camera-frame pose (K, n, 72), translation (K, n, 3),
-    joints (K, n, 24, 3) and their pixels (K, n, 24, 2)."""
+    joints (K, n, 24, 3) and their pixels (K, n, 24, 2), computed in float64 and kept in float32:
+    a forecast's arrays are most of a long run's memory, and float32 holds more digits than the
+    JSON's 4-5 decimals (1e-6 m at 10 m, 1e-4 px at 2000 px)."""
     k, n = motion_w.shape[:2]
     pose, trans = world_to_camera(motion_w[..., :72].reshape(-1, 72), motion_w[..., 72:].reshape(-1, 3), r_cw)
     joints = smpl.forward_kinematics_np(pose, trans).reshape(k, n, 24, 3)
-    return pose.reshape(k, n, 72), trans.reshape(k, n, 3), joints, project(joints, intr)
+    out = pose.reshape(k, n, 72), trans.reshape(k, n, 3), joints, project(joints, intr)
+    return tuple(a.astype(np.float32) for a in out)
+
+
+def _camera_arrays(
+    model: TwoChannelTransformer, grid: Resampled, w: Windows, seen: np.ndarray, intr: Intrinsics, r_cw: np.ndarray
+) -> list[np.ndarray]:
+    """Every window's recovered observation and forecast (those not ``seen`` keep their input) in the
+    camera frame, :func:`to_camera`'s arrays, made ``BATCH`` windows at a time into float32 arrays: a
+    long track's float64 intermediates at once were several times its result (830 MB of peak memory
+    for a 2-minute track)."""
+    c = model.config
+    motion = torch.from_numpy(np.concatenate([grid.pose_aa, grid.translation_m], axis=1)).float()
+    k, n, t = len(w.ends), c.n_observed, c.n_future
+    shapes = [(n, 72), (n, 3), (n, 24, 3), (n, 24, 2), (t, 72), (t, 3), (t, 24, 3), (t, 24, 2)]
+    out = [np.empty((k, *shape), np.float32) for shape in shapes]
+    for i in range(0, k, BATCH):
+        rows = slice(i, i + BATCH)
+        idx, fit = torch.from_numpy(w.idx[rows]), seen[rows]
+        obs = motion[idx].double().numpy()
+        fut = np.repeat(obs[:, -1:], t, axis=1)
+        if fit.any():
+            missing = torch.from_numpy(~grid.observed[w.idx[rows][fit]])[..., None].expand(-1, -1, c.n_params)
+            f, o = predict(model, motion[idx[fit]], missing, "model")
+            fut[fit], obs[fit] = f.double().numpy(), o.double().numpy()
+        for a, part in zip(out, to_camera(obs, intr, r_cw) + to_camera(fut, intr, r_cw)):
+            a[rows] = part
+    return out
 
 
 def forecast_track(
@@ -96,15 +113,8 @@ def forecast_track(
     if len(grid.times_s) < c.n_observed:
         return None
     w = _windows(tr, grid, info.fps, c.n_observed)
-    motion = torch.from_numpy(np.concatenate([grid.pose_aa, grid.translation_m], axis=1)).float()
     seen = grid.observed[w.idx].any(axis=1)  # windows to forecast; the others keep their input, and are dropped
-    obs_w = motion[torch.from_numpy(w.idx)].double().numpy()
-    fut_w = np.repeat(obs_w[:, -1:], c.n_future, axis=1)
-    missing = torch.from_numpy(~grid.observed[w.idx[seen]])[..., None].expand(-1, -1, 75)
-    if seen.any():
-        fut_w[seen], obs_w[seen] = _predict_batched(model, motion[torch.from_numpy(w.idx[seen])], missing)
-    obs_pose, obs_trans, obs_joints, obs_px = to_camera(obs_w, intr, r_cw)
-    pose, trans, joints, px = to_camera(fut_w, intr, r_cw)
+    obs_pose, obs_trans, obs_joints, obs_px, pose, trans, joints, px = _camera_arrays(model, grid, w, seen, intr, r_cw)
     steps = int(round(grid.times_s[0] * FPS)) + w.ends
     p = PersonForecasts(
         person_id=tr.id,

@@ -16,6 +16,7 @@ not cost a long video its other forecasts, and the note says which frames lost t
 
 from __future__ import annotations
 
+import functools
 import json
 from dataclasses import replace
 from importlib import resources
@@ -213,21 +214,31 @@ def forecast_json(p: PersonForecasts, k: int, frames: list[int]) -> dict:
 
 def person_json(p: PersonForecasts, every: int = 1) -> dict:
     """One person: every ``every``-th distinct forecast, each with the video frames that show it."""
+    shown = _frames_shown(p)
+    keep = range(0, len(p.steps), max(1, every))
+    return {"id": int(p.person_id), "forecasts": [forecast_json(p, k, shown.get(k, [])) for k in keep]}
+
+
+def _check_persons(persons: list[PersonForecasts], width: int, height: int) -> None:
+    for p in persons:
+        check_shapes(p)
+        refused = {why: int(mask.sum()) for why, mask in refusals(p, width, height).items()}
+        if any(refused.values()):  # run drops these first (drop_forecasts); a caller that did not is stopped here
+            raise ValueError(f"person {p.person_id}: forecasts no camera could show: {refused}")
+
+
+def _frames_shown(p: PersonForecasts) -> dict[int, list[int]]:
     shown: dict[int, list[int]] = {}
     for f, k in zip(np.asarray(p.frames).tolist(), np.asarray(p.frame_forecast).tolist()):
         shown.setdefault(int(k), []).append(int(f))
-    keep = range(0, len(p.steps), max(1, every))
-    return {"id": int(p.person_id), "forecasts": [forecast_json(p, k, shown.get(k, [])) for k in keep]}
+    return shown
 
 
 def document(
     video: dict, camera: dict, model: dict, forecast_fps: float, persons: list[PersonForecasts], every: int = 1
 ) -> dict:
-    for p in persons:
-        check_shapes(p)
-        refused = {why: int(mask.sum()) for why, mask in refusals(p, video["width"], video["height"]).items()}
-        if any(refused.values()):  # run drops these first (drop_forecasts); a caller that did not is stopped here
-            raise ValueError(f"person {p.person_id}: forecasts no camera could show: {refused}")
+    """The whole document as one dict (checked against the schema with each person's first entry)."""
+    _check_persons(persons, video["width"], video["height"])
     doc = {
         "schema_version": SCHEMA_VERSION,
         "video": video,
@@ -247,3 +258,40 @@ def write_document(path: Path, doc: dict) -> None:
     from vidforecast.io_utils import write_text_atomic
 
     write_text_atomic(Path(path), json.dumps(doc, separators=(",", ":")) + "\n")
+
+
+def write_forecasts(
+    path: Path,
+    video: dict,
+    camera: dict,
+    model: dict,
+    forecast_fps: float,
+    persons: list[PersonForecasts],
+    every: int = 1,
+) -> None:
+    """The same bytes as ``write_document(path, document(...))``, written entry by entry: a long clip's
+    document as Python lists would take several times the memory of its arrays (about 0.2 MB per
+    forecast), so no more than one entry is ever held. Checked like :func:`document` first."""
+    from vidforecast.io_utils import atomic_path
+
+    _check_persons(persons, video["width"], video["height"])
+    head = {"schema_version": SCHEMA_VERSION, "video": video, "camera": camera, "model": model}
+    head["forecast_fps"] = forecast_fps
+    first = [
+        {
+            "id": int(p.person_id),
+            "forecasts": [forecast_json(p, 0, _frames_shown(p).get(0, []))] if len(p.steps) else [],
+        }
+        for p in persons
+    ]
+    validate({**head, "persons": first})
+    dumps = functools.partial(json.dumps, separators=(",", ":"))
+    with atomic_path(Path(path)) as tmp, open(tmp, "w") as out:
+        out.write(dumps(head)[:-1] + ',"persons":[')
+        for i, p in enumerate(persons):
+            shown = _frames_shown(p)
+            out.write(("," if i else "") + f'{{"id":{int(p.person_id)},"forecasts":[')
+            for n, k in enumerate(range(0, len(p.steps), max(1, every))):
+                out.write(("," if n else "") + dumps(forecast_json(p, k, shown.get(k, []))))
+            out.write("]}")
+        out.write("]}\n")

@@ -80,8 +80,8 @@ class DrawnSteps:
 
 
 def _observed_joints(p: PersonForecasts, rows: list[int]) -> np.ndarray:
-    """(frames, len(rows), 24, 3) camera-frame joints of the observed frames drawn, all at once."""
-    n = len(p.frames)
+    """(forecasts, len(rows), 24, 3) camera-frame joints of the observed frames drawn, all at once."""
+    n = len(p.observed_pose_aa)
     pose = p.observed_pose_aa[:, rows].reshape(-1, 72)
     trans = p.observed_translation_m[:, rows].reshape(-1, 3)
     return smpl.forward_kinematics_np(pose, trans).reshape(n, len(rows), 24, 3)
@@ -102,7 +102,11 @@ class FrameDrawer:
     _overlay: OverlayCrop | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
-        self.by_frame = [{int(f): k for k, f in enumerate(p.frames)} for p in self.persons]
+        # frame -> the row of the forecast it shows: each distinct forecast is held once, however
+        # many frames show it (a per-frame copy of a long clip's forecasts would double run's memory)
+        self.by_frame = [
+            dict(zip(np.asarray(p.frames).tolist(), np.asarray(p.frame_forecast).tolist())) for p in self.persons
+        ]
         self.observed = [_observed_joints(p, self.steps.observed) for p in self.persons]
 
     def _skeletons(self, shown: list[tuple[int, int]]) -> list[tuple[np.ndarray, RGBA]]:
