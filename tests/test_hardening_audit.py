@@ -481,10 +481,6 @@ def test_the_json_names_a_video_that_is_not_utf8_printably(not_utf8):
     assert path.endswith("caf\\xe9.mp4")
 
 
-@pytest.mark.xfail(
-    reason="batch.print_batch_table: the clip column as errors.display_path(r.clip) (it shows U+FFFD now)",
-    strict=True,
-)
 def test_the_batch_table_names_a_clip_that_is_not_utf8_printably():
     from vidforecast.batch import BatchRow, print_batch_table
 

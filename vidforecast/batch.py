@@ -23,7 +23,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from vidforecast.batch_record import made_from, record_path, up_to_date, write_record
-from vidforecast.errors import InputError
+from vidforecast.errors import InputError, display_path
 from vidforecast.io_utils import claim_outputs, ensure_writable_folder, lock_path, release_output, same_file
 from vidforecast.outputs.overlay import require_renderer
 from vidforecast.pipeline import RUN_MODEL_SHAPE, RunOptions, default_output, run_clip
@@ -287,6 +287,11 @@ def print_batch_table(rows: list[BatchRow], console: Console) -> None:
     for r in rows:
         colour = {"done": "green", "skipped": "cyan", "failed": "red"}[r.status]
         table.add_row(
-            r.clip, str(r.persons), str(r.frames), f"{r.seconds:.1f}", f"[{colour}]{r.status}[/{colour}]", r.reason
+            display_path(r.clip),
+            str(r.persons),
+            str(r.frames),
+            f"{r.seconds:.1f}",
+            f"[{colour}]{r.status}[/{colour}]",
+            r.reason,
         )
     console.print(table)
