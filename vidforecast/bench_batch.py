@@ -71,6 +71,9 @@ def bench_batch_engines(clips: int = 6, cpus: int = 2, rounds: int = 3, sample: 
             "clips_per_min": round(60 * clips / statistics.median(w), 2),
         }
     result["ray_over_local"] = round(result["ray"]["clips_per_min"] / result["local"]["clips_per_min"], 3)
+    # each round's two runs are minutes apart at most: their ratio is the least touched by a machine
+    # whose load changes from round to round
+    result["ray_over_local_by_round"] = [round(lo / ra, 3) for lo, ra in zip(walls["local"], walls["ray"])]
     return result
 
 
@@ -84,7 +87,8 @@ def batch_engines_table(result: dict) -> Table:
     table = Table(
         title=f"vidforecast batch on {result['clips']} copies of the sample, {result['cpus']} at a time: medians "
         f"of {result['rounds']} interleaved runs each, start to exit (Ray {result['ray_version']}); "
-        f"ray / local = {result['ray_over_local']:.2f}"
+        f"ray / local = {result['ray_over_local']:.2f} (by round: "
+        f"{' '.join(f'{x:.2f}' for x in result['ray_over_local_by_round'])})"
     )
     for col in ("engine", "clips per minute", "runs (s)"):
         table.add_column(col, justify="right")
