@@ -71,6 +71,9 @@ def serve() -> None:
     with suppress(EOFError):  # the parent is gone
         while (job := jobs.recv()) is not None:
             rows.send(batch._one(job))
+    # no clip left to unwind: the parent's SIGTERM, racing this exit, must not raise inside the
+    # interpreter's shutdown (an "Exception ignored ... SystemExit" traceback on the batch's stderr)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
 class _Worker:
