@@ -216,9 +216,8 @@ def _local_linear(
     """Gaussian-weighted local line through the ``use`` samples within +-half, read at each t (or the last)."""
     lo, hi = _windows(t, half)
     out = np.full(x.shape, np.nan)
-    for i, (a, b) in enumerate(zip(lo, hi)):
-        if only_last and i < len(t) - 1:
-            continue
+    for i in range(max(len(t) - 1, 0) if only_last else 0, len(t)):
+        a, b = lo[i], hi[i]
         keep = use[a:b]
         dt, xi = t[a:b][keep] - t[i], x[a:b][keep]
         if dt.size == 0:
