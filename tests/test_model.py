@@ -16,6 +16,10 @@ from vidforecast.model import (
 )
 
 
+# the 2CH-TR configurations (the siMLPe peer has its own tests, tests/test_simlpe.py)
+TRANSFORMERS = {name: c for name, c in CONFIGS.items() if isinstance(c, ModelConfig)}
+
+
 def build(name: str = "tiny", seed: int = 0, **overrides) -> TwoChannelTransformer:
     torch.manual_seed(seed)
     config = CONFIGS[name]
@@ -32,7 +36,7 @@ def randomise_decoders(model: TwoChannelTransformer) -> None:
 
 
 def report_parameter_counts() -> dict[str, int]:
-    counts = {name: count_parameters(TwoChannelTransformer(c)) for name, c in CONFIGS.items()}
+    counts = {name: count_parameters(TwoChannelTransformer(c)) for name, c in TRANSFORMERS.items()}
     for name, n in counts.items():
         print(f"{name}: {n:,d} parameters")
     return counts
@@ -46,7 +50,7 @@ def test_parameter_counts():
     assert all(n > 0 for n in counts.values())
 
 
-@pytest.mark.parametrize("name", sorted(CONFIGS))
+@pytest.mark.parametrize("name", sorted(TRANSFORMERS))
 def test_shapes(name):
     model = build(name).eval()
     c = model.config

@@ -95,7 +95,7 @@ def test_train_init_fine_tunes_given_weights_and_the_card_says_so(one_core, tmp_
 
 def test_train_command_writes_the_h36m_expmap_card(one_core, tmp_path):
     out, card = _train(tmp_path, "--task", "h36m-expmap", "--h36m", str(_h36m_folder(tmp_path / "h36m")))
-    assert card["model"] == MODEL_DESCRIPTIONS["h36m-expmap"] and "99 values" in card["model"]
+    assert card["model"] == MODEL_DESCRIPTIONS["h36m-expmap"].format(name="2CH-TR") and "99 values" in card["model"]
     assert card["splits"] == SPLITS["h36m-expmap"] and card["splits"].startswith("train: Human3.6M S1,")
     assert card["config_name"] == "tiny" and card["training"]["steps"] == 3
     assert card["training"]["recipe"]["occlusion_share"] == 0.0  # exp-map windows are never occluded
@@ -108,7 +108,7 @@ def test_train_command_writes_the_h36m_expmap_card(one_core, tmp_path):
 def test_the_shipped_card_describes_the_translation_aware_model():
     card = json.loads((Path(__file__).resolve().parents[1] / "weights" / "2chtr_smpl_trans.json").read_text())
     assert card["training"]["recipe"]["task"] == "smpl"
-    assert card["model"] == MODEL_DESCRIPTIONS["smpl"] and card["splits"] == SPLITS["smpl"]
+    assert card["model"] == MODEL_DESCRIPTIONS["smpl"].format(name="2CH-TR") and card["splits"] == SPLITS["smpl"]
 
 
 def test_command_line_choices_match_the_code():

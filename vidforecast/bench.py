@@ -14,7 +14,7 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
-from vidforecast.model import CONFIGS, DEFAULT_CONFIG, TwoChannelTransformer, count_parameters
+from vidforecast.model import CONFIGS, DEFAULT_CONFIG, TwoChannelTransformer, build_model, count_parameters
 
 
 def _times_ms(fn, repeats: int, warmup: int = 20) -> np.ndarray:
@@ -30,7 +30,7 @@ def _times_ms(fn, repeats: int, warmup: int = 20) -> np.ndarray:
 
 def bench_model(config_name: str, repeats: int = 300) -> dict:
     """Batch-1 latency on one thread and on all threads; forecasts per second at batch 256."""
-    model = TwoChannelTransformer(CONFIGS[config_name]).eval()
+    model = build_model(CONFIGS[config_name]).eval()
     c = model.config
     x1 = torch.randn(1, c.n_frames, c.n_params) * 0.3
     x256 = torch.randn(256, c.n_frames, c.n_params) * 0.3

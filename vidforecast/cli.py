@@ -35,6 +35,13 @@ class Backend(str, Enum):
     ONNX = "onnx"
 
 
+class RunModel(str, Enum):
+    """``run --model``: which shipped forecaster (the keys of ``vidforecast.pipeline.RUN_WEIGHTS``)."""
+
+    TWO_CHANNEL = "2chtr"
+    SIMLPE = "simlpe"
+
+
 ESTIMATOR_OPT = typer.Option(
     Estimator.AUTO,
     help="auto: FrankMocap outputs when found beside the video, else estimate on the CPU (BlazePose); "
@@ -67,6 +74,12 @@ RUN_OPTS = {
         help="Forecast causally, frame by frame, as a robot would (the stream engine: each forecast uses only "
         "the detections up to its frame); the default sees each whole track.",
     ),
+    "model": typer.Option(
+        RunModel.TWO_CHANNEL,
+        "--model",
+        help="2chtr: the 2CH-TR (default); simlpe: the siMLPe peer, trained on clean mocap (see docs/results.md). "
+        "--weights overrides either.",
+    ),
     "draw_map": typer.Option(
         True, "--map/--no-map", help="Draw a top-down map of where people go and will go (where the frame has room)."
     ),
@@ -97,6 +110,7 @@ def run(
     backend: Backend = RUN_OPTS["backend"],
     online: bool = RUN_OPTS["online"],
     draw_map: bool = RUN_OPTS["draw_map"],
+    model: RunModel = RUN_OPTS["model"],
 ) -> None:
     """Forecast the next second of every person in VIDEO (from its FrankMocap outputs, or estimated on the CPU)."""
     from vidforecast.pipeline import RunOptions, default_output, run_clip
@@ -122,6 +136,7 @@ def run(
         backend=backend.value,
         online=online,
         draw_map=draw_map,
+        model=model.value,
     )
     try:
         s = run_clip(video, opts, console)

@@ -92,6 +92,7 @@ class TrainModel(str, Enum):
     PAPER = "paper"
     SMALL = "small"
     TINY = "tiny"
+    SIMLPE = "simlpe"
 
 
 class TrainTask(str, Enum):
@@ -207,39 +208,43 @@ def evaluate(
         EvalProtocol.SMPL, help="smpl (held-out SMPL + translation splits), h36m-euler or h36m-3d."
     ),
     data: Path | None = typer.Option(None, help="Human3.6M subject folder for the h36m protocols (e.g. .../h36m/S11)."),
+    peer: Path | None = typer.Option(
+        None, help="Weights of a peer forecaster scored beside them (default: the shipped siMLPe of the protocol)."
+    ),
+    with_peer: bool = typer.Option(True, "--with-peer/--no-peer", help="Score the peer forecaster too."),
 ) -> None:
-    """Held-out errors of 2CH-TR against zero-velocity (and damped constant velocity), clean and occluded;
-    or the Human3.6M benchmark protocols on one subject."""
-    from vidforecast.weights import DEFAULT_WEIGHTS, H36M_WEIGHTS, load_model
+    """Held-out errors of 2CH-TR (and the siMLPe peer) against zero-velocity (and damped constant velocity),
+    clean and occluded; or the Human3.6M benchmark protocols on one subject."""
+    from vidforecast.weights import DEFAULT_WEIGHTS, H36M_WEIGHTS, PEER_H36M_WEIGHTS, PEER_WEIGHTS
 
-    if protocol is not EvalProtocol.SMPL:
-        from vidforecast.evaluation import protocols as h36m
+    smpl = protocol is EvalProtocol.SMPL
+    if not smpl and data is None:
+        fail(f"--protocol {protocol.value} needs --data SUBJECT_DIR (a folder of <action>_<1,2>.txt files)")
+    path = weights or (DEFAULT_WEIGHTS if smpl else H36M_WEIGHTS)
+    peer_path = (peer or (PEER_WEIGHTS if smpl else PEER_H36M_WEIGHTS)) if with_peer else None
+    try:
+        models, notes = _evaluated_models([(path, weights is not None), (peer_path, peer is not None)], smpl=smpl)
+        if smpl:
+            from vidforecast.evaluation.evaluate import evaluate as run_eval
+            from vidforecast.evaluation.report import print_tables
 
-        if data is None:
-            fail(f"--protocol {protocol.value} needs --data SUBJECT_DIR (a folder of <action>_<1,2>.txt files)")
-        forecasters = {"zero-velocity": h36m.zero_velocity_forecaster}
-        path = weights or H36M_WEIGHTS
-        try:
-            if weights is not None or H36M_WEIGHTS.exists():
-                forecasters = {"2CH-TR": h36m.load_forecaster(path), **forecasters}
-            else:
-                console.print(
-                    f"[yellow]note[/yellow] {H36M_WEIGHTS} is not there yet: zero-velocity only", soft_wrap=True
-                )
-            result = h36m.evaluate_protocol(protocol.value, data, forecasters)
-        except InputError as err:
-            fail(str(err))
-        h36m.print_table(result, tables_console())
-    else:
-        from vidforecast.evaluation.evaluate import evaluate as run_eval
-        from vidforecast.evaluation.report import print_tables
+            if not models:
+                raise InputError(path, "is missing: the smpl protocol needs SMPL + translation weights")
+            result = run_eval(models[0], cache_dir, peers=models[1:])
+            print_tables(result, tables_console())
+        else:
+            from vidforecast.evaluation import protocols as h36m
+            from vidforecast.evaluation.evaluate import named_models
 
-        path = weights or DEFAULT_WEIGHTS
-        try:
-            result = run_eval(load_model(path), cache_dir)
-        except InputError as err:
-            fail(str(err))
-        print_tables(result, tables_console())
+            forecasters = {name: h36m.model_forecaster(m) for name, m in named_models(models).items()}
+            result = h36m.evaluate_protocol(
+                protocol.value, data, {**forecasters, "zero-velocity": h36m.zero_velocity_forecaster}
+            )
+            h36m.print_table(result, tables_console())
+    except InputError as err:
+        fail(str(err))
+    for note in notes:
+        console.print(f"[yellow]note[/yellow] {note}", soft_wrap=True)
     if json_out:
         write_json_atomic(json_out, result)
     if update_card:
@@ -247,6 +252,25 @@ def evaluate(
 
         key = "evaluation" if protocol is EvalProtocol.SMPL else f"evaluation_{protocol.value}"
         set_card_entry(path, key, result)
+
+
+def _evaluated_models(paths: list[tuple[Path | None, bool]], smpl: bool) -> tuple[list, list[str]]:
+    """The model and its peer (each a path and whether the user named it), loaded for the protocol's
+    window shape; a shipped file not there yet is left out with a note, printed after the tables (a
+    file the user named must exist)."""
+    from vidforecast.evaluation.protocols import H36M_SHAPE
+    from vidforecast.weights import load_model
+
+    expect = None if smpl else H36M_SHAPE
+    models, notes = [], []
+    for p, named in paths:
+        if p is None:
+            continue
+        if not p.exists() and not named:
+            notes.append(f"{p} is not there yet: left out of the tables")
+            continue
+        models.append(load_model(p, expect=expect or (models[0].config if models else None)))
+    return models, notes
 
 
 def bench(

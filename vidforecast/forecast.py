@@ -14,7 +14,7 @@ import torch
 from torch import Tensor
 
 from vidforecast.canonical import CanonicalFrame, frame_at, from_canonical, to_canonical
-from vidforecast.model import TwoChannelTransformer, pad_observation
+from vidforecast.model import ForecastModel, pad_observation
 
 Recovery = Literal["model", "linear", "hold"]
 
@@ -129,7 +129,7 @@ def prepare(observed: Tensor, n_future: int, missing: Tensor | None = None) -> P
 
 
 @torch.no_grad()
-def recover(model: TwoChannelTransformer, observed: Tensor, missing: Tensor) -> Tensor:
+def recover(model: ForecastModel, observed: Tensor, missing: Tensor) -> Tensor:
     """The observation (B, N, 75) with its missing values replaced by the model's reconstruction
     of the prefix, from a first pass on the interpolated input (training uses the same path)."""
     first = prepare(observed, model.config.n_future, missing)
@@ -139,7 +139,7 @@ def recover(model: TwoChannelTransformer, observed: Tensor, missing: Tensor) -> 
 
 @torch.no_grad()
 def predict(
-    model: TwoChannelTransformer,
+    model: ForecastModel,
     observed: Tensor,
     missing: Tensor | None = None,
     recovery: Recovery = "model",

@@ -9,7 +9,15 @@ from rich.console import Console
 from rich.table import Table
 
 from vidforecast import __version__
-from vidforecast.model import CONFIGS, DEFAULT_CONFIG, TwoChannelTransformer, count_parameters
+from vidforecast.model import (
+    ARCHITECTURE_NAMES,
+    CONFIGS,
+    DEFAULT_CONFIG,
+    ModelConfig,
+    architecture_of,
+    build_model,
+    count_parameters,
+)
 from vidforecast.weights import DEFAULT_WEIGHTS, read_card
 
 
@@ -19,19 +27,20 @@ def print_info(console: Console) -> None:
         f"device {'cuda' if torch.cuda.is_available() else 'cpu'})"
     )
     table = Table(title="model configurations")
-    for col in ("name", "P", "N", "T'", "D", "heads", "layers/channel", "d_ff", "parameters"):
+    for col in ("name", "model", "P", "N", "T'", "D", "heads", "layers", "d_ff", "parameters"):
         table.add_column(col, justify="right")
     for name, c in CONFIGS.items():
-        n = count_parameters(TwoChannelTransformer(c))
+        n = count_parameters(build_model(c))
+        # the siMLPe peer has blocks (one T x T layer each) where the 2CH-TR has attention layers
+        shape = (
+            (c.d_model, c.n_heads, f"{c.n_layers}/channel", c.d_ff)
+            if isinstance(c, ModelConfig)
+            else ("-", "-", c.n_blocks, "-")
+        )
         table.add_row(
             name + (" (default)" if name == DEFAULT_CONFIG else ""),
-            str(c.n_params),
-            str(c.n_observed),
-            str(c.n_future),
-            str(c.d_model),
-            str(c.n_heads),
-            str(c.n_layers),
-            str(c.d_ff),
+            ARCHITECTURE_NAMES[architecture_of(c)],
+            *(str(v) for v in (c.n_params, c.n_observed, c.n_future, *shape)),
             f"{n:,}",
         )
     console.print(table)

@@ -22,6 +22,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from vidforecast.simlpe import SiMLPe, SiMLPeConfig
+
 
 @dataclass(frozen=True)
 class ModelConfig:
@@ -51,12 +53,14 @@ class ModelConfig:
 
 # The paper reports 2.6M parameters but not D, H or L; "paper" is our choice near that.
 # "small" and "tiny" are sized for batch-1 CPU inference on one thread (< 2 ms, < 1.5 ms).
-CONFIGS: dict[str, ModelConfig] = {
+# "simlpe" is the peer forecaster (``vidforecast.simlpe``), the paper's 48 blocks.
+CONFIGS: dict[str, ModelConfig | SiMLPeConfig] = {
     "paper": ModelConfig(d_model=128, n_heads=8, n_layers=6, d_ff=512),  # 2.41M params (P=75)
     # No dropout in the CPU-sized configs: on CPU its random masks cost half a training step,
     # and with ~0.5M frames of mocap plus mirroring and occlusion these models underfit first.
     "small": ModelConfig(d_model=80, n_heads=2, n_layers=2, d_ff=320, dropout=0.0),  # 329k
     "tiny": ModelConfig(d_model=64, n_heads=2, n_layers=2, d_ff=128, dropout=0.0),  # 148k
+    "simlpe": SiMLPeConfig(),  # 80k
 }
 DEFAULT_CONFIG = "small"  # the shipped weights' configuration
 
@@ -172,3 +176,24 @@ def pad_observation(observed: Tensor, n_future: int) -> Tensor:
 def count_parameters(model: nn.Module) -> int:
     """Number of trainable parameters."""
     return sum(p.numel() for p in model.parameters() if p.requires_grad)
+
+
+# Every forecaster reads the padded window (B, T, P) and writes (B, T, P); ``config`` has
+# n_params, n_observed, n_future and n_frames. The weights file names the architecture.
+ForecastConfig = ModelConfig | SiMLPeConfig
+ForecastModel = TwoChannelTransformer | SiMLPe
+ARCHITECTURES: dict[str, tuple[type, type]] = {
+    "2chtr": (ModelConfig, TwoChannelTransformer),
+    "simlpe": (SiMLPeConfig, SiMLPe),
+}
+ARCHITECTURE_NAMES = {"2chtr": "2CH-TR", "simlpe": "siMLPe"}
+
+
+def architecture_of(config: ForecastConfig) -> str:
+    """The ARCHITECTURES key of a configuration."""
+    return next(name for name, (config_type, _) in ARCHITECTURES.items() if isinstance(config, config_type))
+
+
+def build_model(config: ForecastConfig) -> ForecastModel:
+    """A fresh forecaster of the configuration's architecture."""
+    return ARCHITECTURES[architecture_of(config)][1](config)

@@ -29,7 +29,7 @@ from torch import Tensor
 
 from vidforecast.errors import InputError
 from vidforecast.io_utils import atomic_path, check_not_overwriting, check_output_file, ensure_writable_folder
-from vidforecast.model import ModelConfig, TwoChannelTransformer
+from vidforecast.model import ForecastModel, ModelConfig, architecture_of
 
 FORMAT = "vidforecast-2chtr-onnx-v1"
 INPUT, OUTPUT = "x", "x_hat"
@@ -66,7 +66,7 @@ def layout(config: ModelConfig) -> dict:
     }
 
 
-def export_onnx(model: TwoChannelTransformer, path: Path, metadata: dict) -> Path:
+def export_onnx(model: ForecastModel, path: Path, metadata: dict) -> Path:
     """Write ``model`` to ``path`` as ONNX (batch axis dynamic; eval mode) with ``metadata`` (values
     JSON-encoded unless strings) plus its format, configuration and layout in ``metadata_props``.
 
@@ -76,6 +76,7 @@ def export_onnx(model: TwoChannelTransformer, path: Path, metadata: dict) -> Pat
     props = {
         **{k: v if isinstance(v, str) else json.dumps(v) for k, v in metadata.items()},
         "format": FORMAT,
+        "architecture": architecture_of(c),
         "config": json.dumps(asdict(c)),
         "layout": json.dumps(layout(c)),
     }
@@ -120,7 +121,7 @@ def card_metadata(weights: Path, sha256: str | None = None) -> dict:
     }
 
 
-def export_weights(weights: Path, target: Path) -> tuple[TwoChannelTransformer, dict]:
+def export_weights(weights: Path, target: Path) -> tuple[ForecastModel, dict]:
     """``export-model``: the weights file (checked as ``run`` checks it) written to ``target`` as ONNX.
     Every problem is one sentence before anything is written; returns the model and the metadata."""
     from vidforecast.weights import card_path, load_model

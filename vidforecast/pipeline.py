@@ -34,7 +34,7 @@ from vidforecast.io_utils import (
     ensure_writable_folder,
     release_output,
 )
-from vidforecast.model import ModelConfig, TwoChannelTransformer
+from vidforecast.model import ARCHITECTURE_NAMES, ForecastModel, ModelConfig, architecture_of
 from vidforecast.motion import FPS
 from vidforecast.outputs.export import write_forecasts
 from vidforecast.run_summary import ClipSummary, PersonSummary
@@ -74,6 +74,7 @@ class RunOptions:
     level: bool = False
     backend: str = "torch"  # what runs the 2CH-TR: torch | onnx (ONNX Runtime, vidforecast.onnx_model)
     online: bool = False  # the causal stream engine (vidforecast.stream) instead of whole tracks at once
+    model: str = "2chtr"  # the shipped forecaster used without --weights: a key of RUN_WEIGHTS
 
 
 def default_output(video: Path, out_dir: Path | None = None, suffix: str = ".mp4") -> Path:
@@ -121,12 +122,12 @@ def _check_outputs(opts: RunOptions, video: Path | None = None) -> None:
     claim_outputs([out for out, _ in outs])
 
 
-def _load_model(opts: RunOptions, model: TwoChannelTransformer | None) -> tuple[TwoChannelTransformer, Path]:
+def _load_model(opts: RunOptions, model: ForecastModel | None) -> tuple[ForecastModel, Path]:
     """The model (``model`` if given, e.g. by ``bench``) and its weights file, checked for the
     run's window before any FrankMocap pickle is read."""
-    from vidforecast.weights import DEFAULT_WEIGHTS, load_model
+    from vidforecast.weights import load_model, run_weights
 
-    weights = Path(opts.weights) if opts.weights else DEFAULT_WEIGHTS
+    weights = Path(opts.weights) if opts.weights else run_weights(opts.model)
     if model is None and opts.backend == "onnx":  # the same weights, exported once to a cache, in ONNX Runtime
         from vidforecast.onnx_model import cached_forecaster
 
@@ -186,7 +187,7 @@ def camera_up_of(trajectories: list[Trajectory], opts: RunOptions) -> CameraUp:
 
 
 def _forecast_all(
-    model: TwoChannelTransformer, tracks: list[Track], info: VideoInfo, intr: Intrinsics, opts: RunOptions
+    model: ForecastModel, tracks: list[Track], info: VideoInfo, intr: Intrinsics, opts: RunOptions
 ) -> tuple[list[PersonForecasts], list[str], CameraUp]:
     """Every track's forecasts, notes (each track too short to forecast, each forecast dropped) and
     the camera's up direction they were made with."""
@@ -205,7 +206,7 @@ def _forecast_all(
 
 
 def _forecast(
-    model: TwoChannelTransformer,
+    model: ForecastModel,
     mocap: MocapFrames,
     info: VideoInfo,
     intr: Intrinsics,
@@ -268,13 +269,15 @@ def _write_json(
     opts: RunOptions,
     info: VideoInfo,
     intr: Intrinsics,
-    weights: Path,
+    made_by: tuple[ForecastModel, Path],
     persons: list[PersonForecasts],
     up: CameraUp,
 ) -> None:
-    """The forecasts' JSON document, with what made them: the video, the camera and the model."""
+    """The forecasts' JSON document, with what made them: the video, the camera and the model
+    (``made_by``: the forecaster and its weights file)."""
     from vidforecast.weights import sha256_of
 
+    model, weights = made_by
     write_forecasts(
         Path(opts.json_out),
         video={
@@ -292,7 +295,11 @@ def _write_json(
             "focal_source": "--focal" if opts.focal_px else "default sqrt(W^2 + H^2)",
             **up.as_dict(),
         },
-        model={"name": "2CH-TR", "weights": str(weights), "sha256": sha256_of(weights)},
+        model={
+            "name": ARCHITECTURE_NAMES[architecture_of(model.config)],
+            "weights": str(weights),
+            "sha256": sha256_of(weights),
+        },
         forecast_fps=FPS,
         persons=persons,
         every=opts.json_every,
@@ -300,7 +307,7 @@ def _write_json(
 
 
 def run_clip(
-    video: Path, opts: RunOptions, console: Console | None = None, model: TwoChannelTransformer | None = None
+    video: Path, opts: RunOptions, console: Console | None = None, model: ForecastModel | None = None
 ) -> ClipSummary:
     """Run every stage on one video; raises :class:`InputError` on bad input (nothing half-written)."""
     console = console or Console(stderr=True)
@@ -316,7 +323,7 @@ def run_clip(
 
 
 def _run_checked(
-    video: Path, opts: RunOptions, console: Console, model: TwoChannelTransformer | None, start: float
+    video: Path, opts: RunOptions, console: Console, model: ForecastModel | None, start: float
 ) -> ClipSummary:
     summary = ClipSummary(video=str(video))
     with summary.stage("load"):
@@ -346,6 +353,6 @@ def _run_checked(
             _render(video, opts, info, intr, persons, up, console)
     if opts.json_out is not None:
         with summary.stage("json"):
-            _write_json(video, opts, info, intr, weights, persons, up)
+            _write_json(video, opts, info, intr, (model, weights), persons, up)
     summary.wall_s = time.perf_counter() - start
     return summary

@@ -28,7 +28,7 @@ from vidforecast.camera import Intrinsics
 from vidforecast.camera_up import LEVEL_UP, MIN_SAMPLES, CameraUp, estimate_up
 from vidforecast.forecast import PersonForecasts, predict
 from vidforecast.inputs.frankmocap import Detection
-from vidforecast.model import TwoChannelTransformer
+from vidforecast.model import ForecastModel
 from vidforecast.motion import FPS
 from vidforecast.online_track import DEPTH_WINDOW_S, OnlineTrack, Window
 from vidforecast.outputs.export import forecast_json, refusals
@@ -88,7 +88,7 @@ class ForecastStream:
 
     def __init__(
         self,
-        model: TwoChannelTransformer,
+        model: ForecastModel,
         fps: float,
         width: int,
         height: int,

@@ -18,7 +18,7 @@ from rich.console import Console
 from vidforecast.camera_up import CameraUp
 from vidforecast.forecast import PersonForecasts
 from vidforecast.inputs.frankmocap import MocapFrames, load_mocap
-from vidforecast.model import TwoChannelTransformer
+from vidforecast.model import ForecastModel
 from vidforecast.online_track import DEPTH_WINDOW_S
 from vidforecast.outputs.export import frame_ranges
 from vidforecast.stream import ForecastStream, StreamForecast
@@ -61,7 +61,7 @@ def gather(person_id: int, shown: list[StreamForecast]) -> PersonForecasts:
 
 
 def forecast_online(
-    model: TwoChannelTransformer,
+    model: ForecastModel,
     mocap: MocapFrames,
     info: VideoInfo,
     focal_px: float | None,

@@ -16,7 +16,7 @@ import torch
 from vidforecast import skeleton as smpl
 from vidforecast.camera import Intrinsics, project
 from vidforecast.forecast import PersonForecasts, predict
-from vidforecast.model import TwoChannelTransformer
+from vidforecast.model import ForecastModel
 from vidforecast.motion import FPS
 from vidforecast.outputs.export import drop_forecasts, refusals
 from vidforecast.tracking import Track
@@ -70,7 +70,7 @@ def to_camera(motion_w: np.ndarray, intr: Intrinsics, r_cw: np.ndarray) -> tuple
 
 
 def _camera_arrays(
-    model: TwoChannelTransformer, grid: Resampled, w: Windows, seen: np.ndarray, intr: Intrinsics, r_cw: np.ndarray
+    model: ForecastModel, grid: Resampled, w: Windows, seen: np.ndarray, intr: Intrinsics, r_cw: np.ndarray
 ) -> list[np.ndarray]:
     """Every window's recovered observation and forecast (those not ``seen`` keep their input) in the
     camera frame, :func:`to_camera`'s arrays, made ``BATCH`` windows at a time into float32 arrays: a
@@ -96,7 +96,7 @@ def _camera_arrays(
 
 
 def forecast_track(
-    model: TwoChannelTransformer,
+    model: ForecastModel,
     tr: Track,
     traj: Trajectory,
     info: VideoInfo,

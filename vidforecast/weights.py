@@ -16,7 +16,7 @@ from safetensors.torch import load_file, save_file
 
 from vidforecast.errors import InputError, a_or_an
 from vidforecast.io_utils import atomic_path, check_regular_file, write_text_atomic
-from vidforecast.model import ModelConfig, TwoChannelTransformer
+from vidforecast.model import ARCHITECTURES, ForecastConfig, ForecastModel, ModelConfig, architecture_of, build_model
 
 
 def _weights_dir() -> Path:
@@ -30,7 +30,24 @@ def _weights_dir() -> Path:
 WEIGHTS_DIR = _weights_dir()
 DEFAULT_WEIGHTS = WEIGHTS_DIR / "2chtr_smpl_trans.safetensors"
 H36M_WEIGHTS = WEIGHTS_DIR / "2chtr_h36m.safetensors"  # the P = 99 exp-map model of the benchmark
+# The peer forecaster (siMLPe), trained on the same windows with the same budget as the 2CH-TR weights
+# `2chtr_smpl_trans_mocap` (clean mocap) and `2chtr_h36m`.
+PEER_WEIGHTS = WEIGHTS_DIR / "simlpe_smpl_trans.safetensors"
+PEER_H36M_WEIGHTS = WEIGHTS_DIR / "simlpe_h36m.safetensors"
 FORMAT = "vidforecast-2chtr-v1"
+RUN_WEIGHTS = {
+    "2chtr": DEFAULT_WEIGHTS,
+    "simlpe": PEER_WEIGHTS,
+}  # `run --model`: the shipped SMPL + translation weights
+
+
+def run_weights(model: str) -> Path:
+    """The shipped weights `run --model MODEL` uses; one sentence for a name that is not one."""
+    if model not in RUN_WEIGHTS:
+        raise InputError(None, f"the model must be one of {', '.join(RUN_WEIGHTS)} (got {model!r})")
+    return RUN_WEIGHTS[model]
+
+
 MAX_CARD_BYTES = 16 * 2**20  # the shipped cards are a few KB
 MAX_WEIGHTS = 100_000_000  # 40x the paper's configuration (2.4 million): a bigger file would fill memory to load
 
@@ -39,9 +56,9 @@ def card_path(weights: Path) -> Path:
     return Path(weights).with_suffix(".json")
 
 
-def save_model(model: TwoChannelTransformer, path: Path, card: dict | None = None) -> None:
-    """Write the weights (config in the safetensors metadata) and, if given, the model card."""
-    meta = {"format": FORMAT, "config": json.dumps(asdict(model.config))}
+def save_model(model: ForecastModel, path: Path, card: dict | None = None) -> None:
+    """Write the weights (architecture and config in the safetensors metadata) and, if given, the model card."""
+    meta = {"format": FORMAT, "architecture": architecture_of(model.config), "config": json.dumps(asdict(model.config))}
     tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
     with atomic_path(Path(path)) as tmp:
         save_file(tensors, str(tmp), metadata=meta)
@@ -50,9 +67,7 @@ def save_model(model: TwoChannelTransformer, path: Path, card: dict | None = Non
             tmp.write_text(json.dumps(card, indent=2) + "\n")
 
 
-def load_model(
-    path: Path | None = None, expect: ModelConfig | None = None, device: str = "cpu"
-) -> TwoChannelTransformer:
+def load_model(path: Path | None = None, expect: ForecastConfig | None = None, device: str = "cpu") -> ForecastModel:
     """Load weights; one clear sentence if the file is missing, unreadable, of another configuration,
     inconsistent with its own configuration or holding NaN or infinite values.
 
@@ -74,7 +89,7 @@ def load_model(
         _check_expected(path, config, expect)
     _check_shapes(path, config, shapes)
     tensors = _read_tensors(path, device)
-    model = TwoChannelTransformer(config)
+    model = build_model(config)
     try:
         model.load_state_dict(tensors)
     except RuntimeError as err:
@@ -94,10 +109,12 @@ def _read_header(path: Path) -> tuple[dict[str, str], dict[str, tuple[int, ...]]
     return meta, shapes
 
 
-def config_of(path: Path, meta: dict[str, str], what: str = "weights file", file_format: str = FORMAT) -> ModelConfig:
+def config_of(
+    path: Path, meta: dict[str, str], what: str = "weights file", file_format: str = FORMAT
+) -> ForecastConfig:
     """The model configuration in a file's metadata (safetensors weights, or the ONNX models made from
     them: ``what`` the file is, ``file_format`` its metadata's format), validated (sizes positive whole
-    numbers)."""
+    numbers). Files without an ``architecture`` entry are 2CH-TR weights (written before the peer)."""
     if meta.get("format") != file_format or "config" not in meta:
         raise InputError(path, f"is not a vidforecast 2CH-TR {what} (no '{file_format}' metadata)")
     try:
@@ -106,9 +123,15 @@ def config_of(path: Path, meta: dict[str, str], what: str = "weights file", file
         raise InputError(path, f"has a model configuration that is not valid JSON ({err})") from err
     if not isinstance(raw, dict):
         raise InputError(path, f"has a model configuration that is not a JSON object but {type(raw).__name__}")
-    names = {f.name for f in fields(ModelConfig)}
+    architecture = meta.get("architecture", "2chtr")
+    if architecture not in ARCHITECTURES:
+        raise InputError(
+            path, f"holds a model of unknown architecture '{architecture}' (known: {', '.join(ARCHITECTURES)})"
+        )
+    config_type = ARCHITECTURES[architecture][0]
+    names = {f.name for f in fields(config_type)}
     try:
-        return ModelConfig(**{k: v for k, v in raw.items() if k in names})
+        return config_type(**{k: v for k, v in raw.items() if k in names})
     except (TypeError, ValueError) as err:
         raise InputError(path, f"has an invalid model configuration ({err})") from err
 
@@ -126,7 +149,7 @@ _KINDS = {
 }
 
 
-def _check_expected(path: Path, config: ModelConfig, expect: ModelConfig) -> None:
+def _check_expected(path: Path, config: ForecastConfig, expect: ForecastConfig) -> None:
     got = (config.n_params, config.n_observed, config.n_future)
     want = (expect.n_params, expect.n_observed, expect.n_future)
     if got == want:
@@ -140,17 +163,20 @@ def _check_expected(path: Path, config: ModelConfig, expect: ModelConfig) -> Non
     raise InputError(path, problem)
 
 
-def _check_shapes(path: Path, config: ModelConfig, shapes: dict[str, tuple[int, ...]]) -> None:
+def _check_shapes(path: Path, config: ForecastConfig, shapes: dict[str, tuple[int, ...]]) -> None:
     """The tensors the configuration asks for, by name and shape, are the file's (from the header)."""
     total = sum(math.prod(shape) for shape in shapes.values())
     if total > MAX_WEIGHTS:
         raise InputError(path, f"holds {total:,} weights, more than the {MAX_WEIGHTS:,} it may, so it is not loaded")
-    layers = {int(m.group(1)) for k in shapes if (m := re.match(r"(?:temporal|spatial)_channel\.blocks\.(\d+)\.", k))}
-    if len(layers) != config.n_layers:
-        problem = f"n_layers={config.n_layers}, but it holds {len(layers)} layers per channel"
-        raise InputError(path, f"does not match its own configuration ({problem})")
+    if isinstance(config, ModelConfig):
+        layers = {
+            int(m.group(1)) for k in shapes if (m := re.match(r"(?:temporal|spatial)_channel\.blocks\.(\d+)\.", k))
+        }
+        if len(layers) != config.n_layers:
+            problem = f"n_layers={config.n_layers}, but it holds {len(layers)} layers per channel"
+            raise InputError(path, f"does not match its own configuration ({problem})")
     with torch.device("meta"):  # shapes only: nothing is allocated
-        want = {k: tuple(v.shape) for k, v in TwoChannelTransformer(config).state_dict().items()}
+        want = {k: tuple(v.shape) for k, v in build_model(config).state_dict().items()}
     for name, shape in want.items():
         if shapes.get(name) != shape:
             found = "no such tensor" if name not in shapes else f"{list(shapes[name])} in the file"
@@ -162,8 +188,10 @@ def _check_shapes(path: Path, config: ModelConfig, shapes: dict[str, tuple[int, 
         raise InputError(path, f"does not match its own configuration (unexpected tensor {extra[0]})")
 
 
-def _sizes(c: ModelConfig) -> str:
-    return f"P={c.n_params}, N={c.n_observed}, T'={c.n_future}, d_model={c.d_model}, d_ff={c.d_ff}"
+def _sizes(c: ForecastConfig) -> str:
+    if isinstance(c, ModelConfig):
+        return f"P={c.n_params}, N={c.n_observed}, T'={c.n_future}, d_model={c.d_model}, d_ff={c.d_ff}"
+    return f"P={c.n_params}, N={c.n_observed}, T'={c.n_future}, n_blocks={c.n_blocks}"
 
 
 def _read_tensors(path: Path, device: str) -> dict[str, torch.Tensor]:

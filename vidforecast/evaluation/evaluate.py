@@ -7,6 +7,7 @@ spread). At 80/160/320/400/560/1000 ms (future frames 2, 4, 8, 10, 14, 25, :mod:
   both relative to their own pelvis (mean-shape skeleton), millimetres;
 - root: distance between predicted and true pelvis translation, millimetres;
 - orient: angle of the rotation between predicted and true global orientation, degrees.
+Peers (``--peer``, e.g. siMLPe) are scored on the same windows beside the model.
 Occlusion tables: time-consistent occlusions (fixed seed) of 40% and 80% of the prefix's joint
 values (the translation stays observed), filled by the model's own reconstruction or by linear
 interpolation, then forecast by the model.
@@ -14,7 +15,7 @@ interpolation, then forecast by the model.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,7 +30,7 @@ from vidforecast.errors import InputError
 from vidforecast.evaluation.baselines import damped_constant_velocity, zero_velocity
 from vidforecast.evaluation.horizons import HORIZON_INDICES, HORIZONS_MS
 from vidforecast.forecast import Recovery, predict
-from vidforecast.model import TwoChannelTransformer
+from vidforecast.model import ARCHITECTURE_NAMES, ForecastModel, architecture_of
 from vidforecast.torch_rotations import aa_to_matrix, rotation_angle
 from vidforecast.training.data import load_windows
 from vidforecast.training.masks import expand_mask, time_consistent_mask
@@ -75,7 +76,7 @@ def _batched(fn: Callable[[Tensor], Tensor], x: Tensor, size: int = BATCH) -> Te
     return torch.cat([fn(x[i : i + size]) for i in range(0, len(x), size)])
 
 
-def _occluded_forecast(model: TwoChannelTransformer, recovery: Recovery) -> Callable[[Tensor], Tensor]:
+def _occluded_forecast(model: ForecastModel, recovery: Recovery) -> Callable[[Tensor], Tensor]:
     """(B, N, 2 P) observed values and their missing mask side by side -> the forecast, so that
     :func:`_batched` slices both together."""
 
@@ -86,24 +87,40 @@ def _occluded_forecast(model: TwoChannelTransformer, recovery: Recovery) -> Call
     return forecast
 
 
-def evaluate_split(model: TwoChannelTransformer, windows: Tensor) -> dict[str, dict[str, Errors]]:
-    """All tables for one split's windows (B, N + T', 75)."""
+def model_name(model: ForecastModel) -> str:
+    """The name of a forecaster's rows in the tables: its architecture's ("2CH-TR", "siMLPe")."""
+    return ARCHITECTURE_NAMES[architecture_of(model.config)]
+
+
+def named_models(models: Sequence[ForecastModel]) -> dict[str, ForecastModel]:
+    """The tables' names of a model and its peers; a peer of the model's own architecture is "NAME (peer)"."""
+    named: dict[str, ForecastModel] = {}
+    for m in models:
+        name = model_name(m)
+        named[name if name not in named else f"{name} (peer)"] = m
+    return named
+
+
+def evaluate_split(
+    model: ForecastModel, windows: Tensor, peers: Sequence[ForecastModel] = ()
+) -> dict[str, dict[str, Errors]]:
+    """All tables for one split's windows (B, N + T', 75): ``model`` and its ``peers`` (other
+    forecasters of the same window shape) side by side, then the baselines."""
     c = model.config
     obs, fut = windows[:, : c.n_observed], windows[:, c.n_observed :]
-    tables = {
-        "clean": {
-            "2CH-TR": errors(_batched(lambda o: predict(model, o)[0], obs), fut),
-            "zero-velocity": errors(zero_velocity(obs, c.n_future), fut),
-            "damped-const-velocity": errors(damped_constant_velocity(obs, c.n_future), fut),
-        }
-    }
+    forecasters = named_models([model, *peers])
+    clean = {name: errors(_batched(lambda o, m=m: predict(m, o)[0], obs), fut) for name, m in forecasters.items()}
+    clean["zero-velocity"] = errors(zero_velocity(obs, c.n_future), fut)
+    clean["damped-const-velocity"] = errors(damped_constant_velocity(obs, c.n_future), fut)
+    tables = {"clean": clean}
     rng = np.random.default_rng(OCCLUSION_SEED)
     for ratio in OCCLUSION_RATIOS:
         missing = expand_mask(torch.from_numpy(time_consistent_mask(len(obs), c.n_observed, ratio, rng)))
         both = torch.cat([obs, missing.to(obs.dtype)], dim=-1)
         tables[f"occluded{int(ratio * 100)}"] = {
-            "2CH-TR (model recovery)": errors(_batched(_occluded_forecast(model, "model"), both), fut),
-            "2CH-TR (linear interpolation)": errors(_batched(_occluded_forecast(model, "linear"), both), fut),
+            f"{name} ({label})": errors(_batched(_occluded_forecast(m, recovery), both), fut)
+            for name, m in forecasters.items()
+            for recovery, label in (("model", "model recovery"), ("linear", "linear interpolation"))
         }
     return tables
 
@@ -122,7 +139,10 @@ def split_windows(name: str, cache_dir: Path, window: int) -> Tensor | None:
 
 @torch.no_grad()
 def evaluate(
-    model: TwoChannelTransformer, cache_dir: Path | None = None, splits: tuple[str, ...] = TEST_SPLITS
+    model: ForecastModel,
+    cache_dir: Path | None = None,
+    splits: tuple[str, ...] = TEST_SPLITS,
+    peers: Sequence[ForecastModel] = (),
 ) -> dict:
     """``{"splits": {NAME: {"horizons_ms", "windows", "models": {MODEL: {metric: [...]}}}}}``; occluded
     variants are splits named ``NAME@occluded40`` / ``NAME@occluded80``.
@@ -136,7 +156,7 @@ def evaluate(
         windows = split_windows(name, cache_dir, model.config.n_frames)
         if windows is None:
             continue
-        for table, models in evaluate_split(model, windows).items():
+        for table, models in evaluate_split(model, windows, peers).items():
             key = f"{name}_test" if table == "clean" else f"{name}_test@{table}"
             out["splits"][key] = {
                 "horizons_ms": list(HORIZONS_MS),

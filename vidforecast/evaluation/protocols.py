@@ -40,7 +40,7 @@ from vidforecast.evaluation.h36m_angles import euler_error
 from vidforecast.evaluation.h36m_data import ACTIONS, N_FUTURE, N_OBSERVED, load_subject, protocol_windows
 from vidforecast.evaluation.h36m_positions import mpjpe_3d
 from vidforecast.evaluation.horizons import HORIZON_FRAMES, HORIZON_INDICES, HORIZONS_MS
-from vidforecast.model import ModelConfig, TwoChannelTransformer, pad_observation
+from vidforecast.model import ForecastModel, ModelConfig, pad_observation
 from vidforecast.weights import load_model
 
 Forecaster = Callable[[np.ndarray], np.ndarray]
@@ -84,8 +84,12 @@ def zero_velocity_forecaster(observed: np.ndarray) -> np.ndarray:
     return zero_velocity(observed_t, N_FUTURE).numpy()
 
 
-def model_forecaster(model: TwoChannelTransformer, batch_size: int = FORECAST_BATCH) -> Forecaster:
-    """Wrap a :class:`~vidforecast.model.TwoChannelTransformer` (``n_params = 99``) as a Forecaster.
+# The window shape of the protocols' models: a weights file of another shape is refused by name.
+H36M_SHAPE = ModelConfig(n_params=H36M_COLUMNS, n_observed=N_OBSERVED, n_future=N_FUTURE)
+
+
+def model_forecaster(model: ForecastModel, batch_size: int = FORECAST_BATCH) -> Forecaster:
+    """Wrap a forecaster (2CH-TR or siMLPe, ``n_params = 99``) as a Forecaster.
 
     observed (W, 10, 99) -> float32 -> ``pad_observation`` -> ``model(x)[:, N:]`` under
     ``torch.inference_mode`` with the model in eval mode (its previous mode is restored),
@@ -130,8 +134,7 @@ def load_forecaster(weights: Path) -> Forecaster:
     (e.g. the SMPL weights, P = 75) an :class:`~vidforecast.errors.InputError` naming the file,
     not the ValueError of :func:`model_forecaster`.
     """
-    expect = ModelConfig(n_params=H36M_COLUMNS, n_observed=N_OBSERVED, n_future=N_FUTURE)
-    return model_forecaster(load_model(weights, expect=expect))
+    return model_forecaster(load_model(weights, expect=H36M_SHAPE))
 
 
 # --------------------------------------------------------------------------------------------

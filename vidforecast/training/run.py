@@ -21,15 +21,15 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from vidforecast.datasets.catalog import dataset_by_name
 from vidforecast.datasets.convert import default_cache_dir
 from vidforecast.errors import InputError
-from vidforecast.model import TwoChannelTransformer
+from vidforecast.model import ARCHITECTURE_NAMES, ForecastModel, architecture_of
 from vidforecast.training.data import WindowSet, h36m_windows, load_windows
 from vidforecast.training.train import TrainConfig, TrainState, task_recipe, train
 from vidforecast.weights import save_model
 
 # What the card says the weights forecast and which data were held out, per task.
 MODEL_DESCRIPTIONS: dict[str, str] = {
-    "smpl": "2CH-TR (translation-aware: 72 SMPL axis-angle + 3 pelvis translation)",
-    "h36m-expmap": "2CH-TR (Human3.6M exp-map, 99 values: root increments + 32 joints)",
+    "smpl": "{name} (translation-aware: 72 SMPL axis-angle + 3 pelvis translation)",
+    "h36m-expmap": "{name} (Human3.6M exp-map, 99 values: root increments + 32 joints)",
 }
 SPLITS: dict[str, str] = {
     "smpl": (
@@ -128,8 +128,8 @@ def _cache_windows(cfg: TrainConfig, run: TrainRun, console: Console) -> WindowS
 
 
 def _train_with_progress(
-    windows: WindowSet, cfg: TrainConfig, run: TrainRun, console: Console, init: TwoChannelTransformer | None
-) -> tuple[TwoChannelTransformer, TrainState]:
+    windows: WindowSet, cfg: TrainConfig, run: TrainRun, console: Console, init: ForecastModel | None
+) -> tuple[ForecastModel, TrainState]:
     """``train`` behind a progress bar whose total follows the step count as ``minutes`` fits it."""
     columns = (
         TextColumn("train"),
@@ -157,7 +157,7 @@ def _train_with_progress(
         )
 
 
-def _init_model(cfg: TrainConfig, run: TrainRun) -> TwoChannelTransformer | None:
+def _init_model(cfg: TrainConfig, run: TrainRun) -> ForecastModel | None:
     """The weights ``--init`` names, checked for the recipe's configuration before any data are read."""
     if run.init is None:
         return None
@@ -184,7 +184,7 @@ def init_record(weights: Path) -> dict:
 
 
 def make_card(
-    recipe: TrainConfig, model: TwoChannelTransformer, state: TrainState, datasets: Sequence[str], n_windows: int
+    recipe: TrainConfig, model: ForecastModel, state: TrainState, datasets: Sequence[str], n_windows: int
 ) -> dict:
     """The model card: what the weights forecast, the recipe followed, where and how long it ran,
     the data (with their licences) and what was held out, so the weights can be judged and reproduced."""
@@ -200,7 +200,7 @@ def make_card(
         **({"resumed_at_step": state.resumed_at_step} if state.resumed_at_step is not None else {}),
     }
     return {
-        "model": MODEL_DESCRIPTIONS[recipe.task],
+        "model": MODEL_DESCRIPTIONS[recipe.task].format(name=ARCHITECTURE_NAMES[architecture_of(model.config)]),
         "config_name": recipe.model,
         "config": asdict(model.config),
         "training": training,

@@ -16,7 +16,7 @@ from torch import Tensor
 from vidforecast import skeleton as smpl
 from vidforecast.canonical import to_canonical
 from vidforecast.forecast import prepare, recover
-from vidforecast.model import CONFIGS, ModelConfig, TwoChannelTransformer, pad_observation
+from vidforecast.model import CONFIGS, ForecastConfig, ForecastModel, build_model, pad_observation
 from vidforecast.training.augment import EstimatorNoise, estimator_like, hold_still
 from vidforecast.training.data import WindowSet
 from vidforecast.training.masks import expand_mask, time_consistent_mask, whole_prefix_mask
@@ -61,7 +61,7 @@ class TrainConfig:
         if self.task not in TASK_PARAMS:
             raise ValueError(f"unknown task '{self.task}': use {', '.join(TASK_PARAMS)}")
 
-    def model_config(self) -> ModelConfig:
+    def model_config(self) -> ForecastConfig:
         return replace(CONFIGS[self.model], n_params=TASK_PARAMS[self.task])
 
 
@@ -91,9 +91,9 @@ def joints_of(x: Tensor) -> Tensor:
 def make_batch(
     windows: WindowSet,
     cfg: TrainConfig,
-    mc: ModelConfig,
+    mc: ForecastConfig,
     rng: np.random.Generator,
-    model: TwoChannelTransformer | None = None,
+    model: ForecastModel | None = None,
 ) -> tuple[Tensor, Tensor, Tensor]:
     """Model input (B, T, 75), target (B, T, 75), both canonical, and the prefix's missing values
     (B, N, 75); the prefix occluded on a share of samples, some of them recovered by ``model``."""
@@ -132,7 +132,7 @@ def make_batch(
 
 
 def make_expmap_batch(
-    windows: WindowSet, cfg: TrainConfig, mc: ModelConfig, rng: np.random.Generator
+    windows: WindowSet, cfg: TrainConfig, mc: ForecastConfig, rng: np.random.Generator
 ) -> tuple[Tensor, Tensor, None]:
     """Human3.6M exp-map windows as they are (the root channels are already per-frame increments),
     half of them mirrored with ``cfg.mirror``."""
@@ -183,8 +183,8 @@ def train(
     device: str | None = None,
     budget_s: float | None = None,
     extend_to: int | None = None,
-    init: TwoChannelTransformer | None = None,
-) -> tuple[TwoChannelTransformer, TrainState]:
+    init: ForecastModel | None = None,
+) -> tuple[ForecastModel, TrainState]:
     """Train; checkpoints (torch state, our own file) every ``checkpoint_every`` steps for ``--resume``.
 
     With ``budget_s`` the step count is fitted to the time budget after the first 50 steps
@@ -199,7 +199,7 @@ def train(
     torch.set_num_threads(cfg.threads or os.cpu_count() or 1)
     torch.manual_seed(cfg.seed)
     mc = cfg.model_config()
-    model = TwoChannelTransformer(mc).to(device)
+    model = build_model(mc).to(device)
     if init is not None:
         if init.config != mc:
             raise ValueError(f"--init weights are of another configuration ({init.config}) than the recipe's ({mc})")
@@ -228,11 +228,11 @@ def train(
 
 def _step(
     step: int,
-    model: TwoChannelTransformer,
+    model: ForecastModel,
     opt: torch.optim.Optimizer,
     windows: WindowSet,
     cfg: TrainConfig,
-    mc: ModelConfig,
+    mc: ForecastConfig,
     rng: np.random.Generator,
     device: str,
 ) -> float:
@@ -255,7 +255,7 @@ def _step(
 
 def _resume(
     path: Path,
-    model: TwoChannelTransformer,
+    model: ForecastModel,
     opt: torch.optim.Optimizer,
     rng: np.random.Generator,
     cfg: TrainConfig,
@@ -276,7 +276,7 @@ def _resume(
 
 def _save_checkpoint(
     path: Path,
-    model: TwoChannelTransformer,
+    model: ForecastModel,
     opt: torch.optim.Optimizer,
     state: TrainState,
     rng: np.random.Generator,
