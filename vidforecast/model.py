@@ -88,9 +88,15 @@ class AttentionBlock(nn.Module):
     in eq. (2); we keep the usual sqrt(F), F = D / H.
     """
 
-    def __init__(self, c: ModelConfig):
+    def __init__(self, c: ModelConfig, n_tokens: int):
         super().__init__()
         self.n_heads, self.dropout = c.n_heads, c.dropout
+        # Sizes as constants, not read from the input: the exported ONNX graph then has no shape
+        # arithmetic per call (Shape, Gather, Concat, Sqrt: a third of its nodes before).
+        self.n_tokens, self.d_model, self.scale = n_tokens, c.d_model, 1.0 / math.sqrt(c.d_model // c.n_heads)
+        self.register_buffer(
+            "causal_mask", torch.ones(n_tokens, n_tokens, dtype=torch.bool, device="cpu").tril(), persistent=False
+        )
         self.qkv = nn.Linear(c.d_model, 3 * c.d_model)  # W^Q, W^K, W^V of all heads
         self.out = nn.Linear(c.d_model, c.d_model)  # W^O
         self.ff = nn.Sequential(
@@ -103,12 +109,16 @@ class AttentionBlock(nn.Module):
         self.drop1, self.drop2 = nn.Dropout(c.dropout), nn.Dropout(c.dropout)
 
     def forward(self, e: Tensor, causal: bool) -> Tensor:
-        b, n, d = e.shape
-        q, k, v = self.qkv(e).view(b, n, 3, self.n_heads, d // self.n_heads).permute(2, 0, 3, 1, 4)
+        n, d = self.n_tokens, self.d_model
+        q, k, v = self.qkv(e).view(-1, n, 3, self.n_heads, d // self.n_heads).permute(2, 0, 3, 1, 4)
         p = self.dropout if self.training else 0.0
-        # is_causal: M = -inf above the diagonal, so token t attends to tokens <= t.
-        a = F.scaled_dot_product_attention(q, k, v, dropout_p=p, is_causal=causal)
-        e = self.norm1(e + self.drop1(self.out(a.transpose(1, 2).reshape(b, n, d))))
+        # M = -inf above the diagonal, so token t attends to tokens <= t: torch's is_causal, or the
+        # same mask as a constant in an ONNX export (is_causal exports as mask-building nodes run every call)
+        if causal and torch.onnx.is_in_onnx_export():
+            a = F.scaled_dot_product_attention(q, k, v, attn_mask=self.causal_mask, scale=self.scale)
+        else:
+            a = F.scaled_dot_product_attention(q, k, v, dropout_p=p, is_causal=causal, scale=self.scale)
+        e = self.norm1(e + self.drop1(self.out(a.transpose(1, 2).reshape(-1, n, d))))
         return self.norm2(e + self.drop2(self.ff(e)))
 
 
@@ -124,7 +134,7 @@ class Channel(nn.Module):
         self.encoder = nn.Linear(n_in, c.d_model)  # X -> E
         self.register_buffer("pe", sinusoidal_encoding(n_tokens, c.d_model), persistent=False)
         self.dropout = nn.Dropout(c.dropout)
-        self.blocks = nn.ModuleList(AttentionBlock(c) for _ in range(c.n_layers))
+        self.blocks = nn.ModuleList(AttentionBlock(c, n_tokens) for _ in range(c.n_layers))
         self.decoder = nn.Linear(c.d_model, n_in)  # E_hat -> X_hat
         nn.init.zeros_(self.decoder.weight)
         nn.init.zeros_(self.decoder.bias)

@@ -34,6 +34,9 @@ from vidforecast.model import ForecastModel, ModelConfig, architecture_of
 FORMAT = "vidforecast-2chtr-onnx-v1"
 INPUT, OUTPUT = "x", "x_hat"
 OPSET = 18  # LayerNormalization is a single operator from opset 17 on; ONNX Runtime 1.32 runs up to 23
+# Raised when the exported graph changes for the same weights, so that ``cached_forecaster`` makes a
+# cached export again (2: sizes and the causal mask as constants, no shape arithmetic per call).
+EXPORT_VERSION = "2"
 INSTALL = 'pip install "vidforecast[onnx]"'
 
 
@@ -76,6 +79,7 @@ def export_onnx(model: ForecastModel, path: Path, metadata: dict) -> Path:
     props = {
         **{k: v if isinstance(v, str) else json.dumps(v) for k, v in metadata.items()},
         "format": FORMAT,
+        "export_version": EXPORT_VERSION,
         "architecture": architecture_of(c),
         "config": json.dumps(asdict(c)),
         "layout": json.dumps(layout(c)),
@@ -195,7 +199,7 @@ def cached_forecaster(weights: Path, expect: ModelConfig | None = None, threads:
     if cached.is_file():
         try:
             found = OnnxForecaster(cached, threads)
-            if found.metadata.get("weights_sha256") == sha:
+            if found.metadata.get("weights_sha256") == sha and found.metadata.get("export_version") == EXPORT_VERSION:
                 return found
         except InputError:
             pass  # damaged, or written by another version: made again below
