@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vidforecast.rotations import rotation_between
+from vidforecast.rotations import aa_to_matrix, rotation_between_aa
 
 IMG_RES = 224  # FrankMocap's crop resolution (pixels)
 # SMPL neutral mean-shape rest pelvis joint J0 = J_regressor[0] @ v_template, metres, in SMPL's
@@ -165,7 +165,12 @@ def project(points_cam, intr: Intrinsics) -> np.ndarray:
 
 
 def crop_ray_rotation(crop_centre, intr: Intrinsics) -> np.ndarray:
-    """(..., 3, 3): the smallest rotation taking +z onto the viewing ray through ``crop_centre``.
+    """(..., 3, 3): the rotation of :func:`crop_ray_aa` as matrices."""
+    return aa_to_matrix(crop_ray_aa(crop_centre, intr))
+
+
+def crop_ray_aa(crop_centre, intr: Intrinsics) -> np.ndarray:
+    """(..., 3) axis-angle: the smallest rotation taking +z onto the viewing ray through ``crop_centre``.
 
     FrankMocap's regressor saw only the crop, so its global orientation is relative to the crop's
     viewing direction; ``R_ray @ R_crop`` is the orientation in the camera frame (the correction of
@@ -174,7 +179,7 @@ def crop_ray_rotation(crop_centre, intr: Intrinsics) -> np.ndarray:
     c = np.asarray(crop_centre, dtype=np.float64)
     ray = np.stack([(c[..., 0] - intr.cx) / intr.fx, (c[..., 1] - intr.cy) / intr.fy, np.ones(c.shape[:-1])], axis=-1)
     z = np.broadcast_to(np.array([0.0, 0.0, 1.0]), ray.shape)
-    return rotation_between(z, ray)
+    return rotation_between_aa(z, ray)
 
 
 def reprojection_error_px(joints_cam, joints_img, intr: Intrinsics) -> float:

@@ -18,7 +18,7 @@ detection, which a robot does not have yet).
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -65,22 +65,24 @@ class OnlineTrack:
         self.first_step: int | None = None
         self.last_step: int | None = None  # the last grid step made so far
         self.last_sample: tuple[float, np.ndarray, np.ndarray] | None = None  # (time_s, pose_aa, translation_m)
-        self._recent: deque[tuple[float, DetectionGeometry]] = deque()  # the detections the depth is smoothed over
+        # the detections the depth is smoothed over: time, body scale (px per m), box cut by the frame's edge
+        self._recent: deque[tuple[float, float, bool]] = deque()
         self._grid: deque[tuple[int, np.ndarray, np.ndarray, bool]] = deque(maxlen=n_observed)
         self.last_window: Window | None = None
         self.last_forecast = None  # what the engine made of last_window
 
-    def add(self, time_s: float, det) -> None:
-        """One detection at ``time_s`` (after every earlier one): a sample, and the grid up to it."""
+    def add(self, time_s: float, det, geo: DetectionGeometry | None = None) -> None:
+        """One detection at ``time_s`` (after every earlier one): a sample, and the grid up to it.
+        ``geo``: its :func:`~vidforecast.trajectory.detection_geometry` if already made (the engine
+        makes one for all of a frame's detections at once)."""
         if self.last_sample is not None and time_s <= self.last_sample[0] + EPS_S:
             return  # a second detection at the same time: the first one stands
-        geo = detection_geometry([det], self.intr)
-        self._recent.append((time_s, geo))
+        geo = geo if geo is not None else detection_geometry([det], self.intr)
+        self._recent.append((time_s, float(geo.px_per_m[0]), bool(geo.cut[0])))
         while self._recent[0][0] < time_s - self.depth_window_s - EPS_S:
             self._recent.popleft()
-        times = np.array([t for t, _ in self._recent])
-        past = _stack([g for _, g in self._recent])
-        scale = smoothed_scale(past, times, 2 * self.depth_window_s, only_last=True)[-1:]
+        times, px_per_m, cut = (np.array(v) for v in zip(*self._recent))
+        scale = smoothed_scale(_ScaleHistory(px_per_m, cut), times, 2 * self.depth_window_s, only_last=True)[-1:]
         if not np.isfinite(scale).all():
             scale = geo.px_per_m
         translation = geo.translation_m(scale, self.intr)[0]
@@ -129,6 +131,9 @@ class OnlineTrack:
         return Window(step, np.stack([p for p, _, _ in rows]), np.stack([t for _, t, _ in rows]), observed, known)
 
 
-def _stack(geos: list[DetectionGeometry]) -> DetectionGeometry:
-    """Geometries of one detection each -> one of K (what ``smoothed_scale`` takes)."""
-    return DetectionGeometry(*(np.concatenate([getattr(g, f.name) for g in geos]) for f in fields(DetectionGeometry)))
+@dataclass
+class _ScaleHistory:
+    """The two fields of a :class:`DetectionGeometry` that ``smoothed_scale`` reads, over the past detections."""
+
+    px_per_m: np.ndarray
+    cut: np.ndarray

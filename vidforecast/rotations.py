@@ -7,6 +7,8 @@ these few helpers (Euler orders, quaternions, slerp) goes through ``scipy.spatia
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
@@ -25,19 +27,74 @@ def matrix_to_aa(mat: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(flat).as_rotvec().reshape(mat.shape[:-2] + (3,))
 
 
+def aa_to_quat(aa: np.ndarray) -> np.ndarray:
+    """(..., 3) axis-angle -> (..., 4) unit quaternions (w, x, y, z)."""
+    aa = np.asarray(aa, dtype=np.float64)
+    half = 0.5 * np.sqrt(np.einsum("...i,...i->...", aa, aa))[..., None]
+    return np.concatenate([np.cos(half), aa * (0.5 * np.sinc(half / np.pi))], axis=-1)  # sinc(u) = sin(pi u)/(pi u)
+
+
+def quat_to_aa(q: np.ndarray) -> np.ndarray:
+    """(..., 4) unit quaternions (w, x, y, z) -> (..., 3) axis-angle, angle in [0, pi]."""
+    q = np.where(q[..., :1] < 0, -q, q)
+    vec, w = q[..., 1:], q[..., :1]
+    sin_half = np.sqrt(np.einsum("...i,...i->...", vec, vec))[..., None]
+    tiny = sin_half <= 1e-8  # angle / sin_half -> 2 / w at the identity
+    return vec * np.where(
+        tiny, 2.0 / np.where(tiny, w, 1.0), 2 * np.arctan2(sin_half, w) / np.where(tiny, 1.0, sin_half)
+    )
+
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a * b of (..., 4) quaternions (w, x, y, z): the rotation b, then a."""
+    aw, ax, ay, az = np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
+    bw, bx, by, bz = np.moveaxis(np.asarray(b, dtype=np.float64), -1, 0)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+@lru_cache(maxsize=64)
+def _fixed_rotation_aa(matrix_bytes: bytes) -> np.ndarray:
+    aa = matrix_to_aa(np.frombuffer(matrix_bytes, dtype=np.float64).reshape(3, 3))
+    aa.setflags(write=False)  # shared by every caller of the cache
+    return aa
+
+
+def rotate_by_matrix(rot: np.ndarray, aa: np.ndarray) -> np.ndarray:
+    """``R @ R(aa)`` as axis-angle for one fixed rotation matrix ``rot`` (3, 3) and aa (..., 3): the
+    matrix's axis-angle is remembered (a camera's turn is the same on every frame of a clip)."""
+    rot_aa = _fixed_rotation_aa(np.ascontiguousarray(rot, dtype=np.float64).tobytes())
+    return rotate_aa(rot_aa, aa)
+
+
+def rotate_aa(rot_aa: np.ndarray, aa: np.ndarray) -> np.ndarray:
+    """The rotation ``rot_aa`` applied after ``aa`` (``R(rot_aa) @ R(aa)``), both axis-angle (..., 3),
+    broadcast; the result's angle in [0, pi]. As quaternions: a few array operations where a round
+    trip through matrices costs a scipy conversion each way (the stream engine's per-frame budget)."""
+    return quat_to_aa(quat_mul(aa_to_quat(rot_aa), aa_to_quat(aa)))
+
+
 def slerp_aa(aa_from: np.ndarray, aa_to: np.ndarray, weight: np.ndarray) -> np.ndarray:
     """Shortest-path interpolation between rotation pairs, what ``scipy``'s ``Slerp`` gives between
     two key rotations: (..., 3) axis-angle pairs and (...,) weights (0: ``aa_from``, 1: ``aa_to``),
-    broadcast against each other -> (..., 3); all pairs at once (a ``Slerp`` per joint costs ~50 us
-    to build, too slow for the stream engine's frames)."""
+    broadcast against each other -> (..., 3); all pairs at once, as quaternions (a ``Slerp`` per
+    joint costs ~50 us to build, too slow for the stream engine's frames)."""
     a, b = np.asarray(aa_from, dtype=np.float64), np.asarray(aa_to, dtype=np.float64)
     w = np.asarray(weight, dtype=np.float64)
     shape = np.broadcast_shapes(a.shape, b.shape, w.shape + (3,))
-    r0 = Rotation.from_rotvec(np.array(np.broadcast_to(a, shape)).reshape(-1, 3))
-    r1 = Rotation.from_rotvec(np.array(np.broadcast_to(b, shape)).reshape(-1, 3))
-    w = np.broadcast_to(w[..., None], shape[:-1] + (1,)).reshape(-1, 1)
-    step = Rotation.from_rotvec((r0.inv() * r1).as_rotvec() * w)
-    return (r0 * step).as_rotvec().reshape(shape)
+    q0, q1 = aa_to_quat(np.broadcast_to(a, shape)), aa_to_quat(np.broadcast_to(b, shape))
+    w = np.broadcast_to(w[..., None], shape[:-1] + (1,))
+    # the relative rotation q0^-1 q1 as an axis-angle of at most pi (the shortest path), scaled by w
+    q0_inv = q0 * np.array([1.0, -1.0, -1.0, -1.0])
+    step = aa_to_quat(quat_to_aa(quat_mul(q0_inv, q1)) * w)
+    return quat_to_aa(quat_mul(q0, step))
 
 
 def axis_rotation(axis: str, angle_rad: float | np.ndarray) -> np.ndarray:
@@ -74,6 +131,11 @@ def resample_linear(values: np.ndarray, src_fps: float, dst_fps: float) -> np.nd
 
 def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Smallest rotation taking unit vectors ``a`` onto ``b``; (..., 3) -> (..., 3, 3)."""
+    return aa_to_matrix(rotation_between_aa(a, b))
+
+
+def rotation_between_aa(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`rotation_between` as axis-angle (..., 3)."""
     a = a / np.linalg.norm(a, axis=-1, keepdims=True)
     b = b / np.linalg.norm(b, axis=-1, keepdims=True)
     axis = np.cross(a, b)
@@ -84,4 +146,4 @@ def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     fallback = np.cross(a, np.where(np.abs(a[..., :1]) < 0.9, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]))
     axis = np.where(sin > 1e-9, axis, fallback)
     axis = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
-    return aa_to_matrix(axis * angle)
+    return axis * angle

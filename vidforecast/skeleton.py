@@ -135,10 +135,23 @@ def forward_kinematics(
     )
 
 
+def _depth_levels(parents: np.ndarray) -> list[np.ndarray]:
+    """The joints grouped by their depth in the tree (the root alone first): each group's parents
+    are all in earlier groups, so a group is posed in one batched step."""
+    depth = np.zeros(len(parents), dtype=int)
+    for j in range(1, len(parents)):
+        depth[j] = depth[parents[j]] + 1
+    return [np.flatnonzero(depth == d) for d in range(1, depth.max() + 1)]
+
+
+_LEVELS = _depth_levels(PARENTS)  # 8 levels for SMPL's 23 non-root joints
+
+
 def forward_kinematics_np(pose_aa: np.ndarray, translation_m: np.ndarray | None = None) -> np.ndarray:
     """Numpy form of :func:`forward_kinematics` (mean shape): (..., 72) [+ (..., 3)] -> (..., 24, 3)
-    joint positions in metres. The same chain walked in numpy: on the few poses of one forecast a
-    torch call per joint costs more than the arithmetic (the stream engine's per-frame budget)."""
+    joint positions in metres. The same chain walked in numpy, a tree level at a time: on the few
+    poses of one forecast a torch call per joint costs more than the arithmetic (the stream
+    engine's per-frame budget)."""
     pose = np.asarray(pose_aa, dtype=np.float64)
     batch_shape = pose.shape[:-1]
     rot = Rotation.from_rotvec(pose.reshape(-1, 3)).as_matrix().reshape(-1, N_JOINTS, 3, 3)
@@ -146,10 +159,10 @@ def forward_kinematics_np(pose_aa: np.ndarray, translation_m: np.ndarray | None 
     glob = np.empty_like(rot)
     joints = np.empty(rot.shape[:2] + (3,))
     glob[:, 0], joints[:, 0] = rot[:, 0], 0.0
-    for j in range(1, N_JOINTS):
-        p = PARENTS[j]
-        glob[:, j] = glob[:, p] @ rot[:, j]
-        joints[:, j] = joints[:, p] + glob[:, p] @ offsets[j]
+    for level in _LEVELS:
+        parent_rot = glob[:, PARENTS[level]]
+        glob[:, level] = parent_rot @ rot[:, level]
+        joints[:, level] = joints[:, PARENTS[level]] + (parent_rot @ offsets[level][..., None])[..., 0]
     if translation_m is not None:
         joints = joints + np.asarray(translation_m, dtype=np.float64).reshape(-1, 1, 3)
     return joints.reshape(batch_shape + (N_JOINTS, 3))

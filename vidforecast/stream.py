@@ -34,7 +34,7 @@ from vidforecast.online_track import DEPTH_WINDOW_S, OnlineTrack, Window
 from vidforecast.outputs.export import forecast_json, refusals
 from vidforecast.track_forecast import to_camera
 from vidforecast.tracking import OnlineTracker, TrackerConfig
-from vidforecast.trajectory import camera_to_world
+from vidforecast.trajectory import camera_to_world, detection_geometry
 
 GRID_EPS = 1e-6  # a frame time this close below a grid time counts as on it (track_forecast's rule)
 
@@ -113,9 +113,10 @@ class ForecastStream:
         joined = self.tracker.step(time_s * self.fps, list(detections))
         open_orders = {tr.order for tr in self.tracker.open}
         self._people = {k: p for k, p in self._people.items() if k in open_orders}
-        for tr, det in zip(joined, detections):
+        geometry = detection_geometry(list(detections), self.intr)  # every detection's in one go
+        for k, (tr, det) in enumerate(zip(joined, detections)):
             person = self._people.setdefault(tr.order, OnlineTrack(self.intr, self.n_observed, self.depth_window_s))
-            person.add(time_s, det)
+            person.add(time_s, det, geometry.row(k))
             self.up.add(person.last_sample[1])
             if person.person_id is not None:
                 self.detections[person.person_id] += 1

@@ -18,20 +18,20 @@ Frames, in order:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
 from vidforecast.camera import (
     Intrinsics,
     crop_geometry,
-    crop_ray_rotation,
+    crop_ray_aa,
     pelvis_pixel,
     pelvis_translation,
     smooth_scale,
 )
 from vidforecast.motion import FPS
-from vidforecast.rotations import aa_to_matrix, matrix_to_aa, slerp_aa
+from vidforecast.rotations import rotate_aa, rotate_by_matrix, slerp_aa
 from vidforecast.tracking import Track
 
 R_CW = np.diag([1.0, -1.0, -1.0])  # camera -> world (a rotation by 180 degrees about x); its own inverse
@@ -84,6 +84,10 @@ class DetectionGeometry:
     pelvis_px: np.ndarray
     pose_aa: np.ndarray
 
+    def row(self, k: int) -> DetectionGeometry:
+        """Detection ``k``'s geometry alone (K = 1)."""
+        return DetectionGeometry(*(getattr(self, f.name)[k : k + 1] for f in fields(self)))
+
     def translation_m(self, px_per_m: np.ndarray, intr: Intrinsics) -> np.ndarray:
         """(K, 3) camera-frame pelvis positions for the body scales ``px_per_m`` (e.g. smoothed ones)."""
         cams = self.cams.copy()
@@ -100,8 +104,7 @@ def detection_geometry(dets: list, intr: Intrinsics) -> DetectionGeometry:
     cut = cut_by_frame_edge(np.array([d.bbox_xywh for d in dets], dtype=np.float64).reshape(-1, 4), intr)
     pose = np.array([d.pose_aa for d in dets], dtype=np.float64).reshape(-1, 72)
     if len(dets):
-        r_ray = crop_ray_rotation(centres, intr).reshape(-1, 3, 3)
-        pose[:, :3] = matrix_to_aa(r_ray @ aa_to_matrix(pose[:, :3]))
+        pose[:, :3] = rotate_aa(crop_ray_aa(centres, intr).reshape(-1, 3), pose[:, :3])
     pelvis_px = np.array([pelvis_pixel(d) for d in dets]).reshape(-1, 2)
     return DetectionGeometry(centres, sides, cams, cams[:, 0] * sides, cut, pelvis_px, pose)
 
@@ -125,7 +128,7 @@ def trajectory_of(
     """The camera-frame trajectory of one track.
 
     Per detection: crop centre and side (:func:`~vidforecast.camera.crop_geometry`); global
-    orientation ``R_ray @ R_crop`` (:func:`~vidforecast.camera.crop_ray_rotation`); pelvis on the
+    orientation ``R_ray @ R_crop`` (:func:`~vidforecast.camera.crop_ray_aa`); pelvis on the
     ray through its projected pixel at depth ``2 f / (s b) + J0_z``
     (:func:`~vidforecast.camera.pelvis_translation`). Depth jitter comes from the product s * b
     (the body's scale in pixels per metre; s alone partly undoes the detector's box jitter), so
@@ -169,7 +172,7 @@ def _change_frame(pose_aa, translation_m, rot: np.ndarray) -> tuple[np.ndarray, 
     trans = np.asarray(translation_m, dtype=np.float64)
     if pose.shape[-1] != 72 or trans.shape[-1] != 3 or pose.shape[:-1] != trans.shape[:-1]:
         raise ValueError(f"pose_aa (..., 72) and translation_m (..., 3) do not match: {pose.shape}, {trans.shape}")
-    pose[..., :3] = matrix_to_aa(rot @ aa_to_matrix(pose[..., :3]))
+    pose[..., :3] = rotate_by_matrix(rot, pose[..., :3])
     return pose, trans @ rot.T
 
 
