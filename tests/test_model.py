@@ -15,7 +15,6 @@ from vidforecast.model import (
     pad_observation,
 )
 
-
 # the 2CH-TR configurations (the siMLPe peer has its own tests, tests/test_simlpe.py)
 TRANSFORMERS = {name: c for name, c in CONFIGS.items() if isinstance(c, ModelConfig)}
 

@@ -84,3 +84,24 @@ def test_unknown_and_unclosed_blocks_are_refused(tmp_path):
         fill_markers("<!-- results:nope -->\n<!-- /results:nope -->\n", blocks, tmp_path / "a.md")
     with pytest.raises(InputError, match="without its"):
         fill_markers("<!-- results:smpl -->\nno end\n", blocks, tmp_path / "b.md")
+
+
+def test_the_peer_table_and_notes_come_from_the_peers_rows(tmp_path):
+    """With siMLPe rows in the cards, the peer block lists 2CH-TR, siMLPe and zero-velocity per benchmark,
+    and the protocol tables say where the peer is below the 2CH-TR."""
+    for name in (SMPL_CARD, H36M_CARD):
+        shutil.copy(WEIGHTS_DIR / name, tmp_path / name)
+    assert render_blocks(tmp_path)["peer"] == "No model card holds the peer's figures yet."
+    h36m = json.loads((tmp_path / H36M_CARD).read_text())
+    euler = h36m["evaluation_h36m-euler"]
+    ours = euler["mean"]["2CH-TR"]
+    euler["mean"] = {"2CH-TR": ours, "siMLPe": [v * 1.1 for v in ours], "zero-velocity": euler["mean"]["zero-velocity"]}
+    for action, rows in euler["actions"].items():  # the peer wins one cell only: walking at 80 ms
+        rows["siMLPe"] = [v * (0.5 if (action == "walking" and k == 0) else 1.1) for k, v in enumerate(rows["2CH-TR"])]
+    (tmp_path / H36M_CARD).write_text(json.dumps(h36m))
+    blocks = render_blocks(tmp_path)
+    peer_mean = " | ".join(f"{v:.3f}" for v in euler["mean"]["siMLPe"])
+    assert f"| S11 h36m-euler mean (rad) | siMLPe | {peer_mean} |" in blocks["peer"]
+    assert "| S11 h36m-euler mean (rad) | 2CH-TR |" in blocks["peer"] and "h36m-3d" not in blocks["peer"]
+    assert "where the siMLPe peer is below 2CH-TR: 1 of 84 (walking at 80 ms)." in blocks["h36m-euler"]
+    assert "| walking | siMLPe |" in blocks["h36m-euler"]

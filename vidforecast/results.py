@@ -12,6 +12,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from vidforecast.errors import InputError
+from vidforecast.evaluation.horizons import HORIZONS_MS
 from vidforecast.io_utils import write_text_atomic
 
 SMPL_CARD = "2chtr_smpl_trans.json"
@@ -19,6 +20,7 @@ H36M_CARD = "2chtr_h36m.json"
 DEFAULT_PAGES = (Path("docs/results.md"), Path("docs/performance.md"), Path("README.md"))
 METRICS = (("mpjpe_mm", "MPJPE mm", "{:.1f}"), ("root_mm", "root mm", "{:.1f}"), ("orient_deg", "orient deg", "{:.2f}"))
 DAMPED = "damped-const-velocity"
+PEER = "siMLPe"  # the peer forecaster's rows (vidforecast.simlpe)
 SPLIT_NAMES = {"h36m_test": "H3.6M S11", "bandai_namco_test": "Bandai-Namco", "cmu_expmap_test": "CMU test folder"}
 _BLOCK = re.compile(r"<!-- results:([a-z0-9-]+) -->\n.*?<!-- /results:\1 -->", re.S)
 Cards = dict[str, dict]
@@ -96,20 +98,57 @@ def summary_table(cards: Cards) -> str:
 
 
 def h36m_table(cards: Cards, protocol: str) -> str:
-    """A Human3.6M protocol on its subject: every action and the mean, 2CH-TR beside zero-velocity."""
+    """A Human3.6M protocol on its subject: every action and the mean, 2CH-TR beside the peer (when the
+    card has it) and zero-velocity."""
     ev = _need(cards, H36M_CARD, f"evaluation_{protocol}")
-    fmt, models, hz = ("{:.3f}" if ev["unit"] == "rad" else "{:.1f}"), ("2CH-TR", "zero-velocity"), ev["horizons_ms"]
+    fmt, models, hz = ("{:.3f}" if ev["unit"] == "rad" else "{:.1f}"), tuple(ev["mean"]), ev["horizons_ms"]
     actions: dict[str, dict] = ev["actions"]
     rows = [[a, m, *(fmt.format(v) for v in r[m])] for a, r in actions.items() for m in models]
     rows += [[f"**mean ({len(actions)} actions)**", m, *(fmt.format(v) for v in ev["mean"][m])] for m in models]
-    worse = {a: [str(h) for h, tr, zv in zip(hz, r[models[0]], r[models[1]]) if tr >= zv] for a, r in actions.items()}
-    listed = "; ".join(f"{a} at {', '.join(w)} ms" for a, w in worse.items() if w)
     note = (
         f"{ev['metric']} ({ev['unit']}), subject {ev['subject']}, {ev['n_windows']} windows per action; missing: "
-        f"{', '.join(ev.get('missing', [])) or 'none'}. Cells (action x horizon) not below zero-velocity: "
-        f"{sum(map(len, worse.values()))} of {len(actions) * len(hz)}" + (f" ({listed})." if listed else ".")
+        f"{', '.join(ev.get('missing', [])) or 'none'}. "
+        + _cells_note(actions, hz, "2CH-TR", "zero-velocity", "not below zero-velocity")
     )
+    if PEER in models:
+        note += " " + _cells_note(actions, hz, PEER, "2CH-TR", f"where the {PEER} peer is below 2CH-TR")
     return _table(["action", "model", *_ms(hz)], rows) + "\n\n" + note
+
+
+def _cells_note(actions: dict[str, dict], hz: list[int], model: str, other: str, what: str) -> str:
+    """Which (action x horizon) cells have ``model`` at or below... : those where ``model`` < ``other``
+    fails (``model`` >= ``other``) for the 2CH-TR note, and where the peer wins for the peer note."""
+    if model == PEER:  # the peer's wins: cells where it is strictly below the 2CH-TR
+        cells = {a: [str(h) for h, m, o in zip(hz, r[model], r[other]) if m < o] for a, r in actions.items()}
+    else:
+        cells = {a: [str(h) for h, m, o in zip(hz, r[model], r[other]) if m >= o] for a, r in actions.items()}
+    listed = "; ".join(f"{a} at {', '.join(w)} ms" for a, w in cells.items() if w)
+    n = sum(map(len, cells.values()))
+    return f"Cells (action x horizon) {what}: {n} of {len(actions) * len(hz)}" + (f" ({listed})." if listed else ".")
+
+
+def peer_table(cards: Cards) -> str:
+    """2CH-TR against the siMLPe peer, trained on the same windows: the S11 protocol means (and the
+    SMPL splits, where the SMPL card holds the peer's rows)."""
+    rows = []
+    for protocol in ("h36m-euler", "h36m-3d"):
+        ev = cards[H36M_CARD].get(f"evaluation_{protocol}", {})
+        if PEER not in ev.get("mean", {}):
+            continue
+        fmt = "{:.3f}" if ev["unit"] == "rad" else "{:.1f}"
+        for m in ("2CH-TR", PEER, "zero-velocity"):
+            rows.append([f"S11 {protocol} mean ({ev['unit']})", m, *(fmt.format(v) for v in ev["mean"][m])])
+    smpl = cards[SMPL_CARD].get("evaluation", {}).get("splits", {})
+    for split, body in smpl.items():
+        if "@" in split or PEER not in body["models"]:
+            continue
+        for m in ("2CH-TR", PEER, "zero-velocity"):
+            rows.append(
+                [f"{SPLIT_NAMES.get(split, split)} MPJPE (mm)", m, *(f"{v:.1f}" for v in body["models"][m]["mpjpe_mm"])]
+            )
+    if not rows:
+        return "No model card holds the peer's figures yet."
+    return _table(["benchmark", "model", *_ms(list(HORIZONS_MS))], rows)
 
 
 def bench_table(cards: Cards) -> str:
@@ -145,6 +184,7 @@ BLOCKS: dict[str, Callable[[Cards], str]] = {
     "smpl-goals": goals_table,
     "h36m-euler": lambda cards: h36m_table(cards, "h36m-euler"),
     "h36m-3d": lambda cards: h36m_table(cards, "h36m-3d"),
+    "peer": peer_table,
     "bench": bench_table,
     "bench-pipeline": pipeline_table,
 }
