@@ -150,6 +150,9 @@ def train(
     init: Path | None = typer.Option(None, help="Fine-tune these weights instead of starting afresh."),
     estimator_noise: float = NOISE_OPT,
     still: float = STILL_OPT,
+    continuous_expmap: bool = typer.Option(
+        False, help="The 2CH-TR reads exp-maps without their 2 pi jumps (norm <= pi, then continuous in time)."
+    ),
 ) -> None:
     """Train the 2CH-TR on the retargeted cache or on Human3.6M exp-maps (CUDA when present, else all CPU cores)."""
     from vidforecast.training.augment import EstimatorNoise
@@ -167,6 +170,7 @@ def train(
             mirror=mirror,
             shares=parse_shares(share),
             noise=EstimatorNoise(share=estimator_noise, still_share=still),
+            continuous_expmap=continuous_expmap,
         )
         where = TrainRun(
             cache_dir=cache_dir,

@@ -23,6 +23,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from vidforecast.simlpe import SiMLPe, SiMLPeConfig
+from vidforecast.torch_rotations import continuous_expmap
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,9 @@ class ModelConfig:
     n_layers: int = 6  # L, per channel
     d_ff: int = 512  # feed-forward width of each attention block
     dropout: float = 0.1
+    # columns [start, stop) of exp-map triples the model reads without their jumps
+    # (``torch_rotations.continuous_expmap``); None: the values as they come
+    expmap_columns: tuple[int, int] | None = None
 
     def __post_init__(self):
         for name in ("n_params", "n_observed", "n_future", "d_model", "n_heads", "n_layers", "d_ff"):
@@ -45,6 +49,14 @@ class ModelConfig:
             raise ValueError(f"dropout must be a number in [0, 1), not {self.dropout!r}")
         if self.d_model % self.n_heads:
             raise ValueError(f"d_model={self.d_model} is not divisible by n_heads={self.n_heads}")
+        if self.expmap_columns is not None:
+            cols = tuple(self.expmap_columns)  # a JSON list from a weights file
+            ok = len(cols) == 2 and all(isinstance(v, Integral) and not isinstance(v, bool) for v in cols)
+            if not ok or not 0 <= cols[0] < cols[1] <= self.n_params or (cols[1] - cols[0]) % 3:
+                raise ValueError(
+                    f"expmap_columns must be [start, stop) of whole triples within P, not {self.expmap_columns!r}"
+                )
+            object.__setattr__(self, "expmap_columns", (int(cols[0]), int(cols[1])))
 
     @property
     def n_frames(self) -> int:  # T
@@ -173,7 +185,10 @@ class TwoChannelTransformer(nn.Module):
         return self.spatial_channel(x.transpose(1, 2)).transpose(1, 2)
 
     def forward(self, x: Tensor) -> Tensor:
-        """X_hat = X_T + X_S + X; x is ``pad_observation(observed, n_future)``."""
+        """X_hat = X_T + X_S + X; x is ``pad_observation(observed, n_future)`` (its exp-maps first made
+        continuous when the configuration says so: the output then writes the same rotations that way)."""
+        if self.config.expmap_columns is not None:
+            x = continuous_expmap(x, *self.config.expmap_columns)
         return self.temporal(x) + self.spatial(x) + x
 
 

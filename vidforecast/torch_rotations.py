@@ -91,3 +91,26 @@ def rotation_angle(a: Tensor, b: Tensor) -> Tensor:
     rel = a.transpose(-1, -2) @ b
     cos = ((rel.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2).clamp(-1.0, 1.0)
     return torch.acos(cos)
+
+
+def continuous_expmap(x: Tensor, start: int, stop: int) -> Tensor:
+    """(B, T, P) sequences whose columns ``start:stop`` are exp-map triples -> the same rotations
+    written without jumps: the first frame's with its angle in [-pi, pi] along its axis (norm at
+    most pi), every later frame's as the representation u (phi + 2 pi k) nearest the frame before
+    (k the whole number that brings it closest along the axis u). A rotation has many exp-maps (r
+    and r (1 - 2 pi / |r|) are the same); raw Human3.6M values reach norms of 15 rad, where a small
+    error in the values is a large rotation error. Near the identity (angle under 1e-6) the axis is
+    noise: k stays 0. The other columns are returned as they are."""
+    b, t, _ = x.shape
+    r = x[..., start:stop].reshape(b, t, -1, 3)
+    theta = r.norm(dim=-1, keepdim=True)
+    axis = r / theta.clamp_min(1e-12)
+    phi = torch.remainder(theta + torch.pi, 2 * torch.pi) - torch.pi  # the signed angle in [-pi, pi)
+    frames = [axis[:, 0] * phi[:, 0]]
+    for i in range(1, t):
+        along = (frames[-1] * axis[:, i]).sum(-1, keepdim=True)
+        k = torch.round((along - phi[:, i]) / (2 * torch.pi)) * (theta[:, i] > 1e-6)
+        frames.append(axis[:, i] * (phi[:, i] + 2 * torch.pi * k))
+    out = x.clone()
+    out[..., start:stop] = torch.stack(frames, 1).reshape(b, t, stop - start)
+    return out

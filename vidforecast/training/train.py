@@ -15,13 +15,16 @@ from torch import Tensor
 
 from vidforecast import skeleton as smpl
 from vidforecast.canonical import to_canonical
+from vidforecast.errors import InputError
 from vidforecast.forecast import prepare, recover
-from vidforecast.model import CONFIGS, ForecastConfig, ForecastModel, build_model, pad_observation
+from vidforecast.model import CONFIGS, ForecastConfig, ForecastModel, ModelConfig, build_model, pad_observation
+from vidforecast.torch_rotations import continuous_expmap
 from vidforecast.training.augment import EstimatorNoise, estimator_like, hold_still
 from vidforecast.training.data import WindowSet
 from vidforecast.training.masks import expand_mask, time_consistent_mask, whole_prefix_mask
 
 TASK_PARAMS = {"smpl": 75, "h36m-expmap": 99}  # the tasks and the values a frame each forecasts
+TASK_EXPMAP_COLUMNS = {"smpl": (0, 72), "h36m-expmap": (3, 99)}  # where each task's exp-map triples are
 
 
 @dataclass
@@ -50,6 +53,8 @@ class TrainConfig:
     recon_weight: float = 0.5  # the observed rows: the reconstruction used for occlusion recovery
     checkpoint_every: int = 1000
     threads: int = 0  # 0: all cores
+    # the 2CH-TR reads (and the loss compares) exp-maps without their jumps (ModelConfig.expmap_columns)
+    continuous_expmap: bool = False
 
     def __post_init__(self) -> None:
         """Catch a wrong model or task name when the recipe is made, not later as a KeyError; both
@@ -60,9 +65,17 @@ class TrainConfig:
             raise ValueError(f"unknown model configuration '{self.model}': use {', '.join(CONFIGS)}")
         if self.task not in TASK_PARAMS:
             raise ValueError(f"unknown task '{self.task}': use {', '.join(TASK_PARAMS)}")
+        self.model_config()  # a recipe the model cannot follow is refused here
 
     def model_config(self) -> ForecastConfig:
-        return replace(CONFIGS[self.model], n_params=TASK_PARAMS[self.task])
+        config = replace(CONFIGS[self.model], n_params=TASK_PARAMS[self.task])
+        if self.continuous_expmap:
+            if not isinstance(config, ModelConfig):  # a combination of options: the user's one sentence
+                raise InputError(
+                    None, f"--continuous-expmap is a 2CH-TR option; --config {self.model} does not take it"
+                )
+            config = replace(config, expmap_columns=TASK_EXPMAP_COLUMNS[self.task])
+        return config
 
 
 def task_recipe(cfg: TrainConfig) -> TrainConfig:
@@ -243,6 +256,8 @@ def _step(
         x, target, missing = make_expmap_batch(windows, cfg, mc, rng)
     else:
         x, target, missing = make_batch(windows, cfg, mc, rng, model)
+    if getattr(mc, "expmap_columns", None) is not None:  # the loss in the representation the model writes
+        target = continuous_expmap(target, *mc.expmap_columns)
     loss = loss_fn(
         model(x.to(device)), target.to(device), cfg, mc.n_observed, None if missing is None else missing.to(device)
     )
