@@ -124,6 +124,10 @@ NOISE_OPT = typer.Option(
     help="Share of the windows made to look like a monocular estimator's output through an unlevel camera "
     "(tilt, per-joint bias and jitter, depth noise; 0: off).",
 )
+SPEED_OPT = typer.Option(
+    "1,1",
+    help="LO,HI: play each SMPL window at a rate drawn log-uniformly from [LO, HI] (e.g. 0.8,1.25; 1,1: off).",
+)
 STILL_OPT = typer.Option(
     0.2, min=0.0, max=1.0, help="Share of the windows frozen on one frame: people standing still (0: off)."
 )
@@ -153,6 +157,7 @@ def train(
     continuous_expmap: bool = typer.Option(
         False, help="The 2CH-TR reads exp-maps without their 2 pi jumps (norm <= pi, then continuous in time)."
     ),
+    speed: str = SPEED_OPT,
 ) -> None:
     """Train the 2CH-TR on the retargeted cache or on Human3.6M exp-maps (CUDA when present, else all CPU cores)."""
     from vidforecast.training.augment import EstimatorNoise
@@ -171,6 +176,7 @@ def train(
             shares=parse_shares(share),
             noise=EstimatorNoise(share=estimator_noise, still_share=still),
             continuous_expmap=continuous_expmap,
+            speed=_speed_range(speed),
         )
         where = TrainRun(
             cache_dir=cache_dir,
@@ -187,6 +193,15 @@ def train(
         run_training(recipe, where, console)
     except InputError as err:
         fail(str(err))
+
+
+def _speed_range(text: str) -> tuple[float, float]:
+    """``--speed LO,HI`` -> (lo, hi); one sentence for text that is not two numbers."""
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(None, f"--speed '{text}' is not LO,HI (two numbers, e.g. 0.8,1.25)") from None
+    return lo, hi
 
 
 class EvalProtocol(str, Enum):

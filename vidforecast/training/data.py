@@ -11,6 +11,7 @@ from vidforecast import skeleton as smpl
 from vidforecast.datasets.convert import read_cache
 from vidforecast.datasets.expmap import H36M_SKELETON, read_h36m_expmap_array
 from vidforecast.errors import InputError
+from vidforecast.rotations import slerp_aa
 
 
 @dataclass(frozen=True)
@@ -64,7 +65,8 @@ class WindowSet:
 
     ``source`` (one int per start) says which of ``source_names`` a window comes from;
     ``cumulative`` (set by ``with_shares``) is the sampling distribution over starts, uniform if None.
-    ``reflection`` is the left <-> right mirror of the values (SMPL's unless set).
+    ``reflection`` is the left <-> right mirror of the values (SMPL's unless set); ``clip_last`` (one
+    int per start) the last frame of the start's clip, how far a window played faster may reach.
     """
 
     motion: np.ndarray
@@ -75,6 +77,7 @@ class WindowSet:
     source_names: tuple[str, ...] = ()
     cumulative: np.ndarray | None = None
     reflection: Mirror = SMPL_MIRROR  # what ``sample(mirror=True)`` applies to half the windows
+    clip_last: np.ndarray | None = None
 
     def gather(self, starts: np.ndarray) -> np.ndarray:
         """(B, window, 75) windows beginning at the given global frame indices."""
@@ -108,16 +111,42 @@ class WindowSet:
         )
         return {n: float(p[self.source == i].sum()) for i, n in enumerate(self.source_names)}
 
-    def sample(self, batch: int, rng: np.random.Generator, mirror: bool = True) -> np.ndarray:
+    def sample(
+        self, batch: int, rng: np.random.Generator, mirror: bool = True, speed: tuple[float, float] = (1.0, 1.0)
+    ) -> np.ndarray:
+        """``batch`` windows drawn by the shares, half mirrored with ``mirror``; with ``speed`` (lo, hi)
+        each played at a rate drawn log-uniformly from it (:meth:`gather_at_speed`)."""
         if self.cumulative is None:
             pick = rng.integers(len(self.starts), size=batch)
         else:
             pick = np.minimum(np.searchsorted(self.cumulative, rng.random(batch), side="right"), len(self.starts) - 1)
-        x = self.gather(self.starts[pick])
+        if tuple(speed) == (1.0, 1.0):
+            x = self.gather(self.starts[pick])
+        else:
+            rate = np.exp(rng.uniform(np.log(speed[0]), np.log(speed[1]), batch))
+            x = self.gather_at_speed(pick, rate)
         if mirror:
             flip = rng.random(batch) < 0.5
             x[flip] = self.reflection(x[flip])
         return x
+
+    def gather_at_speed(self, pick: np.ndarray, rate: np.ndarray) -> np.ndarray:
+        """(B, window, 75) SMPL windows at ``starts[pick]`` played ``rate`` times as fast (a rate a
+        clip's end leaves no room for is lowered to what fits): frame k is the clip at start + k rate,
+        rotations slerped per joint and the translation linear between the two frames around it."""
+        if self.clip_last is None or self.motion.shape[1] != 75:
+            raise ValueError("playing windows at another speed needs SMPL windows (72 axis-angle + 3) with clip ends")
+        starts = self.starts[pick]
+        room = (self.clip_last[pick] - starts) / (self.window - 1)
+        rate = np.minimum(rate, room)
+        at = starts[:, None] + rate[:, None] * np.arange(self.window)
+        i0 = np.minimum(np.floor(at).astype(np.int64), self.clip_last[pick][:, None])
+        i1 = np.minimum(i0 + 1, self.clip_last[pick][:, None])
+        w = (at - i0)[..., None]
+        a, b = self.motion[i0].astype(np.float64), self.motion[i1].astype(np.float64)
+        pose = slerp_aa(a[..., :72].reshape(*a.shape[:2], 24, 3), b[..., :72].reshape(*b.shape[:2], 24, 3), w)
+        trans = a[..., 72:] + (b[..., 72:] - a[..., 72:]) * w
+        return np.concatenate([pose.reshape(*a.shape[:2], 72), trans], axis=-1).astype(np.float32)
 
 
 def windows_from_clips(
@@ -129,12 +158,13 @@ def windows_from_clips(
 ) -> WindowSet:
     """Clips (name, (F, P) motion) back to back; a window never crosses a clip boundary.
     ``clip_source`` gives each clip's index into ``source_names`` (all 0 if None)."""
-    motions, starts, names, source, offset = [], [], [], [], 0
+    motions, starts, names, source, last, offset = [], [], [], [], [], 0
     for k, (name, motion) in enumerate(clips):
         n = len(motion)
         if n >= window:
             starts.append(offset + np.arange(0, n - window + 1, stride))
             source.append(np.full(len(starts[-1]), clip_source[k] if clip_source else 0))
+            last.append(np.full(len(starts[-1]), offset + n - 1))
             names.append(name)
         motions.append(motion)
         offset += n
@@ -142,7 +172,13 @@ def windows_from_clips(
         raise ValueError("no clips to make windows from")
     cat = lambda parts: np.concatenate(parts) if parts else np.zeros(0, int)  # noqa: E731
     return WindowSet(
-        np.concatenate(motions).astype(np.float32), cat(starts), window, names, cat(source), source_names or ("all",)
+        np.concatenate(motions).astype(np.float32),
+        cat(starts),
+        window,
+        names,
+        cat(source),
+        source_names or ("all",),
+        clip_last=cat(last),
     )
 
 

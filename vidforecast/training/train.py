@@ -55,6 +55,8 @@ class TrainConfig:
     threads: int = 0  # 0: all cores
     # the 2CH-TR reads (and the loss compares) exp-maps without their jumps (ModelConfig.expmap_columns)
     continuous_expmap: bool = False
+    # each SMPL window played at a rate drawn log-uniformly from (lo, hi) (``WindowSet.sample``)
+    speed: tuple[float, float] = (1.0, 1.0)
 
     def __post_init__(self) -> None:
         """Catch a wrong model or task name when the recipe is made, not later as a KeyError; both
@@ -66,6 +68,11 @@ class TrainConfig:
         if self.task not in TASK_PARAMS:
             raise ValueError(f"unknown task '{self.task}': use {', '.join(TASK_PARAMS)}")
         self.model_config()  # a recipe the model cannot follow is refused here
+        self.speed = (float(self.speed[0]), float(self.speed[1]))
+        if not 0 < self.speed[0] <= self.speed[1]:
+            raise InputError(None, f"--speed must be LO,HI with 0 < LO <= HI, not {self.speed[0]:g},{self.speed[1]:g}")
+        if self.speed != (1.0, 1.0) and self.task != "smpl":
+            raise InputError(None, "--speed is for the smpl task (Human3.6M's root channels are per-frame increments)")
 
     def model_config(self) -> ForecastConfig:
         config = replace(CONFIGS[self.model], n_params=TASK_PARAMS[self.task])
@@ -110,7 +117,7 @@ def make_batch(
 ) -> tuple[Tensor, Tensor, Tensor]:
     """Model input (B, T, 75), target (B, T, 75), both canonical, and the prefix's missing values
     (B, N, 75); the prefix occluded on a share of samples, some of them recovered by ``model``."""
-    world = torch.from_numpy(windows.sample(cfg.batch, rng, cfg.mirror))
+    world = torch.from_numpy(windows.sample(cfg.batch, rng, cfg.mirror, cfg.speed))
     if cfg.noise.share or cfg.noise.still_share:
         gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
         world = hold_still(world, mc.n_observed, cfg.noise.still_share, gen)
