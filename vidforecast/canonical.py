@@ -13,7 +13,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from vidforecast.torch_rotations import aa_to_quat, quat_mul, quat_to_aa, yaw_matrix, yaw_quat
+from vidforecast.torch_rotations import aa_to_quat, quat_to_aa, yaw_matrix, yaw_times_quat
 
 POSE_DIMS = 72
 FORWARD = (0.0, 0.0, 1.0)
@@ -55,7 +55,7 @@ def _apply(x: Tensor, rot: Tensor, yaw: Tensor, shift_before: Tensor | None, shi
     before or after. The root orientation turns as quaternions: a few tensor operations, where a
     matrix round trip is dozens (each ~10 us on the stream engine's one-window batches)."""
     out = x.clone()
-    out[..., :3] = quat_to_aa(quat_mul(yaw_quat(yaw)[:, None], aa_to_quat(x[..., :3])))
+    out[..., :3] = quat_to_aa(yaw_times_quat(yaw[:, None], aa_to_quat(x[..., :3])))
     t = x[..., POSE_DIMS : POSE_DIMS + 3]
     if shift_before is not None:
         t = t - shift_before[:, None]

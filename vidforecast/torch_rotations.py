@@ -58,25 +58,13 @@ def quat_to_aa(q: Tensor) -> Tensor:
     return vec * scale
 
 
-def quat_mul(a: Tensor, b: Tensor) -> Tensor:
-    """Hamilton product a * b of (..., 4) quaternions (w, x, y, z): the rotation b, then a."""
-    aw, ax, ay, az = a.unbind(-1)
-    bw, bx, by, bz = b.unbind(-1)
-    return torch.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        dim=-1,
-    )
-
-
-def yaw_quat(yaw: Tensor) -> Tensor:
-    """(...,) rotation angle about +y -> (..., 4) quaternions."""
-    zero = torch.zeros_like(yaw)
-    return torch.stack([torch.cos(yaw / 2), zero, torch.sin(yaw / 2), zero], dim=-1)
+def yaw_times_quat(yaw: Tensor, q: Tensor) -> Tensor:
+    """The Hamilton product of the yaw's quaternion (cos(yaw/2), 0, sin(yaw/2), 0) and q (..., 4) (w, x, y, z):
+    the rotation q, then the yaw about +y; yaw (..., 1) broadcast against q. The zeros multiplied out: a
+    third of a general product's tensor operations."""
+    c, s = torch.cos(yaw / 2), torch.sin(yaw / 2)
+    w, x, y, z = q.unbind(-1)
+    return torch.stack([c * w - s * y, c * x + s * z, c * y + s * w, c * z - s * x], dim=-1)
 
 
 def yaw_matrix(yaw: Tensor) -> Tensor:
