@@ -7,6 +7,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import sys
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -129,7 +130,9 @@ def test_the_metadata_holds_the_cards_essentials(shipped):
     card = read_card(DEFAULT_WEIGHTS)
     meta = {p.key: p.value for p in onnx.load(str(ort_model.path)).metadata_props}  # read without ONNX Runtime
     assert meta == ort_model.metadata
-    assert meta["format"] == FORMAT and json.loads(meta["config"]) == card["config"]
+    config = json.loads(meta["config"])  # the card's, plus options added since it was written, at their defaults
+    assert meta["format"] == FORMAT and card["config"].items() <= config.items()
+    assert config == asdict(load_model(DEFAULT_WEIGHTS).config) and meta["architecture"] == "2chtr"
     assert meta["weights_sha256"] == sha256_of(DEFAULT_WEIGHTS) and meta["weights"] == DEFAULT_WEIGHTS.name
     assert (
         json.loads(meta["training_steps"]) == card["training"]["steps"] and meta["config_name"] == card["config_name"]
@@ -149,6 +152,7 @@ def test_run_with_the_onnx_backend_matches_the_torch_run(tmp_path, monkeypatch, 
     assert r.exit_code == 0, r.output
     assert [p.name for p in cache_dir().iterdir()] == [f"{sha256_of(DEFAULT_WEIGHTS)}.onnx"]
     want, got = (json.loads(Path(p).read_text()) for p in (sample_run[1], out))
+    assert got["model"]["backend"] == "onnx" and want["model"]["backend"] == "torch"
     assert [p["id"] for p in got["persons"]] == [p["id"] for p in want["persons"]] == [0, 1]
     worst = 0.0
     for pw, pg in zip(want["persons"], got["persons"]):
@@ -221,6 +225,17 @@ def test_a_missing_onnxruntime_is_one_sentence(tmp_path, monkeypatch):
     sentence = "the ONNX backend needs the onnxruntime package, which is not installed"
     assert _one_line(r) == f'error: {sentence}: pip install "vidforecast[onnx]".'
     assert not (tmp_path / "f.json").exists()
+
+
+@needs_ort
+def test_auto_is_onnx_runtime_where_installed_else_torch(monkeypatch):
+    from vidforecast.onnx_model import resolve_backend
+
+    assert resolve_backend("auto") == "onnx" and resolve_backend("torch") == "torch"
+    with pytest.raises(InputError, match="the backend must be auto, torch or onnx"):
+        resolve_backend("tensorrt")
+    monkeypatch.setitem(sys.modules, "onnxruntime", None)  # as if it were not installed
+    assert resolve_backend("auto") == "torch"
 
 
 @needs_ort

@@ -29,8 +29,10 @@ class Estimator(str, Enum):
 
 
 class Backend(str, Enum):
-    """What runs the 2CH-TR in ``run``: PyTorch, or ONNX Runtime on the same weights exported to ONNX."""
+    """What runs the forecaster in ``run``: PyTorch, or ONNX Runtime on the same weights exported to ONNX;
+    auto: ONNX Runtime where it is installed (the faster, as measured: docs/performance.md), else PyTorch."""
 
+    AUTO = "auto"
     TORCH = "torch"
     ONNX = "onnx"
 
@@ -64,9 +66,10 @@ RUN_OPTS = {
     "roll": typer.Option(None, help="The camera's roll in degrees (with or without --pitch)."),
     "up": typer.Option(None, help="World up as X,Y,Z in camera axes (x right, y down, z forward)."),
     "backend": typer.Option(
-        Backend.TORCH,
+        Backend.AUTO,
         help="torch: PyTorch; onnx: ONNX Runtime on the same weights, exported to ONNX on first use "
-        "(cached in ~/.cache/vidforecast/onnx; needs the package's onnx extra, which `make install` installs).",
+        "(cached in ~/.cache/vidforecast/onnx; needs the package's onnx extra, which `make install` installs); "
+        "auto: onnx where it is installed (it is the faster), else torch.",
     ),
     "online": typer.Option(
         False,

@@ -16,6 +16,7 @@ inside the functions, so nothing else pays for them, and their absence is one se
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import json
 import os
 import tempfile
@@ -38,6 +39,21 @@ OPSET = 18  # LayerNormalization is a single operator from opset 17 on; ONNX Run
 # cached export again (2: sizes and the causal mask as constants, no shape arithmetic per call).
 EXPORT_VERSION = "2"
 INSTALL = 'pip install "vidforecast[onnx]"'
+
+
+def available() -> bool:
+    """Whether the ONNX backend can run here (onnx and onnxruntime installed), without importing them."""
+    return all(importlib.util.find_spec(m) is not None for m in ("onnx", "onnxruntime"))
+
+
+def resolve_backend(backend: str) -> str:
+    """``auto`` -> ``onnx`` where :func:`available`, else ``torch``; ``torch`` and ``onnx`` as they are;
+    one sentence for anything else."""
+    if backend == "auto":
+        return "onnx" if available() else "torch"
+    if backend not in ("torch", "onnx"):
+        raise InputError(None, f"the backend must be auto, torch or onnx (got {backend!r})")
+    return backend
 
 
 def require(module: str) -> ModuleType:

@@ -72,7 +72,7 @@ class RunOptions:
     pitch_deg: float | None = None
     roll_deg: float | None = None
     level: bool = False
-    backend: str = "torch"  # what runs the 2CH-TR: torch | onnx (ONNX Runtime, vidforecast.onnx_model)
+    backend: str = "auto"  # what runs the forecaster: auto | torch | onnx (onnx_model.resolve_backend)
     online: bool = False  # the causal stream engine (vidforecast.stream) instead of whole tracks at once
     model: str = "2chtr"  # the shipped forecaster used without --weights: a key of RUN_WEIGHTS
 
@@ -125,15 +125,15 @@ def _check_outputs(opts: RunOptions, video: Path | None = None) -> None:
 def _load_model(opts: RunOptions, model: ForecastModel | None) -> tuple[ForecastModel, Path]:
     """The model (``model`` if given, e.g. by ``bench``) and its weights file, checked for the
     run's window before any FrankMocap pickle is read."""
+    from vidforecast.onnx_model import resolve_backend
     from vidforecast.weights import load_model, run_weights
 
     weights = Path(opts.weights) if opts.weights else run_weights(opts.model)
-    if model is None and opts.backend == "onnx":  # the same weights, exported once to a cache, in ONNX Runtime
+    backend = resolve_backend(opts.backend)
+    if model is None and backend == "onnx":  # the same weights, exported once to a cache, in ONNX Runtime
         from vidforecast.onnx_model import cached_forecaster
 
         return cached_forecaster(weights, expect=RUN_MODEL_SHAPE), weights
-    if opts.backend not in ("torch", "onnx"):
-        raise InputError(None, f"the backend must be torch or onnx (got {opts.backend!r})")
     return model or load_model(weights, expect=RUN_MODEL_SHAPE), weights
 
 
@@ -275,6 +275,7 @@ def _write_json(
 ) -> None:
     """The forecasts' JSON document, with what made them: the video, the camera and the model
     (``made_by``: the forecaster and its weights file)."""
+    from vidforecast.onnx_model import OnnxForecaster
     from vidforecast.weights import sha256_of
 
     model, weights = made_by
@@ -297,6 +298,7 @@ def _write_json(
         },
         model={
             "name": ARCHITECTURE_NAMES[architecture_of(model.config)],
+            "backend": "onnx" if isinstance(model, OnnxForecaster) else "torch",
             "weights": str(weights),
             "sha256": sha256_of(weights),
         },
