@@ -80,7 +80,8 @@ RUN_OPTS = {
     "model": typer.Option(
         RunModel.TWO_CHANNEL,
         "--model",
-        help="2chtr: the 2CH-TR (default); simlpe: the siMLPe peer, trained on clean mocap (see docs/results.md). "
+        help="2chtr: the 2CH-TR (default); simlpe: the siMLPe peer's SMPL weights, "
+        "weights/simlpe_smpl_trans.safetensors (not trained in this release; see docs/results.md). "
         "--weights overrides either.",
     ),
     "draw_map": typer.Option(

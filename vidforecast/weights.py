@@ -45,7 +45,14 @@ def run_weights(model: str) -> Path:
     """The shipped weights `run --model MODEL` uses; one sentence for a name that is not one."""
     if model not in RUN_WEIGHTS:
         raise InputError(None, f"the model must be one of {', '.join(RUN_WEIGHTS)} (got {model!r})")
-    return RUN_WEIGHTS[model]
+    path = RUN_WEIGHTS[model]
+    if model == "simlpe" and not path.exists():
+        raise InputError(
+            path,
+            "is not there yet: the siMLPe peer's SMPL weights are not trained in this release; train them with "
+            f"`vidforecast train --config simlpe --out {path.name}` and pass --weights, or use --model 2chtr",
+        )
+    return path
 
 
 MAX_CARD_BYTES = 16 * 2**20  # the shipped cards are a few KB
