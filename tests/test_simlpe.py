@@ -186,7 +186,9 @@ def test_run_model_simlpe_uses_the_peer_and_names_it_in_the_json(tmp_path: Path,
     r = CliRunner().invoke(app, ["run", str(video), "--no-video", "--model", "lstm"])
     assert r.exit_code == 2
     monkeypatch.setitem(weights_module.RUN_WEIGHTS, "simlpe", tmp_path / "simlpe_smpl_trans.safetensors")
-    r = CliRunner().invoke(app, ["run", str(video), "--no-video", "--json", str(tmp_path / "g.json"), "--model", "simlpe"])
+    r = CliRunner().invoke(
+        app, ["run", str(video), "--no-video", "--json", str(tmp_path / "g.json"), "--model", "simlpe"]
+    )
     assert r.exit_code == 1 and "is not there yet" in r.output and "--model 2chtr" in " ".join(r.output.split())
     assert not (tmp_path / "g.json").exists()
 
