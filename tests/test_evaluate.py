@@ -88,7 +88,15 @@ def test_evaluate_command_on_a_tiny_subject_writes_valid_json(tiny_subject: Path
     save_model(TwoChannelTransformer(TINY_99), weights)
     out = tmp_path / "euler.json"
     r = _evaluate(
-        "--protocol", "h36m-euler", "--data", str(tiny_subject), "--weights", str(weights), "--json", str(out)
+        "--protocol",
+        "h36m-euler",
+        "--data",
+        str(tiny_subject),
+        "--weights",
+        str(weights),
+        "--json",
+        str(out),
+        "--no-peer",
     )
     assert r.exit_code == 0, r.output
     doc = json.loads(out.read_text())

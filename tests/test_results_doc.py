@@ -89,10 +89,15 @@ def test_unknown_and_unclosed_blocks_are_refused(tmp_path):
 def test_the_peer_table_and_notes_come_from_the_peers_rows(tmp_path):
     """With siMLPe rows in the cards, the peer block lists 2CH-TR, siMLPe and zero-velocity per benchmark,
     and the protocol tables say where the peer is below the 2CH-TR."""
-    for name in (SMPL_CARD, H36M_CARD):
-        shutil.copy(WEIGHTS_DIR / name, tmp_path / name)
+    shutil.copy(WEIGHTS_DIR / SMPL_CARD, tmp_path / SMPL_CARD)
+    h36m = _card(H36M_CARD)
+    for protocol in ("h36m-euler", "h36m-3d"):  # the shipped peer's rows out: the cards as before the peer
+        ev = h36m[f"evaluation_{protocol}"]
+        ev["mean"].pop("siMLPe", None)
+        for rows in ev["actions"].values():
+            rows.pop("siMLPe", None)
+    (tmp_path / H36M_CARD).write_text(json.dumps(h36m))
     assert render_blocks(tmp_path)["peer"] == "No model card holds the peer's figures yet."
-    h36m = json.loads((tmp_path / H36M_CARD).read_text())
     euler = h36m["evaluation_h36m-euler"]
     ours = euler["mean"]["2CH-TR"]
     euler["mean"] = {"2CH-TR": ours, "siMLPe": [v * 1.1 for v in ours], "zero-velocity": euler["mean"]["zero-velocity"]}
