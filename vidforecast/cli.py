@@ -66,10 +66,10 @@ RUN_OPTS = {
     "roll": typer.Option(None, help="The camera's roll in degrees (with or without --pitch)."),
     "up": typer.Option(None, help="World up as X,Y,Z in camera axes (x right, y down, z forward)."),
     "backend": typer.Option(
-        Backend.AUTO,
+        Backend.TORCH,
         help="torch: PyTorch; onnx: ONNX Runtime on the same weights, exported to ONNX on first use "
         "(cached in ~/.cache/vidforecast/onnx; needs the package's onnx extra, which `make install` installs); "
-        "auto: onnx where it is installed (it is the faster), else torch.",
+        "auto: onnx where it is installed (the faster), else torch.",
     ),
     "online": typer.Option(
         False,

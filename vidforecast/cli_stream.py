@@ -17,7 +17,7 @@ def stream(
     video: Path = typer.Argument(..., help="The video (its FrankMocap outputs beside it, or estimated on the CPU)."),
     mocap: Path | None = typer.Option(None, help="FrankMocap output folder (default: searched beside the video)."),
     weights: Path | None = typer.Option(None, help="Weights file (default: the shipped weights)."),
-    backend: str = typer.Option("auto", help="auto, torch or onnx (ONNX Runtime), as for `run`."),
+    backend: str = typer.Option("torch", help="torch, onnx (ONNX Runtime) or auto, as for `run`."),
     focal: float | None = typer.Option(None, help="Focal length in pixels (default sqrt(W^2 + H^2))."),
     pitch: float | None = typer.Option(None, help="The camera's pitch in degrees (default: learnt from the people)."),
     level: bool = typer.Option(False, "--level", help="Assume a level camera."),

@@ -72,7 +72,9 @@ class RunOptions:
     pitch_deg: float | None = None
     roll_deg: float | None = None
     level: bool = False
-    backend: str = "auto"  # what runs the forecaster: auto | torch | onnx (onnx_model.resolve_backend)
+    # what runs the forecaster: torch | onnx | auto (onnx where installed; onnx_model.resolve_backend).
+    # Not auto by default yet: a batch interrupted while ONNX Runtime's threads ran once aborted (SIGABRT)
+    backend: str = "torch"
     online: bool = False  # the causal stream engine (vidforecast.stream) instead of whole tracks at once
     model: str = "2chtr"  # the shipped forecaster used without --weights: a key of RUN_WEIGHTS
 
