@@ -82,7 +82,7 @@ class OnlineTrack:
         while self._recent[0][0] < time_s - self.depth_window_s - EPS_S:
             self._recent.popleft()
         times, px_per_m, cut = (np.array(v) for v in zip(*self._recent))
-        scale = smoothed_scale(_ScaleHistory(px_per_m, cut), times, 2 * self.depth_window_s, only_last=True)[-1:]
+        scale = smoothed_scale(px_per_m, cut, times, 2 * self.depth_window_s, only_last=True)[-1:]
         if not np.isfinite(scale).all():
             scale = geo.px_per_m
         translation = geo.translation_m(scale, self.intr)[0]
@@ -129,11 +129,3 @@ class OnlineTrack:
             return None
         known = sum(s in by_step for s in wanted)
         return Window(step, np.stack([p for p, _, _ in rows]), np.stack([t for _, t, _ in rows]), observed, known)
-
-
-@dataclass
-class _ScaleHistory:
-    """The two fields of a :class:`DetectionGeometry` that ``smoothed_scale`` reads, over the past detections."""
-
-    px_per_m: np.ndarray
-    cut: np.ndarray

@@ -108,20 +108,20 @@ def h36m_table(cards: Cards, protocol: str) -> str:
     note = (
         f"{ev['metric']} ({ev['unit']}), subject {ev['subject']}, {ev['n_windows']} windows per action; missing: "
         f"{', '.join(ev.get('missing', [])) or 'none'}. "
-        + _cells_note(actions, hz, "2CH-TR", "zero-velocity", "not below zero-velocity")
+        + _cells_note(actions, hz, "2CH-TR", "zero-velocity", lambda m, o: m >= o, "not below zero-velocity")
     )
     if PEER in models:
-        note += " " + _cells_note(actions, hz, PEER, "2CH-TR", f"where the {PEER} peer is below 2CH-TR")
+        note += " " + _cells_note(
+            actions, hz, PEER, "2CH-TR", lambda m, o: m < o, f"where the {PEER} peer is below 2CH-TR"
+        )
     return _table(["action", "model", *_ms(hz)], rows) + "\n\n" + note
 
 
-def _cells_note(actions: dict[str, dict], hz: list[int], model: str, other: str, what: str) -> str:
-    """Which (action x horizon) cells have ``model`` at or below... : those where ``model`` < ``other``
-    fails (``model`` >= ``other``) for the 2CH-TR note, and where the peer wins for the peer note."""
-    if model == PEER:  # the peer's wins: cells where it is strictly below the 2CH-TR
-        cells = {a: [str(h) for h, m, o in zip(hz, r[model], r[other]) if m < o] for a, r in actions.items()}
-    else:
-        cells = {a: [str(h) for h, m, o in zip(hz, r[model], r[other]) if m >= o] for a, r in actions.items()}
+def _cells_note(
+    actions: dict[str, dict], hz: list[int], model: str, other: str, keep: Callable[[float, float], bool], what: str
+) -> str:
+    """The (action x horizon) cells where ``keep(model's error, other's error)``, counted and listed."""
+    cells = {a: [str(h) for h, m, o in zip(hz, r[model], r[other]) if keep(m, o)] for a, r in actions.items()}
     listed = "; ".join(f"{a} at {', '.join(w)} ms" for a, w in cells.items() if w)
     n = sum(map(len, cells.values()))
     return f"Cells (action x horizon) {what}: {n} of {len(actions) * len(hz)}" + (f" ({listed})." if listed else ".")

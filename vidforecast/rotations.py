@@ -2,7 +2,8 @@
 
 Conventions: column vectors, ``v_world = R @ v_local``; axis-angle ``aa`` (..., 3) is the
 rotation axis times the angle in radians (the SMPL / exp-map convention). Anything beyond
-these few helpers (Euler orders, quaternions, slerp) goes through ``scipy.spatial.transform``.
+these few helpers (Euler orders, resampling) goes through ``scipy.spatial.transform``; quaternion
+composition and slerp are done here in numpy (cheaper than scipy's conversions on a few rotations).
 """
 
 from __future__ import annotations

@@ -110,13 +110,15 @@ def detection_geometry(dets: list, intr: Intrinsics) -> DetectionGeometry:
 
 
 def smoothed_scale(
-    geo: DetectionGeometry, times_s: np.ndarray, smooth_window_s: float, only_last: bool = False
+    px_per_m: np.ndarray, cut: np.ndarray, times_s: np.ndarray, smooth_window_s: float, only_last: bool = False
 ) -> np.ndarray:
-    """(K,) body scales smoothed over time (:func:`~vidforecast.camera.smooth_scale`, ``only_last``
-    as there), those of boxes cut by the frame's edge taken from the others (unless every one is cut)."""
-    px_per_m = geo.px_per_m.copy()
-    if geo.cut.any() and not geo.cut.all():
-        px_per_m[geo.cut] = np.nan  # the box of a half-visible body says little of its size: from the neighbours
+    """(K,) body scales (``DetectionGeometry.px_per_m``) smoothed over time
+    (:func:`~vidforecast.camera.smooth_scale`, ``only_last`` as there), those of boxes ``cut`` by the
+    frame's edge taken from the others (unless every one is cut)."""
+    px_per_m = np.array(px_per_m, dtype=np.float64)
+    cut = np.asarray(cut, dtype=bool)
+    if cut.any() and not cut.all():
+        px_per_m[cut] = np.nan  # the box of a half-visible body says little of its size: from the neighbours
     if len(px_per_m) > 1 and (smooth_window_s > 0 or np.isnan(px_per_m).any()):
         px_per_m = smooth_scale(px_per_m, times_s, smooth_window_s, only_last=only_last)  # window 0: fills gaps
     return px_per_m
@@ -148,7 +150,7 @@ def trajectory_of(
         frames=frames,
         times_s=times,
         pose_aa=geo.pose_aa,
-        translation_m=geo.translation_m(smoothed_scale(geo, times, smooth_window_s), intr),
+        translation_m=geo.translation_m(smoothed_scale(geo.px_per_m, geo.cut, times, smooth_window_s), intr),
         betas=np.array([d.betas for d in dets], dtype=np.float32).reshape(-1, 10),
         focal_known=bool(focal_known),
     )
