@@ -158,6 +158,13 @@ def train(
         False, help="The 2CH-TR reads exp-maps without their 2 pi jumps (norm <= pi, then continuous in time)."
     ),
     speed: str = SPEED_OPT,
+    estimator_view: float = typer.Option(
+        0.0,
+        min=0.0,
+        max=1.0,
+        help="Share of the SMPL windows whose poses are re-solved through the CPU estimator's joint map "
+        "(straight wrists, its chest and neck), input and target alike (0: off).",
+    ),
 ) -> None:
     """Train the 2CH-TR on the retargeted cache or on Human3.6M exp-maps (CUDA when present, else all CPU cores)."""
     from vidforecast.training.augment import EstimatorNoise
@@ -177,6 +184,7 @@ def train(
             noise=EstimatorNoise(share=estimator_noise, still_share=still),
             continuous_expmap=continuous_expmap,
             speed=_speed_range(speed),
+            estimator_view=estimator_view,
         )
         where = TrainRun(
             cache_dir=cache_dir,

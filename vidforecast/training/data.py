@@ -78,10 +78,20 @@ class WindowSet:
     cumulative: np.ndarray | None = None
     reflection: Mirror = SMPL_MIRROR  # what ``sample(mirror=True)`` applies to half the windows
     clip_last: np.ndarray | None = None
+    # the same frames another way (``with_view``): (F, 75), and the share of windows drawn from it
+    view: np.ndarray | None = None
+    view_share: float = 0.0
 
     def gather(self, starts: np.ndarray) -> np.ndarray:
         """(B, window, 75) windows beginning at the given global frame indices."""
         return self.motion[starts[:, None] + np.arange(self.window)]
+
+    def with_view(self, view: np.ndarray, share: float) -> WindowSet:
+        """Draw ``share`` of each batch's windows from ``view``, the same frames (F, 75) seen another way
+        (e.g. :func:`~vidforecast.training.estimator_view.estimator_view`'s poses)."""
+        if view.shape != self.motion.shape:
+            raise ValueError(f"a view must have the motion's shape {self.motion.shape}, not {view.shape}")
+        return replace(self, view=view.astype(np.float32), view_share=float(share))
 
     def with_shares(self, shares: dict[str, float]) -> WindowSet:
         """Sample ``shares[name]`` of each batch from that source (uniformly within it); the
@@ -120,11 +130,16 @@ class WindowSet:
             pick = rng.integers(len(self.starts), size=batch)
         else:
             pick = np.minimum(np.searchsorted(self.cumulative, rng.random(batch), side="right"), len(self.starts) - 1)
+        if self.view is not None and tuple(speed) != (1.0, 1.0):
+            raise ValueError("windows at another speed are not drawn from a view")
         if tuple(speed) == (1.0, 1.0):
             x = self.gather(self.starts[pick])
         else:
             rate = np.exp(rng.uniform(np.log(speed[0]), np.log(speed[1]), batch))
             x = self.gather_at_speed(pick, rate)
+        if self.view is not None and self.view_share > 0:
+            seen = rng.random(batch) < self.view_share
+            x[seen] = self.view[self.starts[pick[seen]][:, None] + np.arange(self.window)]
         if mirror:
             flip = rng.random(batch) < 0.5
             x[flip] = self.reflection(x[flip])

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import numpy as np
 import torch
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -124,7 +125,21 @@ def _cache_windows(cfg: TrainConfig, run: TrainRun, console: Console) -> WindowS
         except ValueError as err:
             raise InputError(None, str(err)) from None
     console.print("batch shares: " + ", ".join(f"{n} {v:.1%}" for n, v in windows.source_shares().items()))
+    if cfg.estimator_view:
+        windows = windows.with_view(_estimator_view_of(windows.motion, console), cfg.estimator_view)
     return windows
+
+
+def _estimator_view_of(motion: np.ndarray, console: Console, chunk: int = 4096) -> np.ndarray:
+    """(F, 75) windows' frames with their poses through the estimator's joint map (translation kept),
+    made once before training (about 0.4 ms a frame)."""
+    from vidforecast.training.estimator_view import estimator_view
+
+    view = motion.copy()
+    console.print(f"estimator view of {len(motion):,} frames ...")
+    for a in range(0, len(motion), chunk):
+        view[a : a + chunk, :72] = estimator_view(motion[a : a + chunk, :72])
+    return view
 
 
 def _train_with_progress(

@@ -57,6 +57,9 @@ class TrainConfig:
     continuous_expmap: bool = False
     # each SMPL window played at a rate drawn log-uniformly from (lo, hi) (``WindowSet.sample``)
     speed: tuple[float, float] = (1.0, 1.0)
+    # share of the SMPL windows whose poses are seen through the CPU estimator's joint map, input and
+    # target alike (``estimator_view``)
+    estimator_view: float = 0.0
 
     def __post_init__(self) -> None:
         """Catch a wrong model or task name when the recipe is made, not later as a KeyError; both
@@ -71,6 +74,10 @@ class TrainConfig:
         self.speed = (float(self.speed[0]), float(self.speed[1]))
         if not 0 < self.speed[0] <= self.speed[1]:
             raise InputError(None, f"--speed must be LO,HI with 0 < LO <= HI, not {self.speed[0]:g},{self.speed[1]:g}")
+        if not 0 <= self.estimator_view <= 1:
+            raise InputError(None, f"--estimator-view must be a share in [0, 1], not {self.estimator_view:g}")
+        if self.estimator_view and (self.task != "smpl" or self.speed != (1.0, 1.0)):
+            raise InputError(None, "--estimator-view is for the smpl task at normal speed (--speed 1,1)")
         if self.speed != (1.0, 1.0) and self.task != "smpl":
             raise InputError(None, "--speed is for the smpl task (Human3.6M's root channels are per-frame increments)")
 
@@ -90,7 +97,13 @@ def task_recipe(cfg: TrainConfig) -> TrainConfig:
     (``make_expmap_batch``) and come from Human3.6M alone, so their card records no occlusion, no
     estimator noise and no batch shares."""
     if cfg.task == "h36m-expmap":
-        return replace(cfg, occlusion_share=0.0, shares={}, noise=replace(cfg.noise, share=0.0, still_share=0.0))
+        return replace(
+            cfg,
+            occlusion_share=0.0,
+            shares={},
+            noise=replace(cfg.noise, share=0.0, still_share=0.0),
+            estimator_view=0.0,
+        )
     return cfg
 
 
