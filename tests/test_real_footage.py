@@ -16,8 +16,9 @@ REAL_CLIP = Path(__file__).resolve().parents[2] / "shared" / "video" / "one-by-o
 @pytest.mark.slow
 def test_on_real_footage_moving_people_beat_holding_still_and_forecasts_start_where_observed(tmp_path):
     """Figures of docs/results.md#real-footage, with a margin: the moving people's 2D error at 0.4 s
-    (11.7% against zero-velocity's 16.0%), the 90th percentile at 0.4 s (11.2% against 14.2%), the
-    first-frame jump (1.6x the observed step; 4.2x before the fine-tuning), the camera's pitch (27.7)."""
+    (11.1% against zero-velocity's 16.0%), the 90th percentile at 0.4 s (10.9% against 14.2%), the
+    first-frame jump (0.6x the observed step, the goal 1.5x; 1.6x in stage 2, 4.2x in stage 1), the
+    root-relative median at 0.4 s (1.15x zero-velocity's; 1.38x in stage 2), the camera's pitch (27.7)."""
     if not REAL_CLIP.exists():
         pytest.skip("../shared/video is absent (a user machine has no shared footage)")
     if estimator_problem() is not None:
@@ -35,7 +36,9 @@ def test_on_real_footage_moving_people_beat_holding_still_and_forecasts_start_wh
     p90 = {m: res["models"][m]["joints_2d_pct_bbox"]["p90"][i04] for m in ("2CH-TR", "zero-velocity")}
     assert p90["2CH-TR"] < p90["zero-velocity"], p90
     jump = res["first_frame_jump"]
-    assert jump["median_mm"] < 2.0 * jump["observed_step_median_mm"], jump
+    assert jump["median_mm"] < 1.5 * jump["observed_step_median_mm"], jump
+    rel = {m: res["models"][m]["root_relative_mm"]["median"][i04] for m in ("2CH-TR", "zero-velocity")}
+    assert rel["2CH-TR"] < 1.25 * rel["zero-velocity"], rel
     import json
 
     camera = json.loads(js.read_text())["camera"]

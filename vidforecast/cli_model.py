@@ -128,6 +128,16 @@ SPEED_OPT = typer.Option(
     "1,1",
     help="LO,HI: play each SMPL window at a rate drawn log-uniformly from [LO, HI] (e.g. 0.8,1.25; 1,1: off).",
 )
+CONTINUOUS_OPT = typer.Option(
+    False, help="The 2CH-TR reads exp-maps without their 2 pi jumps (norm <= pi, then continuous in time)."
+)
+VIEW_OPT = typer.Option(
+    0.0,
+    min=0.0,
+    max=1.0,
+    help="Share of the SMPL windows whose poses are re-solved through the CPU estimator's joint map "
+    "(straight wrists, its chest and neck), input and target alike (0: off).",
+)
 STILL_OPT = typer.Option(
     0.2, min=0.0, max=1.0, help="Share of the windows frozen on one frame: people standing still (0: off)."
 )
@@ -154,17 +164,9 @@ def train(
     init: Path | None = typer.Option(None, help="Fine-tune these weights instead of starting afresh."),
     estimator_noise: float = NOISE_OPT,
     still: float = STILL_OPT,
-    continuous_expmap: bool = typer.Option(
-        False, help="The 2CH-TR reads exp-maps without their 2 pi jumps (norm <= pi, then continuous in time)."
-    ),
+    continuous_expmap: bool = CONTINUOUS_OPT,
     speed: str = SPEED_OPT,
-    estimator_view: float = typer.Option(
-        0.0,
-        min=0.0,
-        max=1.0,
-        help="Share of the SMPL windows whose poses are re-solved through the CPU estimator's joint map "
-        "(straight wrists, its chest and neck), input and target alike (0: off).",
-    ),
+    estimator_view: float = VIEW_OPT,
 ) -> None:
     """Train the 2CH-TR on the retargeted cache or on Human3.6M exp-maps (CUDA when present, else all CPU cores)."""
     from vidforecast.training.augment import EstimatorNoise

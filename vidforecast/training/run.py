@@ -188,13 +188,13 @@ def _init_model(cfg: TrainConfig, run: TrainRun) -> ForecastModel | None:
 
 
 def init_record(weights: Path) -> dict:
-    """What a fine-tuning run started from: the file, its hash, and the training its own card records,
-    so the whole cost of the weights can be read off the card."""
+    """What a fine-tuning run started from: the file, its hash, and the training its own card records
+    (with what that started from, if anything), so the whole cost of the weights can be read off the card."""
     from vidforecast.weights import read_card, sha256_of
 
     before = (read_card(weights) or {}).get("training", {})
     record = {"weights": Path(weights).name, "sha256": sha256_of(weights)}
-    record.update({k: before[k] for k in ("steps", "seconds", "hardware", "recipe") if k in before})
+    record.update({k: before[k] for k in ("steps", "seconds", "hardware", "recipe", "initialised_from") if k in before})
     return record
 
 
