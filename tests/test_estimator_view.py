@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from test_training_run import _tiny_cache
+from test_training_run import tiny_train_args
 from typer.testing import CliRunner
 
 from vidforecast import skeleton as smpl
@@ -67,10 +67,7 @@ def test_a_share_of_the_windows_comes_from_the_view_input_and_target_alike():
 
 def test_training_with_the_view_is_recorded_and_bad_shares_are_one_sentence(one_thread, tmp_path: Path, monkeypatch):
     monkeypatch.setattr("vidforecast.training.train.os.cpu_count", lambda: 1)
-    cache = _tiny_cache(tmp_path / "cache")
-    out = tmp_path / "w.safetensors"
-    args = ["train", "--config", "tiny", "--steps", "2", "--batch", "4", "--quiet", "--out", str(out)]
-    args += ["--checkpoint", str(tmp_path / "c.pt"), "--cache-dir", str(cache), "--datasets", "h36m"]
+    args, out = tiny_train_args(tmp_path)
     r = CliRunner().invoke(app, [*args, "--estimator-view", "0.5"])
     assert r.exit_code == 0, r.output
     assert read_card(out)["training"]["recipe"]["estimator_view"] == 0.5

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 from test_evaluate import TINY_99, tiny_subject  # noqa: F401 (a fixture)
-from test_training_run import _h36m_folder, _tiny_cache
+from test_training_run import _h36m_folder, tiny_train_args
 from typer.testing import CliRunner
 
 from vidforecast.cli import app
@@ -109,10 +109,7 @@ def test_the_occlusion_recovery_works_through_the_peer():
 
 def test_train_config_simlpe_writes_a_peer_card(one_thread, tmp_path: Path, monkeypatch):
     monkeypatch.setattr("vidforecast.training.train.os.cpu_count", lambda: 1)
-    cache = _tiny_cache(tmp_path / "cache")
-    out = tmp_path / "peer.safetensors"
-    args = ["train", "--config", "simlpe", "--steps", "2", "--batch", "4", "--quiet", "--out", str(out)]
-    args += ["--checkpoint", str(tmp_path / "c.pt"), "--cache-dir", str(cache), "--datasets", "h36m"]
+    args, out = tiny_train_args(tmp_path, "simlpe")
     r = CliRunner().invoke(app, args)
     assert r.exit_code == 0, r.output
     card = read_card(out)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_training_run import _tiny_cache
+from test_training_run import tiny_train_args
 from typer.testing import CliRunner
 
 from vidforecast.cli import app
@@ -50,10 +50,7 @@ def test_sampling_with_a_speed_range_and_training_with_it(one_thread, tmp_path: 
     steps = np.diff(x[:, :, 74], axis=1).mean(1) / 0.04
     assert steps.min() >= 0.8 - 1e-4 and steps.max() <= 1.25 + 1e-4 and steps.std() > 0.05
     monkeypatch.setattr("vidforecast.training.train.os.cpu_count", lambda: 1)
-    cache = _tiny_cache(tmp_path / "cache")
-    out = tmp_path / "w.safetensors"
-    args = ["train", "--config", "tiny", "--steps", "2", "--batch", "4", "--quiet", "--out", str(out)]
-    args += ["--checkpoint", str(tmp_path / "c.pt"), "--cache-dir", str(cache), "--datasets", "h36m"]
+    args, out = tiny_train_args(tmp_path)
     r = CliRunner().invoke(app, [*args, "--speed", "0.8,1.25"])
     assert r.exit_code == 0, r.output
     assert read_card(out)["training"]["recipe"]["speed"] == [0.8, 1.25]

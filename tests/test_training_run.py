@@ -33,6 +33,16 @@ def _tiny_cache(folder: Path) -> Path:
     return folder
 
 
+def tiny_train_args(tmp_path: Path, config: str = "tiny") -> tuple[list[str], Path]:
+    """`vidforecast train` arguments for 2 steps of batch 4 on a :func:`_tiny_cache` in ``tmp_path``, and
+    the weights file they write."""
+    cache = _tiny_cache(tmp_path / "cache")
+    out = tmp_path / "w.safetensors"
+    args = ["train", "--config", config, "--steps", "2", "--batch", "4", "--quiet", "--out", str(out)]
+    args += ["--checkpoint", str(tmp_path / "c.pt"), "--cache-dir", str(cache), "--datasets", "h36m"]
+    return args, out
+
+
 def _h36m_folder(folder: Path) -> Path:
     """``S1/walking_1.txt``: 100 frames (50 fps) of Human3.6M's 99 comma-separated exp-map values."""
     rng = np.random.default_rng(5)
