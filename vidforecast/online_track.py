@@ -24,7 +24,7 @@ import numpy as np
 
 from vidforecast.camera import Intrinsics
 from vidforecast.motion import FPS
-from vidforecast.rotations import aa_to_quat, quat_to_aa, slerp_aa
+from vidforecast.rotations import slerp_aa
 from vidforecast.trajectory import DetectionGeometry, detection_geometry, smoothed_scale
 
 EPS_S = 1e-9  # resample_to's slack on sample times
@@ -103,15 +103,10 @@ class OnlineTrack:
         steps = np.arange(start, last + 1)
         if not len(steps):
             return
-        on_new = np.abs(steps / FPS - time_s) <= EPS_S
-        on_sample = (np.abs(steps / FPS - t0) <= EPS_S) | on_new
-        if len(steps) == 1 and on_new[0]:  # the usual case at 25 fps and its multiples: the sample itself
-            # (as slerp_aa's quaternions give it at weight 1: each rotation's axis-angle of at most pi)
-            poses, trans = quat_to_aa(aa_to_quat(pose_aa.reshape(1, 24, 3))), translation_m.reshape(1, 3)
-        else:
-            w = (steps / FPS - t0) / (time_s - t0)
-            poses = slerp_aa(pose0.reshape(24, 3), pose_aa.reshape(24, 3), w[:, None])
-            trans = trans0 + (translation_m - trans0) * w[:, None]
+        w = (steps / FPS - t0) / (time_s - t0)
+        poses = slerp_aa(pose0.reshape(24, 3), pose_aa.reshape(24, 3), w[:, None])
+        trans = trans0 + (translation_m - trans0) * w[:, None]
+        on_sample = (np.abs(steps / FPS - t0) <= EPS_S) | (np.abs(steps / FPS - time_s) <= EPS_S)
         observed = on_sample | (time_s - t0 <= self.max_gap_s + EPS_S)
         for k, s in enumerate(steps.tolist()):
             self._grid.append((s, poses[k].reshape(72), trans[k], bool(observed[k])))

@@ -113,13 +113,19 @@ class SmplPeople:
     bbox_xywh: np.ndarray
 
 
-def _extended(batch: LandmarkBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
-    """World points, pixels and visibilities with the virtual joints appended, and their names."""
-    names = list(LANDMARK_NAMES)
-    weights = np.zeros((len(VIRTUAL_JOINTS), N_LANDMARKS))
+def virtual_joint_weights(names: list[str]) -> np.ndarray:
+    """(V, J) the weights of :data:`VIRTUAL_JOINTS` over points named ``names`` (for ``with_virtual_joints``)."""
+    weights = np.zeros((len(VIRTUAL_JOINTS), len(names)))
     for row, parts in enumerate(VIRTUAL_JOINTS.values()):
         for name, w in parts.items():
             weights[row, names.index(name)] = w
+    return weights
+
+
+def _extended(batch: LandmarkBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """World points, pixels and visibilities with the virtual joints appended, and their names."""
+    names = list(LANDMARK_NAMES)
+    weights = virtual_joint_weights(names)
     world, names_ext = with_virtual_joints(batch.world_m, names, weights, list(VIRTUAL_JOINTS))
     pixels, _ = with_virtual_joints(batch.image_px, names, weights, list(VIRTUAL_JOINTS))
     # a virtual joint is as visible as the least visible landmark it is made of

@@ -91,7 +91,7 @@ class WindowSet:
         (e.g. :func:`~vidforecast.training.estimator_view.estimator_view`'s poses)."""
         if view.shape != self.motion.shape:
             raise ValueError(f"a view must have the motion's shape {self.motion.shape}, not {view.shape}")
-        return replace(self, view=view.astype(np.float32), view_share=float(share))
+        return replace(self, view=np.asarray(view, dtype=np.float32), view_share=float(share))
 
     def with_shares(self, shares: dict[str, float]) -> WindowSet:
         """Sample ``shares[name]`` of each batch from that source (uniformly within it); the

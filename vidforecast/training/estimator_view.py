@@ -18,8 +18,8 @@ from __future__ import annotations
 import numpy as np
 
 from vidforecast import skeleton as smpl
-from vidforecast.datasets.retarget import JointMap, pose_from_positions, with_virtual_joints
-from vidforecast.inputs.blazepose_smpl import BLAZEPOSE, VIRTUAL_JOINTS
+from vidforecast.datasets.retarget import pose_from_positions, with_virtual_joints
+from vidforecast.inputs.blazepose_smpl import BLAZEPOSE, VIRTUAL_JOINTS, virtual_joint_weights
 from vidforecast.rotations import matrix_to_aa
 
 # The SMPL joints standing for BlazePose's landmarks (the SMPL joint sits where the landmark does),
@@ -33,18 +33,7 @@ _LANDMARK_OF_SMPL = {
 }
 _LANDMARKS = [*_LANDMARK_OF_SMPL.values(), "right_ear"]
 _SMPL_COLUMNS = [smpl.JOINT_NAMES.index(k) for k in _LANDMARK_OF_SMPL] + [smpl.JOINT_NAMES.index("head")]
-
-
-def _virtual_weights() -> np.ndarray:
-    weights = np.zeros((len(VIRTUAL_JOINTS), len(_LANDMARKS)))
-    for row, parts in enumerate(VIRTUAL_JOINTS.values()):
-        for name, w in parts.items():
-            weights[row, _LANDMARKS.index(name)] = w
-    return weights
-
-
-_WEIGHTS = _virtual_weights()
-_MAP = JointMap("smpl-as-blazepose", BLAZEPOSE.joints, BLAZEPOSE.interpolate)
+_WEIGHTS = virtual_joint_weights(_LANDMARKS)
 
 
 def estimator_view(pose_aa: np.ndarray) -> np.ndarray:
@@ -53,5 +42,5 @@ def estimator_view(pose_aa: np.ndarray) -> np.ndarray:
     flat = pose.reshape(-1, 72)
     joints = smpl.forward_kinematics_np(flat)  # (F, 24, 3), root at the origin
     points, names = with_virtual_joints(joints[:, _SMPL_COLUMNS], _LANDMARKS, _WEIGHTS, list(VIRTUAL_JOINTS))
-    local = pose_from_positions(points, names, _MAP).local_rotations
+    local = pose_from_positions(points, names, BLAZEPOSE).local_rotations
     return matrix_to_aa(local).reshape(pose.shape)

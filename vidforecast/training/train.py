@@ -97,13 +97,7 @@ def task_recipe(cfg: TrainConfig) -> TrainConfig:
     (``make_expmap_batch``) and come from Human3.6M alone, so their card records no occlusion, no
     estimator noise and no batch shares."""
     if cfg.task == "h36m-expmap":
-        return replace(
-            cfg,
-            occlusion_share=0.0,
-            shares={},
-            noise=replace(cfg.noise, share=0.0, still_share=0.0),
-            estimator_view=0.0,
-        )
+        return replace(cfg, occlusion_share=0.0, shares={}, noise=replace(cfg.noise, share=0.0, still_share=0.0))
     return cfg
 
 
