@@ -84,6 +84,12 @@ RUN_OPTS = {
         "weights/simlpe_smpl_trans.safetensors (not trained in this release; see docs/results.md). "
         "--weights overrides either.",
     ),
+    "hold_still": typer.Option(
+        True,
+        "--hold-still/--no-hold-still",
+        help="Forecast people who stood still in their 400 ms of observation as standing still (eased from "
+        "2% to 4% of their box height moved; docs/results.md); --no-hold-still: the model's forecasts as made.",
+    ),
     "draw_map": typer.Option(
         True, "--map/--no-map", help="Draw a top-down map of where people go and will go (where the frame has room)."
     ),
@@ -115,6 +121,7 @@ def run(
     online: bool = RUN_OPTS["online"],
     draw_map: bool = RUN_OPTS["draw_map"],
     model: RunModel = RUN_OPTS["model"],
+    hold_still: bool = RUN_OPTS["hold_still"],
 ) -> None:
     """Forecast the next second of every person in VIDEO (from its FrankMocap outputs, or estimated on the CPU)."""
     from vidforecast.pipeline import RunOptions, default_output, run_clip
@@ -141,6 +148,7 @@ def run(
         online=online,
         draw_map=draw_map,
         model=model.value,
+        hold_still=hold_still,
     )
     try:
         s = run_clip(video, opts, console)

@@ -23,6 +23,9 @@ def stream(
     level: bool = typer.Option(False, "--level", help="Assume a level camera."),
     person: list[int] | None = typer.Option(None, "--person", help="Only these track ids (repeatable)."),
     realtime: bool = typer.Option(False, "--realtime", help="Pace the frames at the video's own frame rate."),
+    hold_still: bool = typer.Option(
+        True, "--hold-still/--no-hold-still", help="People who stood still are forecast still, as for `run`."
+    ),
 ) -> None:
     """Print one JSON line per forecast (the fields of a JSON forecast entry, plus "person") as each frame's
     detections are pushed into the causal stream engine: every line uses only the frames up to its own."""
@@ -38,6 +41,7 @@ def stream(
         level=level,
         persons=tuple(person) if person else None,
         quiet=True,
+        hold_still=hold_still,
     )
     try:
         stream_video(video, opts, sys.stdout, realtime, console)

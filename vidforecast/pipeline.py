@@ -38,6 +38,7 @@ from vidforecast.model import ARCHITECTURE_NAMES, ForecastModel, ModelConfig, ar
 from vidforecast.motion import FPS
 from vidforecast.outputs.export import write_forecasts
 from vidforecast.run_summary import ClipSummary, PersonSummary
+from vidforecast.still_gate import DEFAULT_GATE, StillGate
 from vidforecast.track_forecast import forecast_track
 from vidforecast.tracking import Track, track
 from vidforecast.trajectory import Trajectory, trajectory_of
@@ -77,6 +78,11 @@ class RunOptions:
     backend: str = "torch"
     online: bool = False  # the causal stream engine (vidforecast.stream) instead of whole tracks at once
     model: str = "2chtr"  # the shipped forecaster used without --weights: a key of RUN_WEIGHTS
+    hold_still: bool = True  # people who stood still are forecast still (vidforecast.still_gate)
+
+    @property
+    def still_gate(self) -> StillGate | None:
+        return DEFAULT_GATE if self.hold_still else None
 
 
 def default_output(video: Path, out_dir: Path | None = None, suffix: str = ".mp4") -> Path:
@@ -199,7 +205,7 @@ def _forecast_all(
     r_cw = up.camera_to_world()
     for tr, traj in zip(tracks, trajectories):
         n_notes = len(notes)
-        p = forecast_track(model, tr, traj, info, intr, r_cw, notes)
+        p = forecast_track(model, tr, traj, info, intr, r_cw, notes, opts.still_gate)
         if p is not None:
             persons.append(p)
         elif len(notes) == n_notes:
@@ -221,7 +227,7 @@ def _forecast(
         from vidforecast.stream_run import forecast_online
 
         with summary.stage("forecast"):
-            online = forecast_online(model, mocap, info, opts.focal_px, given_up(opts), opts.persons)
+            online = forecast_online(model, mocap, info, opts.focal_px, given_up(opts), opts.persons, opts.still_gate)
         summary.notes += online.notes
         summary.people = [
             PersonSummary(p.person_id, online.detections[p.person_id], p.n_forecasts) for p in online.persons
@@ -301,6 +307,7 @@ def _write_json(
         model={
             "name": ARCHITECTURE_NAMES[architecture_of(model.config)],
             "backend": "onnx" if isinstance(model, OnnxForecaster) else "torch",
+            "hold_still": opts.still_gate.as_dict() if opts.still_gate else None,
             "weights": str(weights),
             "sha256": sha256_of(weights),
         },

@@ -32,6 +32,7 @@ from vidforecast.model import ForecastModel
 from vidforecast.motion import FPS
 from vidforecast.online_track import DEPTH_WINDOW_S, OnlineTrack, Window
 from vidforecast.outputs.export import forecast_json, refusals
+from vidforecast.still_gate import DEFAULT_GATE, StillGate, hold_still
 from vidforecast.track_forecast import to_camera
 from vidforecast.tracking import OnlineTracker, TrackerConfig
 from vidforecast.trajectory import camera_to_world, detection_geometry
@@ -81,9 +82,11 @@ class ForecastStream:
 
     ``model``: the 2CH-TR (torch, or :class:`~vidforecast.onnx_model.OnnxForecaster`); ``fps``: the
     source's frame rate (the tracker's gaps are in frames); ``up``: the camera's up direction if
-    known, else learnt (:class:`OnlineUp`). ``dropped``: reason -> the frames whose forecast was
-    dropped for it (:func:`~vidforecast.outputs.export.refusals`); ``detections``: person id -> how
-    many detections their track had (counted from its first forecast on, when the id is given).
+    known, else learnt (:class:`OnlineUp`); ``gate``: people who stood still are forecast still
+    (:mod:`vidforecast.still_gate`; None: the model's forecasts as made). ``dropped``: reason -> the
+    frames whose forecast was dropped for it (:func:`~vidforecast.outputs.export.refusals`);
+    ``detections``: person id -> how many detections their track had (counted from its first
+    forecast on, when the id is given).
     """
 
     def __init__(
@@ -95,12 +98,13 @@ class ForecastStream:
         focal_px: float | None = None,
         up: CameraUp | None = None,
         depth_window_s: float = DEPTH_WINDOW_S,
+        gate: StillGate | None = DEFAULT_GATE,
     ):
         self.model, self.fps = model, float(fps)
         self.intr = Intrinsics.default(width, height, focal_px)
         self.tracker = OnlineTracker(self.fps, TrackerConfig(), keep_history=False)
         self.up = OnlineUp(up)
-        self.depth_window_s = depth_window_s
+        self.depth_window_s, self.gate = depth_window_s, gate
         self._people: dict[int, OnlineTrack] = {}  # tracker's track order -> state
         self._next_id = 0
         self.dropped: dict[str, list[int]] = {}
@@ -163,6 +167,8 @@ class ForecastStream:
         arrays = [a[:, :n] for a in both] + [a[:, n:] for a in both]
         for k, (person, w) in enumerate(due):
             p = _one_forecast(person, w, frame, observed[k], [a[k : k + 1] for a in arrays], c.n_future)
+            if self.gate is not None:
+                p = hold_still(p, self.gate, self.intr)
             reasons = [why for why, bad in refusals(p, self.intr.width, self.intr.height).items() if bad[0]]
             if reasons:
                 self.dropped.setdefault(reasons[0], []).append(frame)

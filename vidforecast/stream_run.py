@@ -21,6 +21,7 @@ from vidforecast.inputs.frankmocap import MocapFrames, load_mocap
 from vidforecast.model import ForecastModel
 from vidforecast.online_track import DEPTH_WINDOW_S
 from vidforecast.outputs.export import frame_ranges
+from vidforecast.still_gate import DEFAULT_GATE, StillGate
 from vidforecast.stream import ForecastStream, StreamForecast
 from vidforecast.video import VideoInfo, probe
 from vidforecast.wording import count, unknown_persons
@@ -67,10 +68,11 @@ def forecast_online(
     focal_px: float | None,
     up: CameraUp | None,
     persons: tuple[int, ...] | None = None,
+    gate: StillGate | None = DEFAULT_GATE,
     depth_window_s: float = DEPTH_WINDOW_S,
 ) -> OnlineRun:
     """Push every video frame's detections, in order, into one :class:`ForecastStream`."""
-    stream = ForecastStream(model, info.fps, info.width, info.height, focal_px, up, depth_window_s)
+    stream = ForecastStream(model, info.fps, info.width, info.height, focal_px, up, depth_window_s, gate)
     shown: dict[int, list[StreamForecast]] = {}
     for frame in range(info.n_frames):
         for f in stream.push(mocap.frames.get(frame, []), frame / info.fps, frame):
@@ -104,7 +106,9 @@ def stream_video(
     mocap = load_mocap(folder, max(info.container_frames or 0, info.n_frames), allow_empty=_is_estimated(folder))
     for name, reason in mocap.skipped:
         console.print(f"[yellow]note[/yellow] skipped {Path(folder) / name}: {reason}", highlight=False)
-    stream = ForecastStream(model, info.fps, info.width, info.height, opts.focal_px, given_up(opts))
+    stream = ForecastStream(
+        model, info.fps, info.width, info.height, opts.focal_px, given_up(opts), gate=opts.still_gate
+    )
     start, lines = time.perf_counter(), 0
     for frame in range(info.n_frames):
         if realtime and (wait := start + frame / info.fps - time.perf_counter()) > 0:

@@ -19,6 +19,7 @@ from vidforecast.forecast import PersonForecasts, predict
 from vidforecast.model import ForecastModel
 from vidforecast.motion import FPS
 from vidforecast.outputs.export import drop_forecasts, refusals
+from vidforecast.still_gate import DEFAULT_GATE, StillGate, hold_still
 from vidforecast.tracking import Track
 from vidforecast.trajectory import R_CW, Resampled, Trajectory, camera_to_world, resample_to, world_to_camera
 from vidforecast.video import VideoInfo
@@ -103,11 +104,13 @@ def forecast_track(
     intr: Intrinsics,
     r_cw: np.ndarray = R_CW,
     notes: list[str] | None = None,
+    gate: StillGate | None = DEFAULT_GATE,
 ) -> PersonForecasts | None:
     """All distinct forecasts of one track (``traj``: its camera-frame motion), in the camera frame, or None.
     The model works in the world ``r_cw`` turns the camera into. Dropped with a note on ``notes``: windows
     with no observed sample (:class:`~vidforecast.trajectory.Resampled` says why) and forecasts no camera could show
-    (:func:`~vidforecast.outputs.export.refusals`). None and no note: under 10 frames of history."""
+    (:func:`~vidforecast.outputs.export.refusals`). None and no note: under 10 frames of history.
+    ``gate``: people who stood still are forecast still (:func:`~vidforecast.still_gate.hold_still`)."""
     c = model.config
     grid = world_grid(traj, r_cw)
     if len(grid.times_s) < c.n_observed:
@@ -134,6 +137,8 @@ def forecast_track(
         joints_m=joints,
         joints_px=px,
     )
+    if gate is not None:
+        p = hold_still(p, gate, intr)
     reasons = {NO_SAMPLE: ~seen, **refusals(p, info.width, info.height)}
     p, dropped = drop_forecasts(p, reasons)
     (notes if notes is not None else []).extend(dropped)
