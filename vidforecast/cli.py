@@ -81,8 +81,8 @@ RUN_OPTS = {
         RunModel.TWO_CHANNEL,
         "--model",
         help="2chtr: the 2CH-TR (default); simlpe: the siMLPe peer's SMPL weights, "
-        "weights/simlpe_smpl_trans.safetensors (not trained in this release; see docs/results.md). "
-        "--weights overrides either.",
+        "weights/simlpe_smpl_trans.safetensors (trained with the 2CH-TR's first stage's recipe and "
+        "time; docs/results.md). --weights overrides either.",
     ),
     "hold_still": typer.Option(
         True,

@@ -17,6 +17,8 @@ from vidforecast.io_utils import write_text_atomic
 
 SMPL_CARD = "2chtr_smpl_trans.json"
 H36M_CARD = "2chtr_h36m.json"
+# the SMPL weights' first stage, trained on motion capture alone: the recipe the SMPL peer was trained with
+MOCAP_CARD = "2chtr_smpl_trans_mocap.json"
 DEFAULT_PAGES = (Path("docs/results.md"), Path("docs/performance.md"), Path("README.md"))
 METRICS = (("mpjpe_mm", "MPJPE mm", "{:.1f}"), ("root_mm", "root mm", "{:.1f}"), ("orient_deg", "orient deg", "{:.2f}"))
 DAMPED = "damped-const-velocity"
@@ -129,7 +131,7 @@ def _cells_note(
 
 def peer_table(cards: Cards) -> str:
     """2CH-TR against the siMLPe peer, trained on the same windows: the S11 protocol means (and the
-    SMPL splits, where the SMPL card holds the peer's rows)."""
+    SMPL splits, where an SMPL card holds the peer's rows: the first stage's, trained with the peer's recipe)."""
     rows = []
     for protocol in ("h36m-euler", "h36m-3d"):
         ev = cards[H36M_CARD].get(f"evaluation_{protocol}", {})
@@ -138,14 +140,14 @@ def peer_table(cards: Cards) -> str:
         fmt = "{:.3f}" if ev["unit"] == "rad" else "{:.1f}"
         for m in ("2CH-TR", PEER, "zero-velocity"):
             rows.append([f"S11 {protocol} mean ({ev['unit']})", m, *(fmt.format(v) for v in ev["mean"][m])])
-    smpl = cards[SMPL_CARD].get("evaluation", {}).get("splits", {})
-    for split, body in smpl.items():
-        if "@" in split or PEER not in body["models"]:
-            continue
-        for m in ("2CH-TR", PEER, "zero-velocity"):
-            rows.append(
-                [f"{SPLIT_NAMES.get(split, split)} MPJPE (mm)", m, *(f"{v:.1f}" for v in body["models"][m]["mpjpe_mm"])]
-            )
+    for card, stage in ((SMPL_CARD, ""), (MOCAP_CARD, " (stage 1)")):
+        for split, body in cards.get(card, {}).get("evaluation", {}).get("splits", {}).items():
+            if "@" in split or PEER not in body["models"]:
+                continue
+            for m in ("2CH-TR", PEER, "zero-velocity"):
+                label = m + stage if m == "2CH-TR" else m
+                mpjpe = body["models"][m]["mpjpe_mm"]
+                rows.append([f"{SPLIT_NAMES.get(split, split)} MPJPE (mm)", label, *(f"{v:.1f}" for v in mpjpe)])
     if not rows:
         return "No model card holds the peer's figures yet."
     return _table(["benchmark", "model", *_ms(list(HORIZONS_MS))], rows)
@@ -191,9 +193,10 @@ BLOCKS: dict[str, Callable[[Cards], str]] = {
 
 
 def render_blocks(weights_dir: Path) -> dict[str, str]:
-    """Every block's Markdown, from the two model cards in ``weights_dir``."""
+    """Every block's Markdown, from the two model cards in ``weights_dir`` (and the first stage's, if there)."""
     cards: Cards = {}
-    for path in (Path(weights_dir) / SMPL_CARD, Path(weights_dir) / H36M_CARD):
+    first_stage = Path(weights_dir) / MOCAP_CARD
+    for path in (Path(weights_dir) / SMPL_CARD, Path(weights_dir) / H36M_CARD, *[first_stage] * first_stage.exists()):
         try:
             cards[path.name] = json.loads(path.read_text())
         except (OSError, ValueError) as err:

@@ -49,8 +49,9 @@ def run_weights(model: str) -> Path:
     if model == "simlpe" and not path.exists():
         raise InputError(
             path,
-            "is not there yet: the siMLPe peer's SMPL weights are not trained in this release; train them with "
-            f"`vidforecast train --config simlpe --out {path.name}` and pass --weights, or use --model 2chtr",
+            "is not there yet: the siMLPe peer's SMPL weights ship with vidforecast, so this install lacks them; "
+            f"reinstall, or train them with `vidforecast train --config simlpe --out {path.name}` and pass "
+            "--weights, or use --model 2chtr",
         )
     return path
 
