@@ -242,3 +242,16 @@ def test_a_run_scored_against_itself_as_truth_scores_the_same_and_people_are_mat
     doc["persons"] = doc["persons"][:1]  # the first person has nobody to match in a run without them
     other.write_text(json.dumps(doc))
     assert score_file(sample_json, truth=other)["unmatched_persons"] == [0]
+
+
+def test_the_runs_own_forecaster_is_named_in_the_tables(sample_json, sample_score, tmp_path):
+    """A `run --model simlpe` JSON is scored as siMLPe's (the result's entries keep the "2CH-TR" key)."""
+    assert sample_score["forecaster"] == "2CH-TR"
+    doc = json.loads(sample_json.read_text())
+    doc["model"]["name"] = "siMLPe"
+    peer = tmp_path / "peer.json"
+    peer.write_text(json.dumps(doc))
+    r = CliRunner().invoke(app, ["score", str(peer)])
+    assert r.exit_code == 0, r.output
+    assert "siMLPe" in r.output and "2CH-TR" not in r.output
+    assert score_file(peer)["forecaster"] == "siMLPe"

@@ -44,6 +44,7 @@ class RunForecasts:
     path: str
     forecast_fps: float
     persons: list[PersonRun]
+    forecaster: str = "2CH-TR"  # the JSON's model name (siMLPe for `run --model simlpe`)
 
 
 def _check_version_and_schema(path: Path, doc: dict) -> None:
@@ -95,7 +96,8 @@ def load_run(path: Path) -> RunForecasts:
     """The forecasts of ``path``; :class:`InputError` if it is not a schema 2.0 forecast JSON."""
     doc = read_json(path, "forecast JSON")
     _check_version_and_schema(path, doc)
-    return RunForecasts(str(path), float(doc["forecast_fps"]), [_person(path, p) for p in doc["persons"]])
+    persons = [_person(path, p) for p in doc["persons"]]
+    return RunForecasts(str(path), float(doc["forecast_fps"]), persons, str(doc["model"].get("name", "2CH-TR")))
 
 
 MATCH_MIN_STEPS = 10  # grid steps two runs must share to call two of their people one

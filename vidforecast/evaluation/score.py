@@ -238,12 +238,18 @@ def score_file(path: Path, truth: Path | None = None) -> dict:
         "truth": str(truth) if truth is not None else None,
         "unmatched_persons": unmatched,
         "still_pct_box": STILL_PCT_BOX,
+        "forecaster": run.forecaster,  # the model the "2CH-TR" entries hold (the key stays, for readers of the JSON)
     }
 
 
 def _cell(stats: dict, i: int, digits: int) -> str:
     med, p90 = stats["median"][i], stats["p90"][i]
     return "-" if med is None else f"{med:.{digits}f} / {p90:.{digits}f}"
+
+
+def _name(result: dict, model: str) -> str:
+    """How a model of ``MODELS`` is shown: the first is the run's own forecaster."""
+    return result.get("forecaster", model) if model == MODELS[0] else model
 
 
 def print_score_tables(result: dict, console: Console | None = None) -> None:
@@ -261,7 +267,8 @@ def print_score_tables(result: dict, console: Console | None = None) -> None:
         for j, model in enumerate(MODELS):
             stats = result["models"][model][key]
             cells = [_cell(stats, i, digits) for i in range(len(result["horizons_s"]))]
-            table.add_row(label if j == 0 else "", model, *cells, end_section=model == MODELS[-1])
+            shown = _name(result, model)
+            table.add_row(label if j == 0 else "", shown, *cells, end_section=model == MODELS[-1])
     console.print(table)
     if result.get("unmatched_persons"):
         ids = ", ".join(map(str, result["unmatched_persons"]))
@@ -269,7 +276,7 @@ def print_score_tables(result: dict, console: Console | None = None) -> None:
     jump = result["first_frame_jump"]
     if jump["median_mm"] is not None:
         console.print(
-            f"first-frame jump (2CH-TR, root-relative): median {jump['median_mm']:.1f} mm; "
+            f"first-frame jump ({_name(result, MODELS[0])}, root-relative): median {jump['median_mm']:.1f} mm; "
             f"median observed step {jump['observed_step_median_mm']:.1f} mm ({jump['forecasts']} forecasts)",
             highlight=False,
         )
@@ -283,7 +290,7 @@ def _medians_at_1s(person: dict, key: str, digits: int) -> str:
 
 
 def _print_persons(result: dict, console: Console) -> None:
-    table = Table(title="per person, medians at 1.0 s (2CH-TR / zero-velocity / damped-const-velocity)")
+    table = Table(title=f"per person, medians at 1.0 s ({' / '.join(_name(result, m) for m in MODELS)})")
     table.box = box.SIMPLE_HEAD
     for name in ("person", "forecasts", "compared at 1 s", "2D % box", "pelvis 3D m", "root-rel mm", "jump mm"):
         table.add_column(name, justify="right")
@@ -305,7 +312,7 @@ def _print_by_motion(result: dict, console: Console) -> None:
     still = result["still_pct_box"]
     table = Table(
         title=f"still (pelvis moved under {still:g}% of the box height in the 400 ms observed) and moving, "
-        "medians at 0.4 / 1.0 s (2CH-TR / zero-velocity / damped-const-velocity)"
+        f"medians at 0.4 / 1.0 s ({' / '.join(_name(result, m) for m in MODELS)})"
     )
     table.box = box.SIMPLE_HEAD
     for name in ("people", "forecasts", "2D % box", "pelvis 3D m", "root-rel mm"):
