@@ -39,6 +39,7 @@ from rich import box
 from rich.console import Console
 from rich.table import Table
 
+from vidforecast import still_gate
 from vidforecast.evaluation.baselines import damped_constant_velocity, zero_velocity
 from vidforecast.evaluation.forecast_json import PersonRun, RunForecasts, load_run, matching_person
 
@@ -109,10 +110,9 @@ def _errors(pm: np.ndarray, ppx: np.ndarray, tm: np.ndarray, tpx: np.ndarray) ->
 
 def observed_motion_pct(p: PersonRun) -> np.ndarray:
     """(K,) how far each forecast's person moved in its 400 ms of observation: the pelvis pixel
-    distance from the first to the last observed frame, in % of the last frame's box height."""
-    height = np.ptp(p.observed_px[:, -1, :, 1], axis=-1)
-    moved = np.linalg.norm(p.observed_px[:, -1, 0] - p.observed_px[:, 0, 0], axis=-1)
-    return 100.0 * moved / np.maximum(height, 1e-9)
+    distance from the first to the last observed frame, in % of the last frame's box height (the
+    measure ``run`` holds still people still by, :func:`vidforecast.still_gate.observed_motion_pct`)."""
+    return still_gate.observed_motion_pct(p.observed_px)
 
 
 def person_samples(
