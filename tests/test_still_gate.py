@@ -60,8 +60,10 @@ def test_the_motion_is_the_pelvis_pixels_over_the_box_height_as_score_measures_i
 
 
 def test_a_still_person_is_held_a_moving_one_keeps_the_models_forecast_and_between_is_between():
-    p = _forecasts([0.5, 3.0, 10.0])
+    p, before = _forecasts([0.5, 3.0, 10.0]), _forecasts([0.5, 3.0, 10.0])
     g = hold_still(p, DEFAULT_GATE, INTR)
+    assert g is p  # in place: a long track's forecasts are not copied
+    p = before
     for name in ("pose_aa", "translation_m", "joints_m", "joints_px"):
         held = getattr(p, f"observed_{name}")[0, -1]
         np.testing.assert_array_equal(getattr(g, name)[0], np.broadcast_to(held, getattr(g, name)[0].shape))
@@ -75,12 +77,13 @@ def test_a_still_person_is_held_a_moving_one_keeps_the_models_forecast_and_betwe
     off_held = np.linalg.norm(g.joints_m[1] - p.observed_joints_m[1, -1:], axis=-1).mean()
     off_model = np.linalg.norm(g.joints_m[1] - p.joints_m[1], axis=-1).mean()
     assert off_held > 0 and off_model > 0  # neither end
-    np.testing.assert_array_equal(p.pose_aa[0], _forecasts([0.5, 3.0, 10.0]).pose_aa[0])  # the input is untouched
 
 
 def test_everyone_moving_is_returned_as_it_is_and_a_bad_gate_is_refused():
     p = _forecasts([5.0, 12.0])
     assert hold_still(p, DEFAULT_GATE, INTR) is p
+    for name in ("pose_aa", "translation_m", "joints_m", "joints_px"):
+        np.testing.assert_array_equal(getattr(p, name), getattr(_forecasts([5.0, 12.0]), name))
     with pytest.raises(ValueError, match="from_pct_box < to_pct_box"):
         StillGate(3.0, 2.0)
 

@@ -17,7 +17,7 @@ observed frame's). The model and its ``evaluate`` figures are unchanged: this is
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -60,31 +60,29 @@ def model_weight(joints_px: np.ndarray, gate: StillGate) -> np.ndarray:
     return np.clip((observed_motion_pct(joints_px) - gate.from_pct_box) / span, 0.0, 1.0)
 
 
+NAMES = ("pose_aa", "translation_m", "joints_m", "joints_px")  # a forecast's arrays, and observed_* alike
+
+
 def hold_still(p: PersonForecasts, gate: StillGate, intr: Intrinsics) -> PersonForecasts:
-    """``p`` with each forecast eased toward its last observed frame held, by :func:`model_weight`."""
+    """``p`` with each forecast eased toward its last observed frame held, by :func:`model_weight`.
+
+    In place: ``p``'s forecast arrays are changed and ``p`` is returned (a long track's forecasts
+    are most of a run's memory, and a copy of them doubled its peak)."""
     w = model_weight(p.observed_joints_px, gate)
-    if (w >= 1.0).all():
-        return p
-    n_future = p.pose_aa.shape[1]
-    held = {
-        name: np.repeat(getattr(p, f"observed_{name}")[:, -1:], n_future, axis=1)
-        for name in ("pose_aa", "translation_m", "joints_m", "joints_px")
-    }
-    out = {name: getattr(p, name).copy() for name in held}
-    still = w <= 0.0
-    for name in held:
-        out[name][still] = held[name][still]
-    part = (w > 0.0) & (w < 1.0)
+    still, part = w <= 0.0, (w > 0.0) & (w < 1.0)
+    for name in NAMES:
+        getattr(p, name)[still] = getattr(p, f"observed_{name}")[still, -1:]  # broadcast over the forecast
     if part.any():
+        n, n_future = int(part.sum()), p.pose_aa.shape[1]
         k = w[part][:, None, None]
-        n = int(part.sum())
+        held_pose, held_trans = p.observed_pose_aa[part, -1:], p.observed_translation_m[part, -1:]
         pose = slerp_aa(
-            held["pose_aa"][part].reshape(n, n_future, 24, 3),
+            np.broadcast_to(held_pose.reshape(n, 1, 24, 3), (n, n_future, 24, 3)),
             p.pose_aa[part].reshape(n, n_future, 24, 3),
             k,
         ).reshape(n, n_future, 72)
-        trans = held["translation_m"][part] + k * (p.translation_m[part] - held["translation_m"][part])
+        trans = held_trans + k * (p.translation_m[part] - held_trans)
         joints = smpl.forward_kinematics_np(pose, trans)
-        out["pose_aa"][part], out["translation_m"][part] = pose, trans
-        out["joints_m"][part], out["joints_px"][part] = joints, project(joints, intr)
-    return replace(p, **out)
+        p.pose_aa[part], p.translation_m[part] = pose, trans
+        p.joints_m[part], p.joints_px[part] = joints, project(joints, intr)
+    return p
