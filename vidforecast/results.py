@@ -195,8 +195,8 @@ BLOCKS: dict[str, Callable[[Cards], str]] = {
 def render_blocks(weights_dir: Path) -> dict[str, str]:
     """Every block's Markdown, from the two model cards in ``weights_dir`` (and the first stage's, if there)."""
     cards: Cards = {}
-    first_stage = Path(weights_dir) / MOCAP_CARD
-    for path in (Path(weights_dir) / SMPL_CARD, Path(weights_dir) / H36M_CARD, *[first_stage] * first_stage.exists()):
+    paths = [Path(weights_dir) / name for name in (SMPL_CARD, H36M_CARD, MOCAP_CARD)]
+    for path in paths if paths[-1].exists() else paths[:-1]:
         try:
             cards[path.name] = json.loads(path.read_text())
         except (OSError, ValueError) as err:

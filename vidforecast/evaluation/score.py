@@ -53,7 +53,9 @@ MEASURES = {  # key: (table label, digits)
     "root_relative_mm": ("root-relative joints, mm", 1),
 }
 MM_PER_M = 1000.0
-STILL_PCT_BOX = 2.0  # a person whose pelvis moved less than this in 400 ms (% of box height) stood still
+# a person whose pelvis moved less than this in 400 ms (% of box height) stood still: the line under which
+# `run` holds a forecast still, so the split shows where that stage acts
+STILL_PCT_BOX = still_gate.DEFAULT_GATE.from_pct_box
 
 
 def _baseline(fn: Callable[[torch.Tensor, int], torch.Tensor], observed: np.ndarray, n_future: int) -> np.ndarray:
