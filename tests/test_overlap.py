@@ -1,4 +1,5 @@
 import threading
+import time
 
 import pytest
 
@@ -53,3 +54,39 @@ def test_write_behind_raises_a_write_error_when_the_block_ends():
     with pytest.raises(OSError, match="encoder stopped"), WriteBehind(write) as w:
         for i in range(8):
             w.put(i)
+
+
+def _interrupted_start(monkeypatch) -> None:
+    """``Thread.start`` interrupted as Ctrl-C can interrupt it: the thread runs, start() raises."""
+    start = threading.Thread.start
+
+    def start_then_interrupt(self):
+        start(self)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(threading.Thread, "start", start_then_interrupt)
+
+
+def _ends(name: str, within_s: float = 5.0) -> bool:
+    deadline = time.monotonic() + within_s
+    while any(t.name == name for t in threading.enumerate()):
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
+def test_an_interrupt_inside_thread_start_still_ends_the_read_ahead_thread(monkeypatch):
+    """A thread left running would be inside OpenCV's frame reading when the interpreter exits,
+    and the process would abort instead of exiting 130 (seen once in the batch's Ctrl-C test)."""
+    _interrupted_start(monkeypatch)
+    with pytest.raises(KeyboardInterrupt):
+        next(read_ahead(iter(range(10_000)), depth=2))
+    assert _ends("read-ahead")
+
+
+def test_an_interrupt_inside_thread_start_still_ends_the_write_behind_thread(monkeypatch):
+    _interrupted_start(monkeypatch)
+    with pytest.raises(KeyboardInterrupt), WriteBehind(lambda item: None):
+        pass
+    assert _ends("write-behind")

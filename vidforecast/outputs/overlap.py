@@ -4,6 +4,11 @@ Decoding (OpenCV) and writing to the encoder's pipe release the GIL, so on a 2-c
 they run beside the main thread's drawing instead of after it (at 720p they are ~6 ms of a
 ~35 ms frame). Queues are bounded, so memory stays at a few frames; an error in a thread is
 raised again in the caller, at its next call or when the block ends.
+
+The threads are not daemons, and every way out of the caller (an interrupt included, even one that
+lands while ``Thread.start`` waits for the thread) ends them: a thread still inside OpenCV when the
+interpreter shuts down is ended by a forced unwind, which OpenCV's catch-all handlers swallow, and
+the process aborts ("FATAL: exception not rethrown") instead of exiting with its own code.
 """
 
 from __future__ import annotations
@@ -11,6 +16,7 @@ from __future__ import annotations
 import queue
 import threading
 from collections.abc import Callable, Iterable, Iterator
+from contextlib import suppress
 from typing import Generic, TypeVar
 
 T = TypeVar("T")
@@ -41,9 +47,9 @@ def read_ahead(items: Iterable[T], depth: int = 4) -> Iterator[T]:
         except BaseException as err:  # handed to the consumer
             offer((_DONE, err))
 
-    thread = threading.Thread(target=produce, name="read-ahead", daemon=True)
-    thread.start()
+    thread = threading.Thread(target=produce, name="read-ahead")
     try:
+        thread.start()
         while True:
             item, err = q.get()
             if err is not None:
@@ -52,8 +58,9 @@ def read_ahead(items: Iterable[T], depth: int = 4) -> Iterator[T]:
                 return
             yield item
     finally:
-        stop.set()
-        thread.join(timeout=5)
+        stop.set()  # the thread ends at its next item, even if this join is cut short
+        with suppress(RuntimeError):  # start() was interrupted before the thread said it had started
+            thread.join(timeout=5)
 
 
 class WriteBehind(Generic[T]):
@@ -67,8 +74,7 @@ class WriteBehind(Generic[T]):
         self._write = write
         self._q: queue.Queue = queue.Queue(maxsize=depth)
         self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, name="write-behind", daemon=True)
-        self._thread.start()
+        self._thread = threading.Thread(target=self._run, name="write-behind")
 
     def _run(self) -> None:
         while True:
@@ -87,6 +93,11 @@ class WriteBehind(Generic[T]):
         self._q.put(item)
 
     def __enter__(self) -> WriteBehind[T]:
+        try:
+            self._thread.start()
+        except BaseException:  # an interrupt while start() waits: the thread may run, so tell it to end
+            self._q.put(_DONE)
+            raise
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
