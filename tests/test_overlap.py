@@ -1,3 +1,5 @@
+import subprocess
+import sys
 import threading
 import time
 
@@ -90,3 +92,23 @@ def test_an_interrupt_inside_thread_start_still_ends_the_write_behind_thread(mon
     with pytest.raises(KeyboardInterrupt), WriteBehind(lambda item: None):
         pass
     assert _ends("write-behind")
+
+
+def test_a_read_ahead_kept_by_a_caller_that_raises_does_not_hang_the_exit():
+    """The generator, kept in a variable, is never closed when the caller raises (the traceback holds
+    it): the thread must see the interpreter shutting down and end, or the exit would wait forever."""
+    script = (
+        "import itertools\n"
+        "from vidforecast.outputs.overlap import read_ahead\n"
+        "frames = read_ahead(itertools.count(), depth=2)\n"
+        "for x in frames:\n"
+        "    if x == 3:\n"
+        "        raise SystemExit(7)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], timeout=60, capture_output=True)
+    assert done.returncode == 7, done.stderr.decode()
+
+
+def test_write_behind_outside_its_with_block_is_refused_instead_of_blocking():
+    with pytest.raises(RuntimeError, match="outside its with block"):
+        WriteBehind(lambda item: None, depth=1).put(1)

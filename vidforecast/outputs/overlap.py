@@ -29,8 +29,10 @@ def read_ahead(items: Iterable[T], depth: int = 4) -> Iterator[T]:
     stop = threading.Event()
 
     def offer(entry) -> bool:
-        """Put unless the consumer has stopped (then a full queue would block forever)."""
-        while not stop.is_set():
+        """Put unless the consumer has stopped (then a full queue would block forever), or the
+        interpreter is shutting down with this generator never closed (a caller that kept it and
+        raised: the main thread is no longer alive while shutdown waits for this thread)."""
+        while not stop.is_set() and threading.main_thread().is_alive():
             try:
                 q.put(entry, timeout=0.1)
                 return True
@@ -88,6 +90,8 @@ class WriteBehind(Generic[T]):
                     self._error = err
 
     def put(self, item: T) -> None:
+        if not self._thread.is_alive() and self._thread.ident is None:
+            raise RuntimeError("WriteBehind.put outside its with block: no thread would write the item")
         if self._error is not None:
             raise self._error
         self._q.put(item)
