@@ -129,3 +129,15 @@ def test_stream_prints_one_json_line_per_forecast():
     assert frames == sorted(frames) and len(set(frames)) == len(frames)
     assert all(e["time_s"] <= f / probe(SAMPLE).fps + 1e-6 for e, f in zip(entries, frames))  # made from the past
     assert np.array(entries[0]["forecast"]["joints_px"]).shape == (25, 24, 2)
+
+
+def _stream_lines(*args: str) -> list[str]:
+    cmd = [sys.executable, "-m", "vidforecast.cli", "stream", str(SAMPLE), "--person", "0", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT).stdout.splitlines()
+
+
+def test_stream_takes_the_camera_up_as_run_does():
+    """--up 0,-1,0 (world up is the camera's -y) is a level camera, as --level is; ignored, the up
+    would be learnt from the people, whose bodies are not exactly upright."""
+    level = _stream_lines("--level")
+    assert _stream_lines("--up", "0,-1,0") == level and _stream_lines() != level

@@ -11,7 +11,7 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
-from vidforecast.cli_common import console, fail, tables_console, write_json_atomic
+from vidforecast.cli_common import CAMERA_UP_OPTS, console, fail, parse_up, tables_console, write_json_atomic
 from vidforecast.cli_export import register as register_export
 from vidforecast.cli_model import EvalProtocol, TrainModel, TrainTask, register
 from vidforecast.cli_stream import register as register_stream
@@ -38,7 +38,7 @@ class Backend(str, Enum):
 
 
 class RunModel(str, Enum):
-    """``run --model``: which shipped forecaster (the keys of ``vidforecast.pipeline.RUN_WEIGHTS``)."""
+    """``run --model``: which shipped forecaster (the keys of ``vidforecast.weights.RUN_WEIGHTS``)."""
 
     TWO_CHANNEL = "2chtr"
     SIMLPE = "simlpe"
@@ -60,11 +60,6 @@ RUN_OPTS = {
     "person": typer.Option(None, "--person", help="Only these track ids (repeatable)."),
     "every": typer.Option(5, min=1, help="Draw every k-th observed and forecast frame."),
     "json_every": typer.Option(1, min=1, help="Keep every k-th distinct forecast (25 fps grid time) in the JSON."),
-    "pitch": typer.Option(
-        None, help="The camera's pitch in degrees (positive: looking down), instead of estimating it from the people."
-    ),
-    "roll": typer.Option(None, help="The camera's roll in degrees (with or without --pitch)."),
-    "up": typer.Option(None, help="World up as X,Y,Z in camera axes (x right, y down, z forward)."),
     "backend": typer.Option(
         Backend.TORCH,
         help="torch: PyTorch; onnx: ONNX Runtime on the same weights, exported to ONNX on first use "
@@ -87,8 +82,9 @@ RUN_OPTS = {
     "hold_still": typer.Option(
         True,
         "--hold-still/--no-hold-still",
-        help="Forecast people who stood still in their 400 ms of observation as standing still (eased from "
-        "2% to 4% of their box height moved; docs/results.md); --no-hold-still: the model's forecasts as made.",
+        help="Forecast people who stood still in their 400 ms of observation as standing still: the last frame "
+        "seen held where neither the pelvis nor the joints around it moved over 2% of the box height, the model's "
+        "forecast over 4%, eased between (docs/results.md); --no-hold-still: the model's forecasts as made.",
     ),
     "draw_map": typer.Option(
         True, "--map/--no-map", help="Draw a top-down map of where people go and will go (where the frame has room)."
@@ -105,7 +101,7 @@ def run(
         None, "--json", help="Also export the forecasts as JSON (see `vidforecast schema`)."
     ),
     focal: float | None = RUN_OPTS["focal"],
-    weights: Path | None = typer.Option(None, help="Weights file (default: the shipped weights)."),
+    weights: Path | None = typer.Option(None, help="Weights file (default: the shipped weights of --model)."),
     no_video: bool = typer.Option(False, "--no-video", help="Forecast only; write no video."),
     person: list[int] | None = RUN_OPTS["person"],
     every: int = RUN_OPTS["every"],
@@ -113,10 +109,10 @@ def run(
     ids: bool = typer.Option(True, "--ids/--no-ids", help="Write each person's track id above their head."),
     quiet: bool = typer.Option(False, help="No progress bars."),
     estimator: Estimator = ESTIMATOR_OPT,
-    pitch: float | None = RUN_OPTS["pitch"],
-    roll: float | None = RUN_OPTS["roll"],
-    up: str | None = RUN_OPTS["up"],
-    level: bool = typer.Option(False, "--level", help="Assume a level camera (no pitch, no roll)."),
+    pitch: float | None = CAMERA_UP_OPTS["pitch"],
+    roll: float | None = CAMERA_UP_OPTS["roll"],
+    up: str | None = CAMERA_UP_OPTS["up"],
+    level: bool = CAMERA_UP_OPTS["level"],
     backend: Backend = RUN_OPTS["backend"],
     online: bool = RUN_OPTS["online"],
     draw_map: bool = RUN_OPTS["draw_map"],
@@ -140,7 +136,7 @@ def run(
         quiet=quiet,
         show_ids=ids,
         estimator=estimator.value,
-        up=_parse_up(up),
+        up=parse_up(up),
         pitch_deg=pitch,
         roll_deg=roll,
         level=level,
@@ -156,17 +152,6 @@ def run(
         fail(str(err))
     for line in s.lines([p for p in (opts.out_video, json_out) if p]):
         console.print(line, highlight=False, soft_wrap=True)
-
-
-def _parse_up(text: str | None) -> tuple[float, float, float] | None:
-    """``--up X,Y,Z`` -> three floats (range checks are the pipeline's); one sentence if not three numbers."""
-    if text is None:
-        return None
-    try:
-        x, y, z = (float(v) for v in text.split(","))
-    except ValueError:
-        fail(f"--up '{text}' is not three numbers X,Y,Z (e.g. 0,-0.8,-0.6 for a camera looking down)")
-    return x, y, z
 
 
 @app.command()

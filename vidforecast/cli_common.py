@@ -34,3 +34,25 @@ def write_json_atomic(path: Path, doc: dict) -> None:
         write_text_atomic(path, json.dumps(doc, indent=2) + "\n")
     except InputError as err:
         fail(str(err))
+
+
+# how run and stream are told the camera's up direction instead of estimating it from the people
+CAMERA_UP_OPTS = {
+    "pitch": typer.Option(
+        None, help="The camera's pitch in degrees (positive: looking down), instead of estimating it from the people."
+    ),
+    "roll": typer.Option(None, help="The camera's roll in degrees (with or without --pitch)."),
+    "up": typer.Option(None, help="World up as X,Y,Z in camera axes (x right, y down, z forward)."),
+    "level": typer.Option(False, "--level", help="Assume a level camera (no pitch, no roll)."),
+}
+
+
+def parse_up(text: str | None) -> tuple[float, float, float] | None:
+    """``--up X,Y,Z`` -> three floats (range checks are the pipeline's); one sentence if not three numbers."""
+    if text is None:
+        return None
+    try:
+        x, y, z = (float(v) for v in text.split(","))
+    except ValueError:
+        fail(f"--up '{text}' is not three numbers X,Y,Z (e.g. 0,-0.8,-0.6 for a camera looking down)")
+    return x, y, z

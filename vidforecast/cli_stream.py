@@ -9,7 +9,7 @@ from pathlib import Path
 
 import typer
 
-from vidforecast.cli_common import console, fail
+from vidforecast.cli_common import CAMERA_UP_OPTS, console, fail, parse_up
 from vidforecast.errors import InputError
 
 
@@ -19,8 +19,10 @@ def stream(
     weights: Path | None = typer.Option(None, help="Weights file (default: the shipped weights)."),
     backend: str = typer.Option("torch", help="torch, onnx (ONNX Runtime) or auto, as for `run`."),
     focal: float | None = typer.Option(None, help="Focal length in pixels (default sqrt(W^2 + H^2))."),
-    pitch: float | None = typer.Option(None, help="The camera's pitch in degrees (default: learnt from the people)."),
-    level: bool = typer.Option(False, "--level", help="Assume a level camera."),
+    pitch: float | None = CAMERA_UP_OPTS["pitch"],
+    roll: float | None = CAMERA_UP_OPTS["roll"],
+    up: str | None = CAMERA_UP_OPTS["up"],
+    level: bool = CAMERA_UP_OPTS["level"],
     person: list[int] | None = typer.Option(None, "--person", help="Only these track ids (repeatable)."),
     realtime: bool = typer.Option(False, "--realtime", help="Pace the frames at the video's own frame rate."),
     hold_still: bool = typer.Option(
@@ -37,7 +39,9 @@ def stream(
         weights=weights,
         backend=backend,
         focal_px=focal,
+        up=parse_up(up),
         pitch_deg=pitch,
+        roll_deg=roll,
         level=level,
         persons=tuple(person) if person else None,
         quiet=True,
