@@ -38,7 +38,7 @@ def _person(k=3, frames_per=2, bad=None):
 META = {
     "video": {"path": "v.mp4", "fps": 30.0, "width": 64, "height": 48, "frames": 10},
     "camera": {"fx": 80.0, "fy": 80.0, "cx": 32.0, "cy": 24.0},
-    "model": {"name": "2CH-TR", "weights": "w", "sha256": "0" * 64},
+    "model": {"name": "2CH-TR", "weights": "w", "sha256": "0" * 64, "backend": "torch", "hold_still": None},
     "forecast_fps": 25.0,
 }
 

@@ -1,3 +1,3 @@
 """vidforecast: forecast where a person in a video moves in the next second."""
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

@@ -27,6 +27,7 @@ from vidforecast.errors import InputError, display_path
 from vidforecast.io_utils import claim_outputs, ensure_writable_folder, lock_path, release_output, same_file
 from vidforecast.outputs.overlay import require_renderer
 from vidforecast.pipeline import RUN_MODEL_SHAPE, RunOptions, default_output, run_clip
+from vidforecast.still_gate import DEFAULT_GATE
 from vidforecast.wording import count
 
 VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v")
@@ -145,8 +146,9 @@ def _claim_within(target: Path, wait_s: float) -> bool:
 
 
 def _options(json_out: bool, estimator: str) -> dict:
-    """The options that change a clip's outputs, as its record keeps them."""
-    return {"json": bool(json_out), "estimator": estimator}
+    """The options that change a clip's outputs, as its record keeps them (with the package's
+    version, which changes when what ``run`` makes of the same inputs does)."""
+    return {"json": bool(json_out), "estimator": estimator, "hold_still": DEFAULT_GATE.as_dict()}
 
 
 def _videos(in_dir: Path, out_dir: Path) -> list[Path]:
