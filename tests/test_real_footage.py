@@ -16,10 +16,10 @@ REAL_CLIP = Path(__file__).resolve().parents[2] / "shared" / "video" / "one-by-o
 @pytest.mark.slow
 def test_on_real_footage_moving_people_beat_holding_still_and_forecasts_start_where_observed(tmp_path):
     """Figures of docs/results.md#real-footage, with a margin. As ``run`` makes them (people who stood
-    still held still): the medians at 0.4 and 1.0 s within 5% of zero-velocity's (2D 1.2 / 1.6 against
-    1.2 / 1.6, pelvis 0.042 / 0.053 m against 0.042 / 0.053; the model's own forecasts were 1.6 / 2.1
-    and 0.049 / 0.061), the moving people's 2D error at 0.4 s (10.9% against 16.0%), the 90th
-    percentile at 0.4 s (10.7% against 14.2%). The model's own forecasts (--no-hold-still): the
+    still held still): the medians at 0.4 and 1.0 s within 5% of zero-velocity's (2D 1.24 / 1.59
+    against 1.21 / 1.57, pelvis 0.043 / 0.054 m against 0.042 / 0.053) and well below the model's own
+    (1.6 / 2.1 and 0.049 / 0.061), the moving people's 2D error at 0.4 s (11.1% against 16.0%), the
+    90th percentile at 0.4 s (10.8% against 14.2%). The model's own forecasts (--no-hold-still): the
     first-frame jump (0.6x the observed step, the goal 1.5x; 1.6x in stage 2, 4.2x in stage 1), the
     root-relative median at 0.4 s (1.15x zero-velocity's; 1.38x in stage 2). The camera's pitch (27.7)."""
     if not REAL_CLIP.exists():
@@ -39,6 +39,8 @@ def test_on_real_footage_moving_people_beat_holding_still_and_forecasts_start_wh
     for key in ("joints_2d_pct_bbox", "pelvis_3d_m"):
         ours, zv = models["2CH-TR"][key]["median"], models["zero-velocity"][key]["median"]
         assert ours[i04] < 1.05 * zv[i04] and ours[i10] < 1.05 * zv[i10], (key, ours, zv)
+        own = res[False]["models"]["2CH-TR"][key]["median"]
+        assert ours[i04] < 0.95 * own[i04] and ours[i10] < 0.95 * own[i10], (key, ours, own)
     moving = res[True]["by_motion"]["moving"]["models"]
     ours, still = moving["2CH-TR"]["joints_2d_pct_bbox"], moving["zero-velocity"]["joints_2d_pct_bbox"]
     assert ours["median"][i04] < 0.85 * still["median"][i04], (ours, still)

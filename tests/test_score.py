@@ -245,13 +245,16 @@ def test_a_run_scored_against_itself_as_truth_scores_the_same_and_people_are_mat
 
 
 def test_the_runs_own_forecaster_is_named_in_the_tables(sample_json, sample_score, tmp_path):
-    """A `run --model simlpe` JSON is scored as siMLPe's (the result's entries keep the "2CH-TR" key)."""
-    assert sample_score["forecaster"] == "2CH-TR"
+    """A `run --model simlpe` JSON is scored as siMLPe's (the result's entries keep the "2CH-TR" key),
+    and a run that held still people still says so (its still group's forecasts are not the model's)."""
+    assert sample_score["forecaster"] == "2CH-TR + still gate"
     doc = json.loads(sample_json.read_text())
     doc["model"]["name"] = "siMLPe"
     peer = tmp_path / "peer.json"
     peer.write_text(json.dumps(doc))
     r = CliRunner().invoke(app, ["score", str(peer)])
     assert r.exit_code == 0, r.output
-    assert "siMLPe" in r.output and "2CH-TR" not in r.output
+    assert "siMLPe + still gate" in r.output and "2CH-TR" not in r.output
+    doc["model"]["hold_still"] = None  # run --no-hold-still
+    peer.write_text(json.dumps(doc))
     assert score_file(peer)["forecaster"] == "siMLPe"

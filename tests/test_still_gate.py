@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,15 @@ from vidforecast import skeleton as smpl
 from vidforecast.camera import Intrinsics, project
 from vidforecast.cli import app
 from vidforecast.forecast import PersonForecasts
-from vidforecast.still_gate import DEFAULT_GATE, StillGate, hold_still, model_weight, observed_motion_pct
+from vidforecast.still_gate import (
+    DEFAULT_GATE,
+    NAMES,
+    StillGate,
+    hold_still,
+    model_weight,
+    observed_motion_pct,
+    pelvis_motion_pct,
+)
 
 INTR = Intrinsics.default(1280, 720)
 SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
@@ -53,10 +62,42 @@ def _forecasts(moved_pct: list[float], seed: int = 0) -> PersonForecasts:
     )
 
 
-def test_the_motion_is_the_pelvis_pixels_over_the_box_height_as_score_measures_it():
+def test_sideways_motion_is_the_pelvis_pixels_over_the_box_height_as_score_measures_it():
     p = _forecasts([0.0, 1.0, 3.0, 10.0])
-    np.testing.assert_allclose(observed_motion_pct(p.observed_joints_px), [0.0, 1.0, 3.0, 10.0], atol=0.05)
+    for measure in (observed_motion_pct, pelvis_motion_pct):
+        np.testing.assert_allclose(measure(p.observed_joints_px), [0.0, 1.0, 3.0, 10.0], atol=0.05)
     np.testing.assert_allclose(model_weight(p.observed_joints_px, DEFAULT_GATE), [0.0, 0.0, 0.5, 1.0], atol=0.03)
+
+
+def _observed_px(pose_aa: np.ndarray, trans_m: np.ndarray) -> np.ndarray:
+    return project(smpl.forward_kinematics_np(pose_aa, trans_m), INTR)[None]
+
+
+def test_walking_at_the_camera_and_turning_in_place_are_motion_though_the_pelvis_pixel_stays():
+    """A robot's camera at hip height sees a person walk straight at it (1.4 m/s from 4 m) with the
+    pelvis on the optical axis, or turn in place by 50 degrees: neither may be held still."""
+    n, t = 10, np.linspace(0, 0.36, 10)[:, None]
+    standing = np.zeros((n, 72))
+    pelvis_on_axis = -smpl.forward_kinematics_np(standing[0])[0] * [1, 1, 0]
+    walking = pelvis_on_axis + np.c_[0 * t, 0 * t, 4.0 - 1.4 * t]
+    turning = standing.copy()
+    turning[:, 1] = np.deg2rad(50) * t[:, 0] / 0.36
+    at_4m = pelvis_on_axis + np.zeros((n, 3)) + [0, 0, 4.0]
+    for px in (_observed_px(standing, walking), _observed_px(turning, at_4m)):
+        assert pelvis_motion_pct(px)[0] < 0.5
+        assert observed_motion_pct(px)[0] > DEFAULT_GATE.to_pct_box  # the model's forecast, whole
+    assert observed_motion_pct(_observed_px(standing, at_4m))[0] < 1e-9
+
+
+def test_frames_the_model_filled_are_not_evidence_of_motion_nor_held():
+    p = _forecasts([0.5])
+    p.observed_joints_px[0, -3:] += [40.0, 0.0]  # the last three frames made up (after the last detection)
+    assert observed_motion_pct(p.observed_joints_px)[0] > DEFAULT_GATE.to_pct_box
+    p.observed_filled[0, -3:] = True
+    assert observed_motion_pct(p.observed_joints_px, p.observed_filled)[0] < 1.0
+    last_seen = p.observed_joints_m[0, -4].copy()
+    hold_still(p, DEFAULT_GATE, INTR)
+    np.testing.assert_array_equal(p.joints_m[0], np.broadcast_to(last_seen, p.joints_m[0].shape))
 
 
 def test_a_still_person_is_held_a_moving_one_keeps_the_models_forecast_and_between_is_between():
@@ -64,7 +105,7 @@ def test_a_still_person_is_held_a_moving_one_keeps_the_models_forecast_and_betwe
     g = hold_still(p, DEFAULT_GATE, INTR)
     assert g is p  # in place: a long track's forecasts are not copied
     p = before
-    for name in ("pose_aa", "translation_m", "joints_m", "joints_px"):
+    for name in NAMES:
         held = getattr(p, f"observed_{name}")[0, -1]
         np.testing.assert_array_equal(getattr(g, name)[0], np.broadcast_to(held, getattr(g, name)[0].shape))
         np.testing.assert_array_equal(getattr(g, name)[2], getattr(p, name)[2])
@@ -82,19 +123,30 @@ def test_a_still_person_is_held_a_moving_one_keeps_the_models_forecast_and_betwe
 def test_everyone_moving_is_returned_as_it_is_and_a_bad_gate_is_refused():
     p = _forecasts([5.0, 12.0])
     assert hold_still(p, DEFAULT_GATE, INTR) is p
-    for name in ("pose_aa", "translation_m", "joints_m", "joints_px"):
+    for name in NAMES:
         np.testing.assert_array_equal(getattr(p, name), getattr(_forecasts([5.0, 12.0]), name))
     with pytest.raises(ValueError, match="from_pct_box < to_pct_box"):
         StillGate(3.0, 2.0)
 
 
-def test_run_holds_only_the_still_forecasts_and_the_json_says_how(tmp_path):
-    """The sample through `run` with and without --hold-still: the forecasts differ exactly where the
-    observation shows no motion, and there they are the last observed frame held."""
+@pytest.mark.parametrize("online", [False, True], ids=["offline", "online"])
+def test_run_holds_only_the_still_forecasts_and_the_json_says_how(tmp_path, online):
+    """The sample, its people standing still for 2 s in the middle (frame 60's detections repeated),
+    through `run` (and `run --online`, the stream engine) with and without --hold-still: the forecasts
+    differ exactly where the observation shows no motion, and there they are the last frame seen
+    held. Forecasts within 0.05% of a threshold are skipped: the JSON's pixels are rounded, the gate
+    saw them unrounded."""
+    mocap = tmp_path / "mocap"
+    shutil.copytree(SAMPLE.parent / SAMPLE.stem / "mocap", mocap)
+    frozen = (mocap / "00060_prediction_result.pkl").read_bytes()
+    for f in range(61, 121):
+        (mocap / f"{f:05d}_prediction_result.pkl").write_bytes(frozen)
     runs = {}
     for flag in ("--hold-still", "--no-hold-still"):
         out = tmp_path / f"{flag}.json"
-        r = CliRunner().invoke(app, ["run", str(SAMPLE), "--no-video", "--json", str(out), "--quiet", flag])
+        args = ["run", str(SAMPLE), "--mocap", str(mocap), "--no-video", "--json", str(out), "--quiet", flag]
+        args += ["--online"] if online else []
+        r = CliRunner().invoke(app, args)
         assert r.exit_code == 0, r.output
         runs[flag] = json.loads(out.read_text())
     assert runs["--hold-still"]["model"]["hold_still"] == {"from_pct_box": 2.0, "to_pct_box": 4.0}
@@ -102,13 +154,15 @@ def test_run_holds_only_the_still_forecasts_and_the_json_says_how(tmp_path):
     held = changed = 0
     for on, off in zip(runs["--hold-still"]["persons"], runs["--no-hold-still"]["persons"]):
         for f_on, f_off in zip(on["forecasts"], off["forecasts"]):
-            px = np.array(f_off["observed"]["joints_px"])[None]
-            w = float(model_weight(px, DEFAULT_GATE)[0])
+            assert f_on["id"] == f_off["id"] and f_on["observed"] == f_off["observed"]
+            filled = np.array(f_off["observed"]["filled"])[None]
+            pct = float(observed_motion_pct(np.array(f_off["observed"]["joints_px"])[None], filled)[0])
             same = f_on["forecast"] == f_off["forecast"]
-            assert same == (w >= 1.0 - 1e-9) or abs(w - 1.0) < 0.01, (w, f_on["id"])
-            if w == 0.0:
+            if pct > DEFAULT_GATE.to_pct_box + 0.05:
+                assert same, (pct, f_on["id"])
+            elif pct < DEFAULT_GATE.from_pct_box - 0.05:
                 held += 1
-                last = f_on["observed"]["joints_m"][-1]
-                assert all(frame == last for frame in f_on["forecast"]["joints_m"])
+                last = f_on["observed"]["joints_m"][int(np.flatnonzero(~filled[0])[-1])]
+                assert all(frame == last for frame in f_on["forecast"]["joints_m"]), f_on["id"]
             changed += not same
     assert held > 0 and changed >= held

@@ -1,18 +1,27 @@
 """People who stood still are forecast standing still (issue 12): the forecast is eased toward the
-last observed frame held (zero-velocity) by how little the person moved in its 400 ms of observation.
+last frame seen held (zero-velocity) by how little the person moved while observed.
 
-On the CC BY clip in ``../shared/video`` 79% of the forecasts are of people standing at a table. The
+On the CC BY clip in ``../shared/video`` most forecasts are of people standing at a table. The
 2CH-TR, trained on mocap where people act, changes their pose at once: its median 2D error at 0.4 s
 was 1.38% of the box height there against zero-velocity's 1.05 (``vidforecast score``'s still
 group), while on the people who moved it was well ahead (11.1 against 16.0). Holding the last frame
-when the observation shows no motion takes the better of the two on each: the motion is the one
-``score`` sorts by (the pelvis' pixel distance from the first to the last observed frame, in % of
-the box height), a measure of the observation only, so the engine and the offline run can use it.
+when the observation shows no motion takes the better of the two on each.
+
+The motion (:func:`observed_motion_pct`) is read from the observed pixels only, so the engine and the
+offline run can use it, from the first to the last frame seen (frames filled in a gap or after the
+last detection, which the model made up, are not evidence), in % of the box height, as the larger
+of two: the pelvis' move across the image (``score``'s still/moving split uses this one alone), and
+the joints' mean move around the pelvis: turning, bending, and walking toward or away from the
+camera, which hardly moves the pelvis' pixel but scales the body about it (walking at 1.4 m/s
+straight at a camera 4 m away moves the joints about 5% of the box height around the pelvis in the
+observation). Measured on the CC BY clip against the pelvis alone: 2D medians 1.24 / 1.59% at 0.4 /
+1.0 s against 1.21 / 1.57 (zero-velocity 1.21 / 1.57), the price of not holding still people who
+turn; the box height's own change, also tried, is too noisy there (1.29 / 1.68).
 
 The weight of the model's forecast is 0 at or below ``from_pct_box``, 1 at or above ``to_pct_box``
-and linear between; the rest goes to the last observed frame: poses slerped per joint, translation
+and linear between; the rest goes to the last frame seen: poses slerped per joint, translation
 linear, then the joints and their pixels made again (those of a forecast held whole are the last
-observed frame's). The model and its ``evaluate`` figures are unchanged: this is a stage after it.
+frame seen's). The model and its ``evaluate`` figures are unchanged: this is a stage after it.
 """
 
 from __future__ import annotations
@@ -29,8 +38,9 @@ from vidforecast.rotations import slerp_aa
 
 @dataclass(frozen=True)
 class StillGate:
-    """Observed motion (% of the box height in 400 ms) below which a forecast is the last frame held,
-    and above which it is the model's as made. ``score`` calls a person under 2% still."""
+    """Observed motion (% of the box height, :func:`observed_motion_pct`) below which a forecast is the
+    last frame seen held, and above which it is the model's as made. ``score`` calls a person whose
+    pelvis moved under 2% still."""
 
     from_pct_box: float = 2.0
     to_pct_box: float = 4.0
@@ -46,36 +56,68 @@ class StillGate:
 DEFAULT_GATE = StillGate()  # what run, the stream engine and stream use unless told --no-hold-still
 
 
-def observed_motion_pct(joints_px: np.ndarray) -> np.ndarray:
-    """(K, N, 24, 2) observed pixels -> (K,) the pelvis' distance from the first to the last observed
-    frame, in % of the last frame's box height (the 24 joints' vertical extent)."""
-    height = np.ptp(joints_px[:, -1, :, 1], axis=-1)
-    moved = np.linalg.norm(joints_px[:, -1, 0] - joints_px[:, 0, 0], axis=-1)
-    return 100.0 * moved / np.maximum(height, 1e-9)
+def seen_ends(filled: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(K, N) filled flags -> (K,) the first and the last observed frame not filled (where every
+    frame is filled, the first and the last)."""
+    seen = ~np.asarray(filled, bool)
+    n, any_seen = seen.shape[1], seen.any(1)
+    first = np.where(any_seen, seen.argmax(1), 0)
+    last = np.where(any_seen, n - 1 - seen[:, ::-1].argmax(1), n - 1)
+    return first, last
 
 
-def model_weight(joints_px: np.ndarray, gate: StillGate) -> np.ndarray:
+def _ends(joints_px: np.ndarray, filled: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """(K, N, 24, 2) -> the (K, 24, 2) pixels of each forecast's first and last frame seen."""
+    if filled is None:
+        return joints_px[:, 0], joints_px[:, -1]
+    first, last = seen_ends(filled)
+    rows = np.arange(len(joints_px))
+    return joints_px[rows, first], joints_px[rows, last]
+
+
+def pelvis_motion_pct(joints_px: np.ndarray, filled: np.ndarray | None = None) -> np.ndarray:
+    """(K, N, 24, 2) observed pixels -> (K,) the pelvis' distance from the first to the last frame
+    seen, in % of the last one's box height (the 24 joints' vertical extent)."""
+    a, b = _ends(joints_px, filled)
+    return 100.0 * np.linalg.norm(b[:, 0] - a[:, 0], axis=-1) / np.maximum(np.ptp(b[..., 1], axis=-1), 1e-9)
+
+
+def observed_motion_pct(joints_px: np.ndarray, filled: np.ndarray | None = None) -> np.ndarray:
+    """(K, N, 24, 2) observed pixels, (K, N) filled flags -> (K,) the motion seen, in % of the last
+    frame seen's box height: the larger of the pelvis' move across the image and the mean move of the
+    joints around the pelvis, from the first to the last frame seen (module docstring)."""
+    a, b = _ends(joints_px, filled)
+    height = np.maximum(np.ptp(b[..., 1], axis=-1), 1e-9)
+    pelvis = np.linalg.norm(b[:, 0] - a[:, 0], axis=-1)
+    around = np.linalg.norm((b - b[:, :1]) - (a - a[:, :1]), axis=-1).mean(-1)
+    return 100.0 * np.maximum(pelvis, around) / height
+
+
+def model_weight(joints_px: np.ndarray, gate: StillGate, filled: np.ndarray | None = None) -> np.ndarray:
     """(K,) the share of each forecast that is the model's (module docstring)."""
     span = gate.to_pct_box - gate.from_pct_box
-    return np.clip((observed_motion_pct(joints_px) - gate.from_pct_box) / span, 0.0, 1.0)
+    return np.clip((observed_motion_pct(joints_px, filled) - gate.from_pct_box) / span, 0.0, 1.0)
 
 
 NAMES = ("pose_aa", "translation_m", "joints_m", "joints_px")  # a forecast's arrays, and observed_* alike
 
 
 def hold_still(p: PersonForecasts, gate: StillGate, intr: Intrinsics) -> PersonForecasts:
-    """``p`` with each forecast eased toward its last observed frame held, by :func:`model_weight`.
+    """``p`` with each forecast eased toward its last frame seen held, by :func:`model_weight`.
 
     In place: ``p``'s forecast arrays are changed and ``p`` is returned (a long track's forecasts
     are most of a run's memory, and a copy of them doubled its peak)."""
-    w = model_weight(p.observed_joints_px, gate)
+    w = model_weight(p.observed_joints_px, gate, p.observed_filled)
     still, part = w <= 0.0, (w > 0.0) & (w < 1.0)
+    rows, last = np.arange(len(w)), seen_ends(p.observed_filled)[1]
     for name in NAMES:
-        getattr(p, name)[still] = getattr(p, f"observed_{name}")[still, -1:]  # broadcast over the forecast
+        held = getattr(p, f"observed_{name}")[rows[still], last[still]]
+        getattr(p, name)[still] = held[:, None]  # broadcast over the forecast
     if part.any():
         n, n_future = int(part.sum()), p.pose_aa.shape[1]
         k = w[part][:, None, None]
-        held_pose, held_trans = p.observed_pose_aa[part, -1:], p.observed_translation_m[part, -1:]
+        held_pose = p.observed_pose_aa[rows[part], last[part]][:, None]
+        held_trans = p.observed_translation_m[rows[part], last[part]][:, None]
         pose = slerp_aa(
             np.broadcast_to(held_pose.reshape(n, 1, 24, 3), (n, n_future, 24, 3)),
             p.pose_aa[part].reshape(n, n_future, 24, 3),

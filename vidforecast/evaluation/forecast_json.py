@@ -44,7 +44,8 @@ class RunForecasts:
     path: str
     forecast_fps: float
     persons: list[PersonRun]
-    forecaster: str = "2CH-TR"  # the JSON's model name (siMLPe for `run --model simlpe`)
+    # the JSON's model name (siMLPe for `run --model simlpe`), "+ still gate" where still people were held
+    forecaster: str = "2CH-TR"
 
 
 def _check_version_and_schema(path: Path, doc: dict) -> None:
@@ -97,7 +98,10 @@ def load_run(path: Path) -> RunForecasts:
     doc = read_json(path, "forecast JSON")
     _check_version_and_schema(path, doc)
     persons = [_person(path, p) for p in doc["persons"]]
-    return RunForecasts(str(path), float(doc["forecast_fps"]), persons, str(doc["model"].get("name", "2CH-TR")))
+    name = str(doc["model"].get("name", "2CH-TR"))
+    if doc["model"].get("hold_still"):  # the forecasts of people who stood still are held, not the model's
+        name += " + still gate"
+    return RunForecasts(str(path), float(doc["forecast_fps"]), persons, name)
 
 
 MATCH_MIN_STEPS = 10  # grid steps two runs must share to call two of their people one

@@ -54,7 +54,7 @@ MEASURES = {  # key: (table label, digits)
 }
 MM_PER_M = 1000.0
 # a person whose pelvis moved less than this in 400 ms (% of box height) stood still: the line under which
-# `run` holds a forecast still, so the split shows where that stage acts
+# `run`'s still gate holds a forecast still when the joints around the pelvis did not move either
 STILL_PCT_BOX = still_gate.DEFAULT_GATE.from_pct_box
 
 
@@ -111,10 +111,12 @@ def _errors(pm: np.ndarray, ppx: np.ndarray, tm: np.ndarray, tpx: np.ndarray) ->
 
 
 def observed_motion_pct(p: PersonRun) -> np.ndarray:
-    """(K,) how far each forecast's person moved in its 400 ms of observation: the pelvis pixel
-    distance from the first to the last observed frame, in % of the last frame's box height (the
-    measure ``run`` holds still people still by, :func:`vidforecast.still_gate.observed_motion_pct`)."""
-    return still_gate.observed_motion_pct(p.observed_px)
+    """(K,) how far each forecast's person moved in their observation: the pelvis pixel distance
+    from the first to the last observed frame, in % of the last frame's box height
+    (:func:`vidforecast.still_gate.pelvis_motion_pct`; ``run``'s still gate also looks at the box
+    height's change and the joints' move around the pelvis, so a person turning in place is still here
+    but not held)."""
+    return still_gate.pelvis_motion_pct(p.observed_px)
 
 
 def person_samples(
