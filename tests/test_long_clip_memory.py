@@ -38,7 +38,8 @@ def test_forecasting_a_long_track_holds_little_more_than_its_result(tmp_path):
     kept = sum(getattr(p, name).nbytes for name in p.PER_FORECAST)
     assert p.n_forecasts > 1400
     assert kept / p.n_forecasts < 30_000  # float32: about 28 KB a forecast
-    # measured: 39 MB kept, 67 MB peak; all windows at once in float64 took about 5x the result
+    # measured: 39 MB kept, 73 MB peak (71 without the still gate); all windows at once in float64 took
+    # about 5x the result, and the still gate easing 658 forecasts at once 150 MB
     assert peak < kept + 45 * MB, (kept / MB, peak / MB)
 
     meta = {

@@ -113,18 +113,26 @@ def hold_still(p: PersonForecasts, gate: StillGate, intr: Intrinsics) -> PersonF
     for name in NAMES:
         held = getattr(p, f"observed_{name}")[rows[still], last[still]]
         getattr(p, name)[still] = held[:, None]  # broadcast over the forecast
-    if part.any():
-        n, n_future = int(part.sum()), p.pose_aa.shape[1]
-        k = w[part][:, None, None]
-        held_pose = p.observed_pose_aa[rows[part], last[part]][:, None]
-        held_trans = p.observed_translation_m[rows[part], last[part]][:, None]
-        pose = slerp_aa(
-            np.broadcast_to(held_pose.reshape(n, 1, 24, 3), (n, n_future, 24, 3)),
-            p.pose_aa[part].reshape(n, n_future, 24, 3),
-            k,
-        ).reshape(n, n_future, 72)
-        trans = held_trans + k * (p.translation_m[part] - held_trans)
-        joints = smpl.forward_kinematics_np(pose, trans)
-        p.pose_aa[part], p.translation_m[part] = pose, trans
-        p.joints_m[part], p.joints_px[part] = joints, project(joints, intr)
+    eased = np.flatnonzero(part)
+    for start in range(0, len(eased), EASE_CHUNK):
+        _ease(p, eased[start : start + EASE_CHUNK], w, last, intr)
     return p
+
+
+EASE_CHUNK = 64  # forecasts eased at a time: a long track's slerp and forward kinematics at once took 150 MB
+
+
+def _ease(p: PersonForecasts, idx: np.ndarray, w: np.ndarray, last: np.ndarray, intr: Intrinsics) -> None:
+    """The forecasts ``idx`` of ``p``, in place, a share ``w`` of the way from their last frame seen
+    held to the model's: poses slerped per joint, translation linear, joints and pixels made again."""
+    n, n_future = len(idx), p.pose_aa.shape[1]
+    k = w[idx][:, None, None]
+    held_pose = p.observed_pose_aa[idx, last[idx]].reshape(n, 1, 24, 3)
+    held_trans = p.observed_translation_m[idx, last[idx]][:, None]
+    pose = slerp_aa(
+        np.broadcast_to(held_pose, (n, n_future, 24, 3)), p.pose_aa[idx].reshape(n, n_future, 24, 3), k
+    ).reshape(n, n_future, 72)
+    trans = held_trans + k * (p.translation_m[idx] - held_trans)
+    joints = smpl.forward_kinematics_np(pose, trans)
+    p.pose_aa[idx], p.translation_m[idx] = pose, trans
+    p.joints_m[idx], p.joints_px[idx] = joints, project(joints, intr)
