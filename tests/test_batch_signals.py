@@ -50,6 +50,13 @@ def clip_copies(folder: Path, names: list[str], frames: int | None = None, broke
     return folder
 
 
+def _as_a_terminals_job() -> None:
+    """Ctrl-C acts in the child as in a terminal's job: a suite started in the background by a shell
+    (``make test &``, ``nohup``) hands its children SIGINT ignored, and Python then never raises
+    KeyboardInterrupt (the batch would go on and exit 0)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start_batch(in_dir: Path, out: Path, *args: str) -> subprocess.Popen:
     """``vidforecast batch`` in its own process group, as a terminal's foreground job is."""
     return subprocess.Popen(
@@ -57,6 +64,7 @@ def start_batch(in_dir: Path, out: Path, *args: str) -> subprocess.Popen:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         start_new_session=True,
+        preexec_fn=_as_a_terminals_job,
         env={**os.environ, "OMP_NUM_THREADS": "1"},
     )
 
