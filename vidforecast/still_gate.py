@@ -75,22 +75,26 @@ def _ends(joints_px: np.ndarray, filled: np.ndarray | None) -> tuple[np.ndarray,
     return joints_px[rows, first], joints_px[rows, last]
 
 
-def pelvis_motion_pct(joints_px: np.ndarray, filled: np.ndarray | None = None) -> np.ndarray:
-    """(K, N, 24, 2) observed pixels -> (K,) the pelvis' distance from the first to the last frame
-    seen, in % of the last one's box height (the 24 joints' vertical extent)."""
-    a, b = _ends(joints_px, filled)
-    return 100.0 * np.linalg.norm(b[:, 0] - a[:, 0], axis=-1) / np.maximum(np.ptp(b[..., 1], axis=-1), 1e-9)
-
-
-def observed_motion_pct(joints_px: np.ndarray, filled: np.ndarray | None = None) -> np.ndarray:
-    """(K, N, 24, 2) observed pixels, (K, N) filled flags -> (K,) the motion seen, in % of the last
-    frame seen's box height: the larger of the pelvis' move across the image and the mean move of the
-    joints around the pelvis, from the first to the last frame seen (module docstring)."""
+def _moves_pct(joints_px: np.ndarray, filled: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """(K,) the pelvis' move across the image and the joints' mean move around the pelvis, from the
+    first to the last frame seen, in % of the last one's box height (the 24 joints' vertical extent)."""
     a, b = _ends(joints_px, filled)
     height = np.maximum(np.ptp(b[..., 1], axis=-1), 1e-9)
     pelvis = np.linalg.norm(b[:, 0] - a[:, 0], axis=-1)
     around = np.linalg.norm((b - b[:, :1]) - (a - a[:, :1]), axis=-1).mean(-1)
-    return 100.0 * np.maximum(pelvis, around) / height
+    return 100.0 * pelvis / height, 100.0 * around / height
+
+
+def pelvis_motion_pct(joints_px: np.ndarray, filled: np.ndarray | None = None) -> np.ndarray:
+    """(K, N, 24, 2) observed pixels -> (K,) the pelvis' move from the first to the last frame seen,
+    in % of the box height (``score``'s still/moving split)."""
+    return _moves_pct(joints_px, filled)[0]
+
+
+def observed_motion_pct(joints_px: np.ndarray, filled: np.ndarray | None = None) -> np.ndarray:
+    """(K, N, 24, 2) observed pixels, (K, N) filled flags -> (K,) the motion seen, in % of the box
+    height: the larger of the pelvis' move and the joints' mean move around it (module docstring)."""
+    return np.maximum(*_moves_pct(joints_px, filled))
 
 
 def model_weight(joints_px: np.ndarray, gate: StillGate, filled: np.ndarray | None = None) -> np.ndarray:
@@ -109,10 +113,10 @@ def hold_still(p: PersonForecasts, gate: StillGate, intr: Intrinsics) -> PersonF
     are most of a run's memory, and a copy of them doubled its peak)."""
     w = model_weight(p.observed_joints_px, gate, p.observed_filled)
     still, part = w <= 0.0, (w > 0.0) & (w < 1.0)
-    rows, last = np.arange(len(w)), seen_ends(p.observed_filled)[1]
+    last = seen_ends(p.observed_filled)[1]
+    held = np.flatnonzero(still)
     for name in NAMES:
-        held = getattr(p, f"observed_{name}")[rows[still], last[still]]
-        getattr(p, name)[still] = held[:, None]  # broadcast over the forecast
+        getattr(p, name)[held] = getattr(p, f"observed_{name}")[held, last[held]][:, None]  # over the forecast
     eased = np.flatnonzero(part)
     for start in range(0, len(eased), EASE_CHUNK):
         _ease(p, eased[start : start + EASE_CHUNK], w, last, intr)

@@ -113,9 +113,8 @@ def _errors(pm: np.ndarray, ppx: np.ndarray, tm: np.ndarray, tpx: np.ndarray) ->
 def observed_motion_pct(p: PersonRun) -> np.ndarray:
     """(K,) how far each forecast's person moved in their observation: the pelvis pixel distance
     from the first to the last observed frame, in % of the last frame's box height
-    (:func:`vidforecast.still_gate.pelvis_motion_pct`; ``run``'s still gate also looks at the box
-    height's change and the joints' move around the pelvis, so a person turning in place is still here
-    but not held)."""
+    (:func:`vidforecast.still_gate.pelvis_motion_pct`; ``run``'s still gate also looks at the joints'
+    move around the pelvis, so a person turning in place is still here but not held)."""
     return still_gate.pelvis_motion_pct(p.observed_px)
 
 

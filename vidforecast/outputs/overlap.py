@@ -90,7 +90,7 @@ class WriteBehind(Generic[T]):
                     self._error = err
 
     def put(self, item: T) -> None:
-        if not self._thread.is_alive() and self._thread.ident is None:
+        if self._thread.ident is None:  # never started
             raise RuntimeError("WriteBehind.put outside its with block: no thread would write the item")
         if self._error is not None:
             raise self._error
