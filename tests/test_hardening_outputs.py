@@ -217,3 +217,31 @@ def test_the_lock_is_held_during_the_write_and_released_after_the_rename(tmp_pat
             _hold(target)
     assert target.read_text() == "{}"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["doc.json"]
+
+
+def test_a_json_step_that_fails_leaves_no_new_video_either(video, tmp_path, monkeypatch):
+    """Both outputs are renamed into place only once both are complete (the video used to be renamed
+    before the JSON was written, so a failing JSON step left a new video without its JSON)."""
+    from vidforecast import pipeline
+    from vidforecast.outputs import overlay
+
+    out, js = tmp_path / "out" / "f.mp4", tmp_path / "out" / "f.json"
+    out.parent.mkdir()
+    rendered = []
+    monkeypatch.setattr(overlay, "render_video", lambda v, o, *a, **k: rendered.append(o) or o.write_bytes(b"x"))
+    monkeypatch.setattr(overlay, "require_renderer", lambda hint: None)
+
+    def full_disk(path, **kwargs):
+        Path(path).write_text('{"schema_version"')
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(pipeline, "write_forecasts", full_disk)
+    with pytest.raises(OSError, match="No space left"):
+        run_clip(video, RunOptions(out_video=out, json_out=js, quiet=True))
+    assert rendered and rendered[0] != out  # the video was made, under a temporary name
+    assert list(out.parent.iterdir()) == []  # neither output, no temporary file, no lock file
+    monkeypatch.undo()
+    monkeypatch.setattr(overlay, "render_video", lambda v, o, *a, **k: o.write_bytes(b"x"))
+    monkeypatch.setattr(overlay, "require_renderer", lambda hint: None)
+    run_clip(video, RunOptions(out_video=out, json_out=js, quiet=True))
+    assert sorted(p.name for p in out.parent.iterdir()) == ["f.json", "f.mp4"]

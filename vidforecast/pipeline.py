@@ -13,6 +13,7 @@ The forecaster over one track, and its timing, are in :mod:`vidforecast.track_fo
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass, replace
@@ -28,6 +29,7 @@ from vidforecast.errors import InputError, display_path
 from vidforecast.forecast import PersonForecasts
 from vidforecast.inputs.frankmocap import MocapFrames, load_mocap
 from vidforecast.io_utils import (
+    atomic_path,
     check_not_overwriting,
     check_output_file,
     claim_outputs,
@@ -359,11 +361,18 @@ def _run_checked(
     summary.persons = len(persons)
     summary.frames_forecast = int(sum(len(p.frames) for p in persons))
     summary.video_s = info.n_frames / info.fps
-    if opts.out_video is not None:
-        with summary.stage("render"):
-            _render(video, opts, info, intr, persons, up, console)
-    if opts.json_out is not None:
-        with summary.stage("json"):
-            _write_json(video, opts, info, intr, (model, weights), persons, up)
+    # Both outputs are made under temporary names and renamed into place together, after the last
+    # one is complete: a JSON step that fails leaves no new video without its JSON, nor the reverse.
+    with contextlib.ExitStack() as outputs:
+        json_tmp, video_tmp = (
+            None if out is None else outputs.enter_context(atomic_path(Path(out)))
+            for out in (opts.json_out, opts.out_video)
+        )
+        if video_tmp is not None:
+            with summary.stage("render"):
+                _render(video, replace(opts, out_video=video_tmp), info, intr, persons, up, console)
+        if json_tmp is not None:
+            with summary.stage("json"):
+                _write_json(video, replace(opts, json_out=json_tmp), info, intr, (model, weights), persons, up)
     summary.wall_s = time.perf_counter() - start
     return summary
