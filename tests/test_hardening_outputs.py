@@ -219,29 +219,46 @@ def test_the_lock_is_held_during_the_write_and_released_after_the_rename(tmp_pat
     assert sorted(p.name for p in tmp_path.iterdir()) == ["doc.json"]
 
 
-def test_a_json_step_that_fails_leaves_no_new_video_either(video, tmp_path, monkeypatch):
-    """Both outputs are renamed into place only once both are complete (the video used to be renamed
+def test_a_json_or_render_step_that_fails_leaves_neither_new_output(video, tmp_path, monkeypatch):
+    """Neither output is renamed into place before both are complete (the video used to be renamed
     before the JSON was written, so a failing JSON step left a new video without its JSON)."""
     from vidforecast import pipeline
     from vidforecast.outputs import overlay
 
     out, js = tmp_path / "out" / "f.mp4", tmp_path / "out" / "f.json"
     out.parent.mkdir()
-    rendered = []
-    monkeypatch.setattr(overlay, "render_video", lambda v, o, *a, **k: rendered.append(o) or o.write_bytes(b"x"))
     monkeypatch.setattr(overlay, "require_renderer", lambda hint: None)
+    rendered = []
+    # the real renderer's VideoWriter writes atomically too, and so releases the output's lock
+    monkeypatch.setattr(overlay, "render_video", lambda v, o, *a, **k: rendered.append(o) or write_text_atomic(o, "x"))
 
     def full_disk(path, **kwargs):
         Path(path).write_text('{"schema_version"')
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(pipeline, "write_forecasts", full_disk)
-    with pytest.raises(OSError, match="No space left"):
-        run_clip(video, RunOptions(out_video=out, json_out=js, quiet=True))
-    assert rendered and rendered[0] != out  # the video was made, under a temporary name
+    with monkeypatch.context() as m:
+        m.setattr(pipeline, "write_forecasts", full_disk)
+        with pytest.raises(OSError, match="No space left"):
+            run_clip(video, RunOptions(out_video=out, json_out=js, quiet=True))
     assert list(out.parent.iterdir()) == []  # neither output, no temporary file, no lock file
-    monkeypatch.undo()
-    monkeypatch.setattr(overlay, "render_video", lambda v, o, *a, **k: o.write_bytes(b"x"))
-    monkeypatch.setattr(overlay, "require_renderer", lambda hint: None)
+
+    def broken_render(v, o, *a, **k):
+        raise RuntimeError("ffmpeg died")
+
+    with monkeypatch.context() as m:
+        m.setattr(overlay, "render_video", broken_render)
+        with pytest.raises(RuntimeError, match="ffmpeg died"):
+            run_clip(video, RunOptions(out_video=out, json_out=js, quiet=True))
+    assert list(out.parent.iterdir()) == []
+
     run_clip(video, RunOptions(out_video=out, json_out=js, quiet=True))
+    assert rendered == [out], rendered
     assert sorted(p.name for p in out.parent.iterdir()) == ["f.json", "f.mp4"]
+
+
+def test_an_out_without_a_suffix_is_an_mp4(video, tmp_path):
+    out = tmp_path / "annotated"
+    r = _run(video, "--out", out, "--json", tmp_path / "f.json", "--every", "100", "--person", "0")
+    assert r.exit_code == 0, r.output
+    assert out.read_bytes()[4:8] == b"ftyp"  # an MP4 container
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["annotated", "f.json", "walk_turn", "walk_turn.mp4"]

@@ -361,18 +361,14 @@ def _run_checked(
     summary.persons = len(persons)
     summary.frames_forecast = int(sum(len(p.frames) for p in persons))
     summary.video_s = info.n_frames / info.fps
-    # Both outputs are made under temporary names and renamed into place together, after the last
-    # one is complete: a JSON step that fails leaves no new video without its JSON, nor the reverse.
-    with contextlib.ExitStack() as outputs:
-        json_tmp, video_tmp = (
-            None if out is None else outputs.enter_context(atomic_path(Path(out)))
-            for out in (opts.json_out, opts.out_video)
-        )
-        if video_tmp is not None:
-            with summary.stage("render"):
-                _render(video, replace(opts, out_video=video_tmp), info, intr, persons, up, console)
+    # The JSON is written first under a temporary name and renamed only after the video is complete
+    # (the video renames itself when its writer closes): a step that fails leaves neither new file.
+    with atomic_path(Path(opts.json_out)) if opts.json_out is not None else contextlib.nullcontext() as json_tmp:
         if json_tmp is not None:
             with summary.stage("json"):
                 _write_json(video, replace(opts, json_out=json_tmp), info, intr, (model, weights), persons, up)
+        if opts.out_video is not None:
+            with summary.stage("render"):
+                _render(video, opts, info, intr, persons, up, console)
     summary.wall_s = time.perf_counter() - start
     return summary
