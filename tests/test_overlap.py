@@ -112,3 +112,25 @@ def test_a_read_ahead_kept_by_a_caller_that_raises_does_not_hang_the_exit():
 def test_write_behind_outside_its_with_block_is_refused_instead_of_blocking():
     with pytest.raises(RuntimeError, match="outside its with block"):
         WriteBehind(lambda item: None, depth=1).put(1)
+    with WriteBehind(lambda item: None, depth=1) as w:
+        w.put(1)
+    with pytest.raises(RuntimeError, match="outside its with block"):  # after it: the thread has ended
+        w.put(2)
+
+
+def test_write_behind_left_by_an_error_drops_the_queue_and_does_not_wait_on_a_stalled_write():
+    stalled, written = threading.Event(), []
+
+    def write(item):
+        written.append(item)
+        stalled.wait(30)  # a pipe nobody reads
+
+    start = time.perf_counter()
+    with pytest.raises(ValueError, match="render failed"), WriteBehind(write, depth=4, abandon_after_s=0.5) as w:
+        for item in range(5):
+            w.put(item)
+        raise ValueError("render failed")
+    assert time.perf_counter() - start < 10  # not the 30 s of the stalled write
+    stalled.set()  # the caller's clean-up (killing ffmpeg) unblocks the write
+    w._thread.join(5)
+    assert written == [0] and not w._thread.is_alive()  # the queued items were not written

@@ -72,25 +72,29 @@ class WriteBehind(Generic[T]):
     first error a write raised (an error also surfaces at the next ``put``).
     """
 
-    def __init__(self, write: Callable[[T], None], depth: int = 4):
+    def __init__(self, write: Callable[[T], None], depth: int = 4, abandon_after_s: float = 5.0):
         self._write = write
         self._q: queue.Queue = queue.Queue(maxsize=depth)
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._run, name="write-behind")
+        self._closed = self._discard = False
+        # A block left by an exception waits this long for a write in progress (a stalled ffmpeg
+        # pipe would block forever), so that the caller's clean-up, e.g. killing ffmpeg, can run.
+        self.abandon_after_s = abandon_after_s
 
     def _run(self) -> None:
         while True:
             item = self._q.get()
             if item is _DONE:
                 return
-            if self._error is None:
+            if self._error is None and not self._discard:
                 try:
                     self._write(item)
                 except BaseException as err:
                     self._error = err
 
     def put(self, item: T) -> None:
-        if self._thread.ident is None:  # never started
+        if self._thread.ident is None or self._closed:  # never started, or its block has ended
             raise RuntimeError("WriteBehind.put outside its with block: no thread would write the item")
         if self._error is not None:
             raise self._error
@@ -105,7 +109,13 @@ class WriteBehind(Generic[T]):
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        self._q.put(_DONE)
-        self._thread.join()
+        self._closed = True
+        if exc_type is not None:  # the output is being abandoned: what is queued is not written
+            self._discard = True
+            with suppress(queue.Empty):
+                while True:
+                    self._q.get_nowait()
+        self._q.put(_DONE)  # room for it: the queue was just emptied, or the thread is taking items
+        self._thread.join(timeout=None if exc_type is None else self.abandon_after_s)
         if exc_type is None and self._error is not None:
             raise self._error
