@@ -100,6 +100,20 @@ def test_frames_the_model_filled_are_not_evidence_of_motion_nor_held():
     np.testing.assert_array_equal(p.joints_m[0], np.broadcast_to(last_seen, p.joints_m[0].shape))
 
 
+def test_a_walker_seen_for_part_of_the_observation_is_not_taken_for_still():
+    p = _forecasts([6.0, 6.0, 0.5])  # 6% of the box height over the 400 ms: a walker, then a still person
+    p.observed_filled[:2, :6] = True  # seen for the last 4 frames only (3 grid steps, 120 ms)
+    p.observed_filled[1, 6:9] = True  # the second seen in its last frame alone: no evidence either way
+    p.observed_filled[2, :6] = True
+    motion = observed_motion_pct(p.observed_joints_px, p.observed_filled)
+    np.testing.assert_allclose(motion[0], 6.0, rtol=0.05)  # the seen span's move, scaled to the observation
+    assert np.isnan(motion[1]) and motion[2] < DEFAULT_GATE.from_pct_box
+    np.testing.assert_array_equal(model_weight(p.observed_joints_px, DEFAULT_GATE, p.observed_filled), [1, 1, 0])
+    before = p.joints_m.copy()
+    hold_still(p, DEFAULT_GATE, INTR)
+    np.testing.assert_array_equal(p.joints_m[:2], before[:2])  # the model's forecasts, as made
+
+
 def test_a_still_person_is_held_a_moving_one_keeps_the_models_forecast_and_between_is_between():
     p, before = _forecasts([0.5, 3.0, 10.0]), _forecasts([0.5, 3.0, 10.0])
     g = hold_still(p, DEFAULT_GATE, INTR)

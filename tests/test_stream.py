@@ -141,3 +141,10 @@ def test_stream_takes_the_camera_up_as_run_does():
     would be learnt from the people, whose bodies are not exactly upright."""
     level = _stream_lines("--level")
     assert _stream_lines("--up", "0,-1,0") == level and _stream_lines() != level
+
+
+def test_stream_notes_a_person_it_never_saw_as_run_does():
+    cmd = [sys.executable, "-m", "vidforecast.cli", "stream", str(SAMPLE), "--person", "99", "--no-hold-still"]
+    done = subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT)
+    assert done.stdout == ""
+    assert "--person 99 matches no track (the track ids are: 0, 1)" in " ".join(done.stderr.split())

@@ -335,27 +335,49 @@ def run_clip(
         raise
 
 
+@dataclass
+class Inputs:
+    """What a run reads before it forecasts: the video's facts, the forecaster and its weights file,
+    the detections of the frames that decode, and notes on what was left out."""
+
+    info: VideoInfo
+    model: ForecastModel
+    weights: Path
+    mocap: MocapFrames
+    notes: list[str]
+
+
+def load_inputs(video: Path, opts: RunOptions, console: Console, model: ForecastModel | None = None) -> Inputs:
+    """The video probed, the model loaded and the detections found, given or estimated (``run``,
+    ``run --online`` and ``stream`` alike)."""
+    info = probe(video)
+    model, weights = _load_model(opts, model)
+    folder = opts.mocap_dir or _find_or_estimate(Path(video), opts, console)
+    # detections made from the whole file load; only the frames that decode are forecast
+    claimed = max(info.container_frames or 0, info.n_frames)
+    mocap = load_mocap(folder, claimed, allow_empty=_is_estimated(folder))
+    mocap = replace(
+        mocap, frames={f: d for f, d in mocap.frames.items() if f < info.n_frames}, n_frames_hint=info.n_frames
+    )
+    notes = []
+    if (note := info.count_note()) is not None:
+        notes.append(f"{note}; forecasting its first {info.n_frames} frames only")
+    if (note := info.timing_note()) is not None:
+        notes.append(note)
+    if not mocap.frames:
+        notes.append(f"nobody was found in {video}")
+    notes += [f"skipped {Path(folder) / name}: {reason}" for name, reason in mocap.skipped]
+    return Inputs(info, model, weights, mocap, notes)
+
+
 def _run_checked(
     video: Path, opts: RunOptions, console: Console, model: ForecastModel | None, start: float
 ) -> ClipSummary:
     summary = ClipSummary(video=str(video))
     with summary.stage("load"):
-        info = probe(video)
-        model, weights = _load_model(opts, model)
-        folder = opts.mocap_dir or _find_or_estimate(Path(video), opts, console)
-        # detections made from the whole file load; only the frames that decode are forecast
-        claimed = max(info.container_frames or 0, info.n_frames)
-        mocap = load_mocap(folder, claimed, allow_empty=_is_estimated(folder))
-        mocap = replace(
-            mocap, frames={f: d for f, d in mocap.frames.items() if f < info.n_frames}, n_frames_hint=info.n_frames
-        )
-    if (note := info.count_note()) is not None:
-        summary.notes.append(f"{note}; forecasting its first {info.n_frames} frames only")
-    if (note := info.timing_note()) is not None:
-        summary.notes.append(note)
-    if not mocap.frames:
-        summary.notes.append(f"nobody was found in {video}")
-    summary.notes += [f"skipped {Path(folder) / name}: {reason}" for name, reason in mocap.skipped]
+        inputs = load_inputs(video, opts, console, model)
+    summary.notes += inputs.notes
+    info, model, weights, mocap = inputs.info, inputs.model, inputs.weights, inputs.mocap
     intr = Intrinsics.default(info.width, info.height, opts.focal_px)
     persons, up = _forecast(model, mocap, info, intr, opts, summary)
     summary.persons = len(persons)

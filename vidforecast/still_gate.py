@@ -18,6 +18,10 @@ observation). Measured on the CC BY clip against the pelvis alone: 2D medians 1.
 1.0 s against 1.21 / 1.57 (zero-velocity 1.21 / 1.57), the price of not holding still people who
 turn; the box height's own change, also tried, is too noisy there (1.29 / 1.68).
 
+The motion is scaled from the span seen to the whole observation, so that a person seen for part
+of it (coming out from behind something, or late in a gap) is not taken for still; with under
+``MIN_SEEN_SPAN`` grid steps seen there is no evidence either way, and the model's forecast stands.
+
 The weight of the model's forecast is 0 at or below ``from_pct_box``, 1 at or above ``to_pct_box``
 and linear between; the rest goes to the last frame seen: poses slerped per joint, translation
 linear, then the joints and their pixels made again (those of a forecast held whole are the last
@@ -66,23 +70,30 @@ def seen_ends(filled: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return first, last
 
 
-def _ends(joints_px: np.ndarray, filled: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """(K, N, 24, 2) -> the (K, 24, 2) pixels of each forecast's first and last frame seen."""
+MIN_SEEN_SPAN = 3  # grid steps (120 ms) from the first to the last frame seen; fewer is too little to call still
+
+
+def _ends(joints_px: np.ndarray, filled: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(K, N, 24, 2) -> the (K, 24, 2) pixels of each forecast's first and last frame seen, and the
+    (K,) grid steps between them."""
     if filled is None:
-        return joints_px[:, 0], joints_px[:, -1]
+        return joints_px[:, 0], joints_px[:, -1], np.full(len(joints_px), joints_px.shape[1] - 1)
     first, last = seen_ends(filled)
     rows = np.arange(len(joints_px))
-    return joints_px[rows, first], joints_px[rows, last]
+    return joints_px[rows, first], joints_px[rows, last], last - first
 
 
 def _moves_pct(joints_px: np.ndarray, filled: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     """(K,) the pelvis' move across the image and the joints' mean move around the pelvis, from the
-    first to the last frame seen, in % of the last one's box height (the 24 joints' vertical extent)."""
-    a, b = _ends(joints_px, filled)
+    first to the last frame seen, in % of the last one's box height (the 24 joints' vertical extent),
+    scaled to the whole observation (a walker seen for 120 ms of it has moved a third as far); NaN
+    where under ``MIN_SEEN_SPAN`` steps were seen (late in a gap: no evidence either way)."""
+    a, b, span = _ends(joints_px, filled)
     height = np.maximum(np.ptp(b[..., 1], axis=-1), 1e-9)
     pelvis = np.linalg.norm(b[:, 0] - a[:, 0], axis=-1)
     around = np.linalg.norm((b - b[:, :1]) - (a - a[:, :1]), axis=-1).mean(-1)
-    return 100.0 * pelvis / height, 100.0 * around / height
+    scale = np.where(span >= MIN_SEEN_SPAN, 100.0 * (joints_px.shape[1] - 1) / np.maximum(span, 1), np.nan)
+    return scale * pelvis / height, scale * around / height
 
 
 def pelvis_motion_pct(joints_px: np.ndarray, filled: np.ndarray | None = None) -> np.ndarray:
@@ -100,9 +111,11 @@ def observed_motion_pct(joints_px: np.ndarray, filled: np.ndarray | None = None)
 def model_weight(joints_px: np.ndarray, gate: StillGate, filled: np.ndarray | None = None) -> np.ndarray:
     """(K,) the share of each forecast that is the model's (module docstring)."""
     span = gate.to_pct_box - gate.from_pct_box
-    return np.clip((observed_motion_pct(joints_px, filled) - gate.from_pct_box) / span, 0.0, 1.0)
+    w = np.clip((observed_motion_pct(joints_px, filled) - gate.from_pct_box) / span, 0.0, 1.0)
+    return np.where(np.isnan(w), 1.0, w)  # too little seen to tell: the model's forecast as made
 
 
+EASE_CHUNK = 64  # forecasts eased at a time: a long track's slerp and forward kinematics at once took 150 MB
 NAMES = ("pose_aa", "translation_m", "joints_m", "joints_px")  # a forecast's arrays, and observed_* alike
 
 
@@ -121,9 +134,6 @@ def hold_still(p: PersonForecasts, gate: StillGate, intr: Intrinsics) -> PersonF
     for start in range(0, len(eased), EASE_CHUNK):
         _ease(p, eased[start : start + EASE_CHUNK], w, last, intr)
     return p
-
-
-EASE_CHUNK = 64  # forecasts eased at a time: a long track's slerp and forward kinematics at once took 150 MB
 
 
 def _ease(p: PersonForecasts, idx: np.ndarray, w: np.ndarray, last: np.ndarray, intr: Intrinsics) -> None:

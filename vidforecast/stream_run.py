@@ -17,13 +17,13 @@ from rich.console import Console
 
 from vidforecast.camera_up import CameraUp
 from vidforecast.forecast import PersonForecasts
-from vidforecast.inputs.frankmocap import MocapFrames, load_mocap
+from vidforecast.inputs.frankmocap import MocapFrames
 from vidforecast.model import ForecastModel
 from vidforecast.online_track import DEPTH_WINDOW_S
 from vidforecast.outputs.export import frame_ranges
 from vidforecast.still_gate import DEFAULT_GATE, StillGate
 from vidforecast.stream import ForecastStream, StreamForecast
-from vidforecast.video import VideoInfo, probe
+from vidforecast.video import VideoInfo
 from vidforecast.wording import count, unknown_persons
 
 if TYPE_CHECKING:
@@ -96,18 +96,16 @@ def stream_video(
     """``vidforecast stream``: the engine over VIDEO's detections (found, given or estimated as for
     ``run``), one JSON line per forecast on ``out`` as each frame is pushed; ``realtime`` paces the
     frames at the video's own rate, as a live source would deliver them. Returns the lines written."""
-    from vidforecast.pipeline import _check_options, _find_or_estimate, _is_estimated, _load_model, given_up
+    from vidforecast.pipeline import _check_options, given_up, load_inputs
 
     console = console or Console(stderr=True)
     _check_options(opts)
-    info = probe(video)
-    model, _ = _load_model(opts, None)
-    folder = opts.mocap_dir or _find_or_estimate(Path(video), opts, console)
-    mocap = load_mocap(folder, max(info.container_frames or 0, info.n_frames), allow_empty=_is_estimated(folder))
-    for name, reason in mocap.skipped:
-        console.print(f"[yellow]note[/yellow] skipped {Path(folder) / name}: {reason}", highlight=False)
+    inputs = load_inputs(video, opts, console)
+    info, mocap = inputs.info, inputs.mocap
+    for note in inputs.notes:
+        console.print(f"[yellow]note[/yellow] {note}", highlight=False)
     stream = ForecastStream(
-        model, info.fps, info.width, info.height, opts.focal_px, given_up(opts), gate=opts.still_gate
+        inputs.model, info.fps, info.width, info.height, opts.focal_px, given_up(opts), gate=opts.still_gate
     )
     start, lines = time.perf_counter(), 0
     for frame in range(info.n_frames):
@@ -118,4 +116,6 @@ def stream_video(
                 out.write(json.dumps(f.as_json(), separators=(",", ":")) + "\n")
                 lines += 1
         out.flush()
+    if (note := unknown_persons(opts.persons, sorted(stream.detections))) is not None:
+        console.print(f"[yellow]note[/yellow] {note}", highlight=False)
     return lines

@@ -25,7 +25,7 @@ step (the same distance between the last two observed frames); over forecasts wh
 observed frames were seen.
 
 By motion: the same scores over the forecasts of people who stood still in their observation
-(:func:`observed_motion_pct` under :data:`STILL_PCT_BOX`) and over the rest.
+(:func:`pelvis_motion_pct` under :data:`STILL_PCT_BOX`) and over the rest.
 """
 
 from __future__ import annotations
@@ -110,12 +110,12 @@ def _errors(pm: np.ndarray, ppx: np.ndarray, tm: np.ndarray, tpx: np.ndarray) ->
     }
 
 
-def observed_motion_pct(p: PersonRun) -> np.ndarray:
+def pelvis_motion_pct(p: PersonRun) -> np.ndarray:
     """(K,) how far each forecast's person moved in their observation: the pelvis pixel distance
-    from the first to the last observed frame, in % of the last frame's box height
+    from the first to the last frame seen, in % of the box height, NaN where too little was seen
     (:func:`vidforecast.still_gate.pelvis_motion_pct`; ``run``'s still gate also looks at the joints'
     move around the pelvis, so a person turning in place is still here but not held)."""
-    return still_gate.pelvis_motion_pct(p.observed_px)
+    return still_gate.pelvis_motion_pct(p.observed_px, p.filled)
 
 
 def person_samples(
@@ -194,7 +194,11 @@ def _by_motion(run: RunForecasts, truths: list[PersonRun | None]) -> dict:
     ``STILL_PCT_BOX`` % of their box height) and for the rest: where a forecaster wins and loses."""
     out = {}
     for group in ("still", "moving"):
-        picks = [(observed_motion_pct(p) < STILL_PCT_BOX) == (group == "still") for p in run.persons]
+        # a forecast with too little seen (NaN) is in neither group
+        picks = [
+            pelvis_motion_pct(p) < STILL_PCT_BOX if group == "still" else pelvis_motion_pct(p) >= STILL_PCT_BOX
+            for p in run.persons
+        ]
         pooled = _pooled_or_empty(
             [person_samples(p, run.forecast_fps, k, t) for p, k, t in zip(run.persons, picks, truths)]
         )
