@@ -11,7 +11,16 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
-from vidforecast.cli_common import CAMERA_UP_OPTS, console, fail, parse_up, tables_console, write_json_atomic
+from vidforecast.cli_common import (
+    CAMERA_UP_OPTS,
+    FORECAST_OPTS,
+    Backend,
+    console,
+    fail,
+    parse_up,
+    tables_console,
+    write_json_atomic,
+)
 from vidforecast.cli_export import register as register_export
 from vidforecast.cli_model import EvalProtocol, TrainModel, TrainTask, register
 from vidforecast.cli_stream import register as register_stream
@@ -26,15 +35,6 @@ class Estimator(str, Enum):
     AUTO = "auto"
     FRANKMOCAP = "frankmocap"
     MEDIAPIPE = "mediapipe"
-
-
-class Backend(str, Enum):
-    """What runs the forecaster in ``run``: PyTorch, or ONNX Runtime on the same weights exported to ONNX;
-    auto: ONNX Runtime where it is installed (the faster, as measured: docs/performance.md), else PyTorch."""
-
-    AUTO = "auto"
-    TORCH = "torch"
-    ONNX = "onnx"
 
 
 class RunModel(str, Enum):
@@ -56,16 +56,9 @@ __all__ = ["EvalProtocol", "TrainModel", "TrainTask", "app", "main"]
 
 
 RUN_OPTS = {
-    "focal": typer.Option(None, help="Focal length in pixels, finite and above 0 (default sqrt(W^2 + H^2))."),
-    "person": typer.Option(None, "--person", help="Only these track ids (repeatable)."),
+    **FORECAST_OPTS,
     "every": typer.Option(5, min=1, help="Draw every k-th observed and forecast frame."),
     "json_every": typer.Option(1, min=1, help="Keep every k-th distinct forecast (25 fps grid time) in the JSON."),
-    "backend": typer.Option(
-        Backend.TORCH,
-        help="torch: PyTorch; onnx: ONNX Runtime on the same weights, exported to ONNX on first use "
-        "(cached in ~/.cache/vidforecast/onnx; needs the package's onnx extra, which `make install` installs); "
-        "auto: onnx where it is installed (the faster), else torch.",
-    ),
     "online": typer.Option(
         False,
         "--online",
@@ -78,13 +71,6 @@ RUN_OPTS = {
         help="2chtr: the 2CH-TR (default); simlpe: the siMLPe peer's SMPL weights, "
         "weights/simlpe_smpl_trans.safetensors (trained with the 2CH-TR's first stage's recipe and "
         "time; docs/results.md). --weights overrides either.",
-    ),
-    "hold_still": typer.Option(
-        True,
-        "--hold-still/--no-hold-still",
-        help="Forecast people who stood still in their 400 ms of observation as standing still: the last frame "
-        "seen held where neither the pelvis nor the joints around it moved over 2% of the box height, the model's "
-        "forecast over 4%, eased between (docs/results.md); --no-hold-still: the model's forecasts as made.",
     ),
     "draw_map": typer.Option(
         True, "--map/--no-map", help="Draw a top-down map of where people go and will go (where the frame has room)."

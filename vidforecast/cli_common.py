@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from enum import Enum
 from pathlib import Path
 
 import typer
@@ -56,3 +57,33 @@ def parse_up(text: str | None) -> tuple[float, float, float] | None:
     except ValueError:
         fail(f"--up '{text}' is not three numbers X,Y,Z (e.g. 0,-0.8,-0.6 for a camera looking down)")
     return x, y, z
+
+
+class Backend(str, Enum):
+    """What runs the forecaster in ``run`` and ``stream``: PyTorch, or ONNX Runtime on the same weights
+    exported to ONNX; auto: ONNX Runtime where it is installed (the faster, as measured:
+    docs/performance.md), else PyTorch."""
+
+    AUTO = "auto"
+    TORCH = "torch"
+    ONNX = "onnx"
+
+
+# what run and stream share, with the same help
+FORECAST_OPTS = {
+    "focal": typer.Option(None, help="Focal length in pixels, finite and above 0 (default sqrt(W^2 + H^2))."),
+    "person": typer.Option(None, "--person", help="Only these track ids (repeatable)."),
+    "backend": typer.Option(
+        Backend.TORCH,
+        help="torch: PyTorch; onnx: ONNX Runtime on the same weights, exported to ONNX on first use "
+        "(cached in ~/.cache/vidforecast/onnx; needs the package's onnx extra, which `make install` installs); "
+        "auto: onnx where it is installed (the faster), else torch.",
+    ),
+    "hold_still": typer.Option(
+        True,
+        "--hold-still/--no-hold-still",
+        help="Forecast people who stood still in their 400 ms of observation as standing still: the last frame "
+        "seen held where neither the pelvis nor the joints around it moved over 2% of the box height, the model's "
+        "forecast over 4%, eased between (docs/results.md); --no-hold-still: the model's forecasts as made.",
+    ),
+}

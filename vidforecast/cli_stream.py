@@ -9,7 +9,7 @@ from pathlib import Path
 
 import typer
 
-from vidforecast.cli_common import CAMERA_UP_OPTS, console, fail, parse_up
+from vidforecast.cli_common import CAMERA_UP_OPTS, FORECAST_OPTS, Backend, console, fail, parse_up
 from vidforecast.errors import InputError
 
 
@@ -17,17 +17,15 @@ def stream(
     video: Path = typer.Argument(..., help="The video (its FrankMocap outputs beside it, or estimated on the CPU)."),
     mocap: Path | None = typer.Option(None, help="FrankMocap output folder (default: searched beside the video)."),
     weights: Path | None = typer.Option(None, help="Weights file (default: the shipped weights)."),
-    backend: str = typer.Option("torch", help="torch, onnx (ONNX Runtime) or auto, as for `run`."),
-    focal: float | None = typer.Option(None, help="Focal length in pixels (default sqrt(W^2 + H^2))."),
+    backend: Backend = FORECAST_OPTS["backend"],
+    focal: float | None = FORECAST_OPTS["focal"],
     pitch: float | None = CAMERA_UP_OPTS["pitch"],
     roll: float | None = CAMERA_UP_OPTS["roll"],
     up: str | None = CAMERA_UP_OPTS["up"],
     level: bool = CAMERA_UP_OPTS["level"],
-    person: list[int] | None = typer.Option(None, "--person", help="Only these track ids (repeatable)."),
+    person: list[int] | None = FORECAST_OPTS["person"],
     realtime: bool = typer.Option(False, "--realtime", help="Pace the frames at the video's own frame rate."),
-    hold_still: bool = typer.Option(
-        True, "--hold-still/--no-hold-still", help="People who stood still are forecast still, as for `run`."
-    ),
+    hold_still: bool = FORECAST_OPTS["hold_still"],
 ) -> None:
     """Print one JSON line per forecast (the fields of a JSON forecast entry, plus "person") as each frame's
     detections are pushed into the causal stream engine: every line uses only the frames up to its own."""
@@ -37,7 +35,7 @@ def stream(
     opts = RunOptions(
         mocap_dir=mocap,
         weights=weights,
-        backend=backend,
+        backend=backend.value,
         focal_px=focal,
         up=parse_up(up),
         pitch_deg=pitch,
