@@ -108,6 +108,7 @@ def test_a_walker_seen_for_part_of_the_observation_is_not_taken_for_still():
     motion = observed_motion_pct(p.observed_joints_px, p.observed_filled)
     np.testing.assert_allclose(motion[0], 6.0, rtol=0.05)  # the seen span's move, scaled to the observation
     assert np.isnan(motion[1]) and motion[2] < DEFAULT_GATE.from_pct_box
+    assert np.isnan(observed_motion_pct(p.observed_joints_px, np.ones_like(p.observed_filled))).all()  # none seen
     np.testing.assert_array_equal(model_weight(p.observed_joints_px, DEFAULT_GATE, p.observed_filled), [1, 1, 0])
     before = p.joints_m.copy()
     hold_still(p, DEFAULT_GATE, INTR)

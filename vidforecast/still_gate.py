@@ -80,7 +80,8 @@ def _ends(joints_px: np.ndarray, filled: np.ndarray | None) -> tuple[np.ndarray,
         return joints_px[:, 0], joints_px[:, -1], np.full(len(joints_px), joints_px.shape[1] - 1)
     first, last = seen_ends(filled)
     rows = np.arange(len(joints_px))
-    return joints_px[rows, first], joints_px[rows, last], last - first
+    span = np.where((~np.asarray(filled, bool)).any(1), last - first, 0)  # nothing seen: no span, no evidence
+    return joints_px[rows, first], joints_px[rows, last], span
 
 
 def _moves_pct(joints_px: np.ndarray, filled: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
