@@ -397,14 +397,14 @@ def test_webcam_names_and_all_none_frame(tmp_path):
 
 
 def test_image_folder_names_map_by_natural_sorted_order(tmp_path):
-    names = ["img10", "img2", "img1", "IMG_x"]
+    names = ["img10", "img2", "img1", "IMG_x", "img1²"]  # '²' is a digit to str.isdigit, not a number to int()
     for k, name in enumerate(names):
         person, _ = make_person(k, bbox=(k, 0, 10, 10))
         write_frame(tmp_path, name, [person], f"/imgs/{name}.jpg")
     mocap = load_mocap(tmp_path)
-    # natural order: IMG_x, img1, img2, img10 (upper case sorts first)
-    order = [int(mocap.frames[i][0].bbox_xywh[0]) for i in range(4)]
-    assert order == [3, 2, 1, 0]
+    # natural order: IMG_x, img1, img1², img2, img10 (upper case sorts first)
+    order = [int(mocap.frames[i][0].bbox_xywh[0]) for i in range(5)]
+    assert order == [3, 2, 4, 1, 0]
 
 
 def test_flat_pose_shape_and_missing_joints(tmp_path):

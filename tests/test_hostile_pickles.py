@@ -250,6 +250,10 @@ CASES: dict[str, tuple[Callable[[Path], None], str]] = {
     "link-to-dev-zero": (link_to("/dev/zero"), "is a device, not a regular pickle file"),
     "link-to-dev-urandom": (link_to("/dev/urandom"), "is a device, not a regular pickle file"),
     "fifo": (fifo, "is a FIFO (named pipe), not a regular pickle file, so it is not opened"),
+    "one-person-5000-times": (  # a few hundred KB standing for 5,000 people: the tracker's cost is their square
+        lambda folder: write_frame(folder, 1, [make_person(1)] * 5_000, "/f/1.jpg", placeholders=False),
+        "has 5000 people in one frame; more than 64 is not a video's detections",
+    ),
     "sparse-past-the-cap": (sparse_past_the_cap, "is 65.0 MiB, more than the 64.0 MiB a FrankMocap frame file can be"),
 }
 

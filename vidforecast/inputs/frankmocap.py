@@ -143,8 +143,12 @@ def find_mocap_dir(video: Path) -> Path:
     raise InputError(video, f"has no FrankMocap outputs; looked in {looked} (pass --mocap DIR)")
 
 
+# People one frame may hold: FrankMocap's detector finds a few; the tracker's link costs grow with the square
+MAX_PEOPLE_PER_FRAME = 64
+
+
 def _natural_key(name: str) -> list:
-    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", name)]
+    return [int(part) if part.isdecimal() else part for part in re.split(r"(\d+)", name)]  # '²' is a digit
 
 
 def _frame_indices(files: list[Path]) -> tuple[dict[Path, int], bool]:
@@ -228,6 +232,11 @@ def _frame_contents(path: Path, data: Any) -> tuple[str, list[Detection]]:
     outputs = data["pred_output_list"]
     if not isinstance(outputs, (list, tuple)):
         raise InputError(path, f"has {type_name(outputs)} as 'pred_output_list' where a list belongs")
+    if len(outputs) > MAX_PEOPLE_PER_FRAME:  # a few bytes of pickle can repeat one person thousands of times
+        raise InputError(
+            path,
+            f"has {len(outputs)} people in one frame; more than {MAX_PEOPLE_PER_FRAME} is not a video's detections",
+        )
     if demo_type is None:  # not written by save_pred_to_pkl; guess from the keys
         first = next((p for p in outputs if isinstance(p, dict)), {})
         demo_type = "hand" if "left_hand" in first else "frank" if "pred_body_joints_img" in first else "body"
