@@ -69,3 +69,24 @@ def test_estimate_out_never_replaces_a_file_or_a_folder_it_did_not_write(tmp_pat
     (ours / estimate.SUMMARY_FILE).write_text("{}")
     estimate._check_replaceable(ours)  # an earlier estimate may be replaced
     estimate._check_replaceable(tmp_path / "new")
+
+
+def test_an_estimate_older_than_its_video_is_made_again_and_is_never_frankmocaps(tmp_path, monkeypatch):
+    """A clip replaced under the same name must not be forecast from the old clip's people."""
+    import os
+
+    video = tmp_path / "clip.mp4"
+    shutil.copy(SAMPLE, video)
+    old = estimate.default_estimate_dir(video)
+    old.mkdir(parents=True)
+    shutil.copy(next((SAMPLE.parent / "walk_turn" / "mocap").glob("*.pkl")), old)
+    (old / estimate.SUMMARY_FILE).write_text("{}")
+    os.utime(old / estimate.SUMMARY_FILE, (1, 1))  # written long before the video
+    made = []
+    monkeypatch.setattr(estimate, "estimator_problem", lambda: None)
+    monkeypatch.setattr(estimate, "estimate_with_progress", lambda v, out, *a, **k: made.append(out))
+    assert estimate.mocap_folder(video, "auto", quiet=True) == old and made == [old]  # estimated again
+    with pytest.raises(InputError, match="has no FrankMocap outputs"):  # the estimator's are not FrankMocap's
+        estimate.mocap_folder(video, "frankmocap")
+    os.utime(old / estimate.SUMMARY_FILE)  # now newer than the video: reused as it is
+    assert estimate.mocap_folder(video, "auto", quiet=True) == old and made == [old]

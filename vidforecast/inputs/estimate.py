@@ -192,8 +192,13 @@ def mocap_folder(video: Path, source: str = "auto", console: Console | None = No
     if source not in SOURCES:
         raise ValueError(f"source must be one of {', '.join(SOURCES)}, not {source!r}")
     if source != "mediapipe":
+        # FrankMocap's own outputs; the estimator's only under auto, and only while newer than the video
+        # (a clip replaced under the same name would be forecast from the old clip's people)
+        def accept(folder: Path) -> bool:
+            return not is_estimated(folder) or (source == "auto" and _estimated_and_current(folder, video))
+
         try:
-            return find_mocap_dir(video)
+            return find_mocap_dir(video, accept)
         except InputError:
             if source == "frankmocap":
                 raise

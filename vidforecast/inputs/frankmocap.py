@@ -15,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import os
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -121,7 +122,7 @@ def _has_predictions(folder: Path) -> bool:
         return False
 
 
-def find_mocap_dir(video: Path) -> Path:
+def find_mocap_dir(video: Path, accept: Callable[[Path], bool] | None = None) -> Path:
     """The folder of FrankMocap outputs that belongs to ``video``.
 
     Looks, in this order, for a folder holding ``*_prediction_result.pkl`` files:
@@ -132,12 +133,13 @@ def find_mocap_dir(video: Path) -> Path:
     4. ``<video dir>/mocap/`` (``--out_dir <video dir>``);
     5. :func:`user_mocap_cache` (where ``vidforecast estimate`` writes when the video's folder is read-only).
 
+    ``accept``: a folder with outputs that it refuses is passed over (the estimator's stale ones).
     Raises :class:`InputError` naming the video and all the places if none has outputs.
     """
     video = Path(video)
     candidates = mocap_dir_candidates(video)
     for folder in candidates:
-        if _has_predictions(folder):
+        if _has_predictions(folder) and (accept is None or accept(folder)):
             return folder
     looked = ", ".join(str(c) for c in candidates)
     raise InputError(video, f"has no FrankMocap outputs; looked in {looked} (pass --mocap DIR)")
