@@ -69,3 +69,71 @@ def test_sweep_removes_what_a_killed_clip_left_and_nothing_a_live_run_holds(tmp_
         "b_forecast.mp4",
     ]
     assert list((in_dir / "a").iterdir()) == []
+
+
+def test_a_worker_that_dies_while_another_reports_still_has_its_clip_reported(monkeypatch):
+    """The race a review found: worker B is killed right after the wait that woke for worker A's row.
+    The next pass dropped every dead worker, B's clip with it, and the batch ended on a KeyError."""
+    from vidforecast import batch_local
+
+    made = []
+
+    class Proc:
+        def __init__(self):
+            self.returncode = None
+
+        def poll(self):
+            return self.returncode
+
+    class Conn:
+        def send(self, item):
+            pass
+
+    class FakeWorker:
+        def __init__(self, threads):
+            self.proc, self.conn, self.jobs = Proc(), Conn(), Conn()
+            self.ready, self.job, self.since = False, None, 0.0
+            made.append(self)
+
+        def started(self, ready):
+            self.ready = self.conn in ready
+
+        def give(self, job):
+            self.job = job
+
+        def collect(self, ready, timeout_s):
+            if self.conn not in ready:
+                return None
+            how = "done" if self.proc.returncode is None else "its worker process ended mid-clip"
+            row, self.job = batch_local.BatchRow(os.path.basename(self.job.video), how), None
+            return row
+
+        def stop(self):
+            pass
+
+    passes = []
+
+    def fake_wait(conns, timeout):
+        passes.append(len(conns))
+        if len(passes) == 1:
+            return conns  # both workers started
+        a, b = made
+        if len(passes) == 2:
+            b.proc.returncode = -9  # B is killed just as A's row arrives
+            return [a.conn]
+        return [w.conn for w in made if w.conn in conns]  # B's pipe at its end
+
+    monkeypatch.setattr(batch_local, "_Worker", FakeWorker)
+    monkeypatch.setattr(batch_local, "wait", fake_wait)
+    rows = []
+
+    class Progress:
+        def done(self, row):
+            rows.append(row)
+
+    jobs = [ClipJob(f"/in/{name}.mp4", "/out", False, None, "auto") for name in ("a", "b")]
+    batch_local._pool(jobs, 2, None, Progress())
+    assert sorted((r.clip, r.status) for r in rows) == [
+        ("a.mp4", "done"),
+        ("b.mp4", "its worker process ended mid-clip"),
+    ]

@@ -178,7 +178,8 @@ def _pool(todo: list[ClipJob], n: int, timeout_s: float | None, progress: BatchP
     workers: list[_Worker] = []
     try:
         while queue or any(w.job is not None for w in workers):
-            workers = [w for w in workers if w.proc.poll() is None]  # one that ended or was stopped is replaced
+            # one that ended or was stopped is replaced, once the clip it held (if any) is reported
+            workers = [w for w in workers if w.proc.poll() is None or w.job is not None]
             while len(workers) < min(n, len(queue) + sum(w.job is not None for w in workers)):
                 workers.append(_Worker(threads))
             for w in workers:
