@@ -248,3 +248,27 @@ def test_an_output_folder_that_is_a_file_is_refused(tmp_path):
     r = _export(tmp_path / "f.json", "--bvh", tmp_path / "out")
     assert r.exit_code == 1 and "out: is a file, not a folder" in _sentence(r), r.output
     assert (tmp_path / "out").read_text() == "a file"
+
+
+def test_a_write_that_fails_part_way_leaves_every_file_as_it_was(tmp_path, monkeypatch):
+    """docs/bvh_export.md: a call that fails leaves the folder as it was (a full disk at the third
+    file used to leave the first two new and the rest old)."""
+    _write_json(tmp_path / "f.json")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "person_0_observed.bvh").write_text("old")
+    real_write_text, written = Path.write_text, []
+
+    def full_disk_at_the_third(self, text, *args, **kwargs):
+        written.append(self)
+        if len(written) == 3:
+            raise OSError(28, "No space left on device")
+        return real_write_text(self, text, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "write_text", full_disk_at_the_third)
+    r = _export(tmp_path / "f.json", "--bvh", out, "--at", "1", "--at", "2")
+    monkeypatch.undo()
+    assert r.exit_code != 0
+    assert len(written) == 3
+    assert [p.name for p in out.iterdir()] == ["person_0_observed.bvh"]
+    assert (out / "person_0_observed.bvh").read_text() == "old"

@@ -195,14 +195,17 @@ def plan(run, out_dir: Path, ids: list[int], times: list[float], explicit: bool)
 
 
 def write_all(planned: list[Planned], out_dir: Path, source: Path) -> None:
-    """Write every planned file atomically, after checking all targets and locking them (all or none)."""
+    """Write every planned file, after checking all targets and locking them (all or none): each to a
+    temporary file, and only once all are written is each renamed onto its target."""
+    import contextlib
+
     from vidforecast.io_utils import (
+        atomic_path,
         check_not_overwriting,
         check_output_file,
         claim_outputs,
         ensure_writable_folder,
         release_output,
-        write_text_atomic,
     )
 
     ensure_writable_folder(Path(out_dir) / "person.bvh")
@@ -212,8 +215,9 @@ def write_all(planned: list[Planned], out_dir: Path, source: Path) -> None:
     check_not_overwriting([(t, "--bvh") for t in targets], [(Path(source), "the forecasts file")])
     claim_outputs(targets)
     try:
-        for p in planned:
-            write_text_atomic(p.path, p.text)
+        with contextlib.ExitStack() as renames:  # a failure at any file removes every temporary file
+            for p in planned:
+                renames.enter_context(atomic_path(p.path)).write_text(p.text)
     finally:
         for target in targets:
             release_output(target)
