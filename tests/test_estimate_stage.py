@@ -90,3 +90,18 @@ def test_an_estimate_older_than_its_video_is_made_again_and_is_never_frankmocaps
         estimate.mocap_folder(video, "frankmocap")
     os.utime(old / estimate.SUMMARY_FILE)  # now newer than the video: reused as it is
     assert estimate.mocap_folder(video, "auto", quiet=True) == old and made == [old]
+
+
+def test_estimating_beside_frankmocaps_own_outputs_goes_to_the_user_cache(tmp_path, monkeypatch):
+    """run --estimator mediapipe where FrankMocap's outputs sit in <stem>/mocap: they are kept, and
+    the estimate goes to the cache (it used to say "pass --out a new or empty folder", run's --out
+    being the video)."""
+    video = tmp_path / "clip.mp4"
+    shutil.copy(SAMPLE, video)
+    shutil.copytree(SAMPLE.parent / "walk_turn" / "mocap", tmp_path / "clip" / "mocap")
+    monkeypatch.setenv("VIDFORECAST_CACHE", str(tmp_path / "cache"))
+    made = []
+    monkeypatch.setattr(estimate, "estimator_problem", lambda: None)
+    monkeypatch.setattr(estimate, "estimate_with_progress", lambda v, out, *a, **k: made.append(out))
+    assert estimate.mocap_folder(video, "mediapipe", quiet=True) == user_mocap_cache(video) == made[0]
+    assert estimate.mocap_folder(video, "auto") == tmp_path / "clip" / "mocap"  # theirs, still read by auto

@@ -55,10 +55,12 @@ class EstimateSummary:
 
 
 def default_estimate_dir(video: Path) -> Path:
-    """``<video dir>/<stem>/mocap/``, where ``run`` looks first, or the user cache if that is read-only."""
+    """``<video dir>/<stem>/mocap/``, where ``run`` looks first, or the user cache if that is read-only
+    or holds files the estimator did not write (FrankMocap's own outputs, with ``--estimator mediapipe``)."""
     first = mocap_dir_candidates(video)[0]
     parent = first.parent if first.parent.exists() else first.parent.parent
-    return first if os.access(parent, os.W_OK) else user_mocap_cache(video)
+    theirs = first.is_dir() and not is_estimated(first) and any(first.iterdir())
+    return first if os.access(parent, os.W_OK) and not theirs else user_mocap_cache(video)
 
 
 def _write_chunk(
