@@ -65,3 +65,28 @@ def test_a_clip_without_outputs_yet_is_never_up_to_date(tmp_path, monkeypatch):
     for _ in range(2):
         assert [r.status for r in run_batch(tmp_path / "in", tmp_path / "out")] == ["done"]
     assert not record_path(tmp_path / "out" / "b_forecast.mp4").exists() and ran == ["b.mp4", "b.mp4"]
+
+
+def test_a_pickle_rewritten_during_the_run_leaves_no_record(tmp_path, monkeypatch):
+    """The outputs were made from the old frame: recording the new one would skip them next time."""
+    ran: list[str] = []
+    fake = _fake_run(ran)
+    src, out = tmp_path / "in", tmp_path / "out"
+    (src / "a" / "mocap").mkdir(parents=True)
+    (src / "a.mp4").write_bytes(b"video a")
+    pickle = src / "a" / "mocap" / "00000000_prediction_result.pkl"
+    pickle.write_bytes(b"frame 0")
+
+    def rewritten_meanwhile(video, opts, console=None, model=None):
+        summary = fake(video, opts, console, model)
+        pickle.write_bytes(b"frame 1, longer")  # another tool rewrites the frame as the run ends
+        return summary
+
+    monkeypatch.setattr(batch, "require_renderer", lambda hint: None)
+    monkeypatch.setattr(batch, "run_clip", rewritten_meanwhile)
+    monkeypatch.setattr(batch, "_model", lambda weights: None)
+    assert [r.status for r in run_batch(src, out)] == ["done"]
+    assert not record_path(out / "a_forecast.mp4").exists()
+    monkeypatch.setattr(batch, "run_clip", fake)
+    assert [r.status for r in run_batch(src, out)] == ["done"]  # made again, from the frame as it is now
+    assert [r.status for r in run_batch(src, out)] == ["skipped"]

@@ -95,9 +95,12 @@ def _one(job: ClipJob) -> BatchRow:
         estimator=job.estimator,
     )
     try:
+        options = _options(job.json_out, job.estimator)
+        before = made_from(video, opts.weights, options)  # None: the run estimates them
         s = run_clip(video, opts, Console(stderr=True, quiet=True), model=_model(job.weights))
-        fingerprint = made_from(video, opts.weights, _options(job.json_out, job.estimator))
-        if fingerprint is not None:
+        fingerprint = made_from(video, opts.weights, options)
+        # inputs changed during the run: no record, so that the next batch makes the clip again
+        if fingerprint is not None and before in (None, fingerprint):
             write_record(outs, fingerprint)
     except InputError as err:
         return BatchRow(video.name, "failed", reason=str(err))
