@@ -316,6 +316,7 @@ def _write_json(
         forecast_fps=FPS,
         persons=persons,
         every=opts.json_every,
+        atomic=False,  # opts.json_out is run's temporary file, renamed after the video (_run_checked)
     )
 
 

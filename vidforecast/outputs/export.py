@@ -268,10 +268,14 @@ def write_forecasts(
     forecast_fps: float,
     persons: list[PersonForecasts],
     every: int = 1,
+    atomic: bool = True,
 ) -> None:
     """The same bytes as ``write_document(path, document(...))``, written entry by entry: a long clip's
     document as Python lists would take several times the memory of its arrays (about 0.2 MB per
-    forecast), so no more than one entry is ever held. Checked like :func:`document` first."""
+    forecast), so no more than one entry is ever held. Checked like :func:`document` first.
+    ``atomic=False``: ``path`` is already a temporary file of the caller's (``run``'s), written as it is."""
+    import contextlib
+
     from vidforecast.io_utils import atomic_path
 
     _check_persons(persons, video["width"], video["height"])
@@ -286,7 +290,8 @@ def write_forecasts(
     ]
     validate({**head, "persons": first})
     dumps = functools.partial(json.dumps, separators=(",", ":"))
-    with atomic_path(Path(path)) as tmp, open(tmp, "w") as out:
+    target = atomic_path(Path(path)) if atomic else contextlib.nullcontext(Path(path))
+    with target as tmp, open(tmp, "w") as out:
         out.write(dumps(head)[:-1] + ',"persons":[')
         for i, p in enumerate(persons):
             shown = _frames_shown(p)
