@@ -9,7 +9,7 @@ import pytest
 
 import vidforecast.inputs.estimate as estimate
 from vidforecast.errors import InputError
-from vidforecast.inputs.frankmocap import user_mocap_cache
+from vidforecast.inputs.frankmocap import SharedMocapError, user_mocap_cache
 
 SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
 
@@ -105,3 +105,30 @@ def test_estimating_beside_frankmocaps_own_outputs_goes_to_the_user_cache(tmp_pa
     monkeypatch.setattr(estimate, "estimate_with_progress", lambda v, out, *a, **k: made.append(out))
     assert estimate.mocap_folder(video, "mediapipe", quiet=True) == user_mocap_cache(video) == made[0]
     assert estimate.mocap_folder(video, "auto") == tmp_path / "clip" / "mocap"  # theirs, still read by auto
+
+
+@pytest.mark.parametrize("shared", ["mocap", "mocap_output/mocap"])
+def test_outputs_in_a_folder_every_video_would_read_are_only_for_a_video_alone(tmp_path, monkeypatch, shared):
+    """Two videos beside FrankMocap outputs in <dir>/mocap (or mocap_output/mocap) used to be
+    forecast from the same people; the outputs do not say which video they came from."""
+    a, b = tmp_path / "a.mp4", tmp_path / "b.mp4"
+    shutil.copy(SAMPLE, a)
+    shutil.copytree(SAMPLE.parent / "walk_turn" / "mocap", tmp_path / shared)
+    (tmp_path / "a_forecast.mp4").write_bytes(b"")  # run's own output beside it is not another video
+    assert estimate.mocap_folder(a, "frankmocap") == tmp_path / shared  # a video alone: theirs
+    shutil.copy(SAMPLE, b)
+    made = []
+    monkeypatch.setattr(estimate, "estimator_problem", lambda: None)
+    monkeypatch.setattr(estimate, "estimate_with_progress", lambda v, out, *a, **k: made.append(out))
+    for source in ("frankmocap", "auto"):  # auto does not estimate past them unsaid
+        with pytest.raises(SharedMocapError) as err:
+            estimate.mocap_folder(a, source)
+        assert str(err.value) == (
+            f"{a}: has FrankMocap outputs only in {tmp_path / shared}, which every video of its folder would "
+            f"read (b.mp4 is there too), so which video they came from is unknown; move them to "
+            f"{tmp_path / 'a' / 'mocap'} or pass --mocap DIR."
+        )
+    assert made == []
+    shutil.copytree(SAMPLE.parent / "walk_turn" / "mocap", tmp_path / "a_mocap")  # named after a: a's
+    assert estimate.mocap_folder(a, "auto") == tmp_path / "a_mocap"
+    assert estimate.mocap_folder(a, "mediapipe", quiet=True) == made[0] == tmp_path / "a" / "mocap"

@@ -24,13 +24,13 @@ from rich.table import Table
 
 from vidforecast.batch_record import made_from, record_path, up_to_date, write_record
 from vidforecast.errors import InputError, display_path
+from vidforecast.inputs.frankmocap import VIDEO_SUFFIXES
 from vidforecast.io_utils import claim_outputs, ensure_writable_folder, lock_path, release_output, same_file
 from vidforecast.outputs.overlay import require_renderer
 from vidforecast.pipeline import RUN_MODEL_SHAPE, RunOptions, default_output, run_clip
 from vidforecast.still_gate import DEFAULT_GATE
 from vidforecast.wording import count
 
-VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v")
 ENGINES = ("local", "ray")
 
 

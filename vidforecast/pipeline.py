@@ -27,7 +27,7 @@ from vidforecast.camera import Intrinsics
 from vidforecast.camera_up import LEVEL_UP, CameraUp, estimate_up, up_from_pitch_roll
 from vidforecast.errors import InputError, display_path
 from vidforecast.forecast import PersonForecasts
-from vidforecast.inputs.frankmocap import MocapFrames, load_mocap
+from vidforecast.inputs.frankmocap import OUTPUT_TAIL, MocapFrames, load_mocap
 from vidforecast.io_utils import (
     atomic_path,
     check_not_overwriting,
@@ -91,7 +91,7 @@ def default_output(video: Path, out_dir: Path | None = None, suffix: str = ".mp4
     """``<stem>_forecast.mp4`` (or ``suffix``) in ``out_dir``, else beside the video: the one place
     output names are made, so ``run`` and ``batch`` name a clip's outputs alike."""
     video = Path(video)
-    return (Path(out_dir) if out_dir is not None else video.parent) / f"{video.stem}_forecast{suffix}"
+    return (Path(out_dir) if out_dir is not None else video.parent) / f"{video.stem}{OUTPUT_TAIL}{suffix}"
 
 
 def _check_options(opts: RunOptions) -> None:

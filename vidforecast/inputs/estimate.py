@@ -27,7 +27,7 @@ from vidforecast.camera import Intrinsics
 from vidforecast.errors import InputError
 from vidforecast.inputs.blazepose import BlazePoseEstimator, EstimatorConfig, PoseLandmarks, estimator_problem
 from vidforecast.inputs.blazepose_smpl import ESTIMATOR_KEY, LandmarkBatch, frankmocap_people, landmarks_to_smpl
-from vidforecast.inputs.frankmocap import find_mocap_dir, mocap_dir_candidates, user_mocap_cache
+from vidforecast.inputs.frankmocap import SharedMocapError, find_mocap_dir, mocap_dir_candidates, user_mocap_cache
 from vidforecast.inputs.frankmocap_writer import write_frame
 from vidforecast.video import probe, read_frames
 
@@ -201,6 +201,8 @@ def mocap_folder(video: Path, source: str = "auto", console: Console | None = No
 
         try:
             return find_mocap_dir(video, accept)
+        except SharedMocapError:
+            raise  # the user's FrankMocap outputs are there: estimating instead would pass them over unsaid
         except InputError:
             if source == "frankmocap":
                 raise

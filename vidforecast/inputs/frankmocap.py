@@ -122,6 +122,38 @@ def _has_predictions(folder: Path) -> bool:
         return False
 
 
+VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v")
+OUTPUT_TAIL = "_forecast"  # ``run``'s outputs beside a video (``<stem>_forecast.mp4``) are not other videos
+
+
+class SharedMocapError(InputError):
+    """FrankMocap outputs found only in a folder every video beside this one would read as theirs."""
+
+
+def shared_mocap_dirs(video: Path) -> tuple[Path, Path]:
+    """The places of :func:`mocap_dir_candidates` that are not named after the video: FrankMocap's
+    files there do not say which video they came from (``image_path`` names its extracted frames)."""
+    video = Path(video)
+    return video.parent / "mocap_output" / "mocap", video.parent / "mocap"
+
+
+def another_video(video: Path) -> Path | None:
+    """A video beside ``video`` other than it (``run``'s outputs not counted), or None."""
+    video = Path(video)
+    try:
+        for p in sorted(video.parent.iterdir()):
+            if (
+                p.suffix.lower() in VIDEO_SUFFIXES
+                and p.name != video.name
+                and not p.stem.endswith(OUTPUT_TAIL)
+                and p.is_file()
+            ):
+                return p
+    except OSError:
+        pass
+    return None
+
+
 def find_mocap_dir(video: Path, accept: Callable[[Path], bool] | None = None) -> Path:
     """The folder of FrankMocap outputs that belongs to ``video``.
 
@@ -133,14 +165,31 @@ def find_mocap_dir(video: Path, accept: Callable[[Path], bool] | None = None) ->
     4. ``<video dir>/mocap/`` (``--out_dir <video dir>``);
     5. :func:`user_mocap_cache` (where ``vidforecast estimate`` writes when the video's folder is read-only).
 
-    ``accept``: a folder with outputs that it refuses is passed over (the estimator's stale ones).
-    Raises :class:`InputError` naming the video and all the places if none has outputs.
+    Places 2 and 4 are not named after the video: they count only while no other video is beside
+    it, since every video of the folder would read the same people there. ``accept``: a folder
+    with outputs that it refuses is passed over (the estimator's stale ones). Raises
+    :class:`SharedMocapError` when the outputs found are only in such a shared place with other
+    videos about, :class:`InputError` naming the video and all the places if none has outputs.
     """
     video = Path(video)
     candidates = mocap_dir_candidates(video)
+    shared = shared_mocap_dirs(video)
+    passed_over: tuple[Path, Path] | None = None
     for folder in candidates:
-        if _has_predictions(folder) and (accept is None or accept(folder)):
+        if not _has_predictions(folder) or (accept is not None and not accept(folder)):
+            continue
+        other = another_video(video) if folder in shared else None
+        if other is None:
             return folder
+        passed_over = passed_over or (folder, other)
+    if passed_over is not None:
+        folder, other = passed_over
+        raise SharedMocapError(
+            video,
+            f"has FrankMocap outputs only in {folder}, which every video of its folder would read "
+            f"({other.name} is there too), so which video they came from is unknown; move them to "
+            f"{candidates[0]} or pass --mocap DIR",
+        )
     looked = ", ".join(str(c) for c in candidates)
     raise InputError(video, f"has no FrankMocap outputs; looked in {looked} (pass --mocap DIR)")
 
