@@ -4,7 +4,7 @@ from rich.console import Console
 
 from vidforecast.batch import _videos
 from vidforecast.bench_batch import SAMPLE, _copies, batch_engines_table
-from vidforecast.inputs.frankmocap import find_mocap_dir
+from vidforecast.inputs.mocap_places import find_mocap_dir
 
 
 def test_the_copies_are_videos_batch_finds_each_with_its_frankmocap_folder(tmp_path):

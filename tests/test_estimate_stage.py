@@ -9,7 +9,7 @@ import pytest
 
 import vidforecast.inputs.estimate as estimate
 from vidforecast.errors import InputError
-from vidforecast.inputs.frankmocap import SharedMocapError, user_mocap_cache
+from vidforecast.inputs.mocap_places import SharedMocapError, user_mocap_cache
 
 SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
 

@@ -17,12 +17,11 @@ from vidforecast.errors import InputError
 from vidforecast.inputs.frankmocap import (
     Detection,
     MocapFrames,
-    find_mocap_dir,
     load_mocap,
-    mocap_dir_candidates,
     read_frame_file,
 )
 from vidforecast.inputs.frankmocap_writer import crop_of_bbox, person_from_params, write_frame
+from vidforecast.inputs.mocap_places import find_mocap_dir, mocap_dir_candidates
 from vidforecast.inputs.safe_pickle import UnloadedTorchTensor, load_pickle, loads_pickle
 from vidforecast.rotations import aa_to_matrix
 

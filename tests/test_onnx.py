@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 
 from vidforecast.cli import app
 from vidforecast.errors import InputError
-from vidforecast.forecast import predict
+from vidforecast.forecast import predict, world_step
 from vidforecast.model import CONFIGS, TwoChannelTransformer
 from vidforecast.onnx_model import FORMAT, OnnxForecaster, cache_dir, cached_forecaster, export_onnx
 from vidforecast.pipeline import RunOptions, run_clip
@@ -37,14 +37,16 @@ def _one_line(r) -> str:
 
 
 class Recorder:
-    """The torch model, keeping every padded window ``predict`` gives it (forecast.prepare's output)."""
+    """The torch model, keeping every world-frame window ``predict`` gives its whole step."""
+
+    takes_world = True
 
     def __init__(self, model: TwoChannelTransformer):
         self.model, self.config, self.inputs = model, model.config, []
 
-    def __call__(self, x: torch.Tensor) -> torch.Tensor:
-        self.inputs.append(x.clone())
-        return self.model(x)
+    def world_forecast(self, observed: torch.Tensor) -> torch.Tensor:
+        self.inputs.append(observed.clone())
+        return world_step(self.model, observed)
 
 
 @pytest.fixture(scope="module")
@@ -75,10 +77,11 @@ def _max_diff(a: torch.Tensor, b: torch.Tensor) -> float:
 @pytest.mark.parametrize("batch", [1, 7, 64])
 def test_the_shipped_weights_agree_on_random_windows(shipped, batch):
     model, ort_model = shipped
-    x = torch.randn(batch, 35, 75, generator=torch.Generator().manual_seed(batch)) * 0.3
+    x = torch.randn(batch, 10, 75, generator=torch.Generator().manual_seed(batch)) * 0.3
     with torch.no_grad():
-        want = model(x)
-    got = ort_model(x)
+        want = world_step(model, x)
+    got = ort_model.world_forecast(x)
+    assert want.shape == (batch, 35, 75)
     assert got.dtype == torch.float32 and got.shape == want.shape and got.device == x.device
     assert _max_diff(got, want) <= TOL
 
@@ -87,9 +90,9 @@ def test_the_shipped_weights_agree_on_random_windows(shipped, batch):
 def test_the_shipped_weights_agree_on_the_samples_real_windows(shipped, sample_run):
     model, ort_model = shipped
     windows = torch.cat(sample_run[0].inputs)
-    assert len(windows) > 300  # both people's windows
+    assert len(windows) > 300 and windows.shape[1:] == (10, 75)  # both people's windows
     with torch.no_grad():
-        assert _max_diff(ort_model(windows), model(windows)) <= TOL
+        assert _max_diff(ort_model.world_forecast(windows), world_step(model, windows)) <= TOL
 
 
 @needs_ort
@@ -104,18 +107,41 @@ def test_a_tiny_random_model_agrees_and_keeps_its_training_mode(tmp_path):
     ort_model = OnnxForecaster(path, threads=2)
     assert ort_model.config == model.config and ort_model.metadata["note"] == "random"
     assert ort_model.session.get_session_options().intra_op_num_threads == 2
-    x = torch.randn(5, 35, 75) * 0.5
+    assert ort_model.takes_world  # an SMPL model: its whole step, the canonical frame inside the graph
+    x = torch.randn(5, 10, 75) * 0.5
     with torch.no_grad():
-        assert _max_diff(ort_model(x), model.eval()(x)) <= TOL
-    with pytest.raises(ValueError, match=r"expected \(B, 35, 75\) padded input, got \(5, 34, 75\)"):
+        assert _max_diff(ort_model.world_forecast(x), world_step(model.eval(), x)) <= TOL
+    with pytest.raises(ValueError, match=r"expected \(B, 10, 75\) observed input, got \(5, 9, 75\)"):
+        ort_model.world_forecast(x[:, 1:])
+    with pytest.raises(ValueError, match="holds an SMPL model's whole step: call world_forecast"):
+        ort_model(x)
+
+
+@needs_ort
+def test_a_model_of_other_values_is_exported_alone(tmp_path):
+    """No canonical frame for H3.6M's 99 exp-map values: the file holds the model, on padded input."""
+    from dataclasses import replace
+
+    torch.manual_seed(4)
+    model = TwoChannelTransformer(replace(CONFIGS["tiny"], n_params=99)).eval()
+    for channel in (model.temporal_channel, model.spatial_channel):
+        torch.nn.init.normal_(channel.decoder.weight, std=0.1)
+    ort_model = OnnxForecaster(export_onnx(model, tmp_path / "h36m.onnx", {}), threads=1)
+    assert not ort_model.takes_world and [i.name for i in ort_model.session.get_inputs()] == ["x"]
+    x = torch.randn(3, 35, 99) * 0.5
+    with torch.no_grad():
+        assert _max_diff(ort_model(x), model(x)) <= TOL
+    with pytest.raises(ValueError, match=r"expected \(B, 35, 99\) padded input, got \(3, 34, 99\)"):
         ort_model(x[:, 1:])
+    with pytest.raises(ValueError, match="holds the model alone"):
+        ort_model.world_forecast(x[:, :10])
 
 
 @needs_ort
 @pytest.mark.parametrize("recovery", ["model", "linear"])
 def test_predict_gives_the_same_forecasts_with_either_backend(shipped, sample_run, recovery):
     model, ort_model = shipped
-    observed = torch.cat(sample_run[0].inputs)[:200, :10]
+    observed = torch.cat(sample_run[0].inputs)[:200]
     missing = torch.rand(observed.shape, generator=torch.Generator().manual_seed(1)) < 0.3
     f_torch, o_torch = predict(model, observed, missing, recovery)
     f_ort, o_ort = predict(ort_model, observed, missing, recovery)
@@ -138,10 +164,10 @@ def test_the_metadata_holds_the_cards_essentials(shipped):
         json.loads(meta["training_steps"]) == card["training"]["steps"] and meta["config_name"] == card["config_name"]
     )
     layout = json.loads(meta["layout"])
-    assert layout["x"]["shape"] == layout["x_hat"]["shape"] == ["batch", 35, 75]
-    assert "rows 10-34 are the forecast" in layout["x_hat"]["holds"]
+    assert layout["observed"]["shape"] == ["batch", 10, 75] and layout["motion"]["shape"] == ["batch", 35, 75]
+    assert "rows 10-34 are the forecast" in layout["motion"]["holds"] and "y-up world" in layout["observed"]["holds"]
     (inp,) = ort_model.session.get_inputs()
-    assert inp.name == "x" and inp.shape == ["batch", 35, 75] and inp.type == "tensor(float)"
+    assert inp.name == "observed" and inp.shape == ["batch", 10, 75] and inp.type == "tensor(float)"
 
 
 @needs_ort
@@ -186,7 +212,7 @@ def test_an_unwritable_cache_falls_back_to_a_temporary_export(tmp_path, monkeypa
 def test_export_model_writes_a_file_onnx_runtime_loads(tmp_path):
     r = CliRunner().invoke(app, ["export-model", "--onnx", str(tmp_path / "m.onnx")])
     assert r.exit_code == 0, r.output
-    assert "x (batch, 35, 75) float32 -> x_hat (batch, 35, 75)" in _one_line(r)
+    assert "observed (batch, 10, 75) float32 -> motion (batch, 35, 75)" in _one_line(r)
     assert OnnxForecaster(tmp_path / "m.onnx").metadata["weights_sha256"] == sha256_of(DEFAULT_WEIGHTS)
 
 
@@ -245,12 +271,13 @@ def test_bench_times_both_backends_in_one_run():
     from vidforecast.bench import bench_backends, print_bench_tables
 
     b = bench_backends("tiny", repeats=10, rounds=2)
-    assert b["calls"] == 10 and set(b["batch1_threads1_ms"]) == {"torch", "onnxruntime"}
+    assert b["calls"] == 10 and set(b["batch1_threads1_ms"]) == {"torch", "onnxruntime", "torch_model_alone"}
     assert all(v > 0 for v in b["batch256_all_threads_forecasts_per_s"].values()) and b["max_abs_diff"] <= TOL
     console = Console(record=True, width=400)
     print_bench_tables({"backends": b, "torch": "2.x"}, console)
     text = console.export_text()
-    assert "in torch and in ONNX Runtime, measured in one run" in text and "ONNX Runtime 1." in text
+    assert "whole step (canonical frame, model, back) in torch and in ONNX Runtime, measured in one run" in text
+    assert "ONNX Runtime 1." in text and "the model alone" in text
     console = Console(record=True, width=400)
     print_bench_tables({"backends": {"skipped": "no onnxruntime."}}, console)
     assert "torch beside ONNX Runtime: skipped (no onnxruntime.)" in console.export_text()

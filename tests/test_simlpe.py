@@ -192,12 +192,13 @@ def test_run_model_simlpe_uses_the_peer_and_names_it_in_the_json(tmp_path: Path,
 
 @pytest.mark.skipif(importlib.util.find_spec("onnxruntime") is None, reason="onnxruntime is not installed")
 def test_the_peer_exports_to_onnx_and_agrees(tmp_path: Path):
+    from vidforecast.forecast import world_step
     from vidforecast.onnx_model import OnnxForecaster, export_onnx
 
     model = _trained_looking(SMALL)
     path = export_onnx(model, tmp_path / "peer.onnx", {})
     ort = OnnxForecaster(path, threads=1)
     assert isinstance(ort.config, SiMLPeConfig)
-    x = pad_observation(torch.randn(7, 10, 75) * 0.3, 25)
+    x = torch.randn(7, 10, 75) * 0.3
     with torch.inference_mode():
-        np.testing.assert_allclose(ort(x).numpy(), model(x).numpy(), atol=1e-4)
+        np.testing.assert_allclose(ort.world_forecast(x).numpy(), world_step(model, x).numpy(), atol=1e-4)

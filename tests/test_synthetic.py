@@ -22,8 +22,9 @@ from vidforecast.camera import (
 )
 from vidforecast.canonical import heading_of
 from vidforecast.datasets.convert import resample_motion
-from vidforecast.inputs.frankmocap import find_mocap_dir, load_mocap
+from vidforecast.inputs.frankmocap import load_mocap
 from vidforecast.inputs.frankmocap_writer import fit_weak_perspective
+from vidforecast.inputs.mocap_places import find_mocap_dir
 from vidforecast.outputs import render
 from vidforecast.rotations import aa_to_matrix
 from vidforecast.skeleton import REST_JOINTS_M

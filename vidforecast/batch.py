@@ -24,7 +24,7 @@ from rich.table import Table
 
 from vidforecast.batch_record import made_from, record_path, up_to_date, write_record
 from vidforecast.errors import InputError, display_path
-from vidforecast.inputs.frankmocap import VIDEO_SUFFIXES
+from vidforecast.inputs.mocap_places import VIDEO_SUFFIXES
 from vidforecast.io_utils import claim_outputs, ensure_writable_folder, lock_path, release_output, same_file
 from vidforecast.outputs.overlay import require_renderer
 from vidforecast.pipeline import RUN_MODEL_SHAPE, RunOptions, default_output, run_clip
@@ -128,7 +128,7 @@ def sweep(job: ClipJob, wait_s: float = 10.0, estimates: bool = True) -> None:
         finally:
             release_output(target)  # and its lock file
     if estimates and job.estimator != "frankmocap":  # built beside <video dir>/<stem>/mocap, or in the cache
-        from vidforecast.inputs.frankmocap import mocap_dir_candidates, user_mocap_cache
+        from vidforecast.inputs.mocap_places import mocap_dir_candidates, user_mocap_cache
 
         for target in (mocap_dir_candidates(Path(job.video))[0], user_mocap_cache(Path(job.video))):
             for partial in target.parent.glob(f".{glob.escape(target.name)}.partial-*"):

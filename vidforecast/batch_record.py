@@ -46,7 +46,7 @@ def _folder_digest(folder: Path) -> dict:
 def made_from(video: Path, weights: Path | None, options: dict) -> dict | None:
     """The fingerprint of what a clip's outputs would be made from now; None when its FrankMocap
     outputs do not exist yet (the run will estimate them: nothing can be up to date)."""
-    from vidforecast.inputs.frankmocap import find_mocap_dir
+    from vidforecast.inputs.mocap_places import find_mocap_dir
     from vidforecast.weights import DEFAULT_WEIGHTS, sha256_of
 
     try:

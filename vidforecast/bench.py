@@ -58,12 +58,15 @@ def _stats(ms: list[float]) -> dict:
 
 
 def bench_backends(config_name: str = DEFAULT_CONFIG, repeats: int = 300, rounds: int = 5) -> dict:
-    """The same model in torch and in ONNX Runtime, side by side in one run: batch-1 latency on one
-    thread and batch-256 throughput on all threads, in ``rounds`` interleaved rounds (a shared machine
-    drifts within minutes), medians over all calls; and the largest difference of their outputs."""
+    """The same forecaster in torch and in ONNX Runtime, side by side in one run: the whole step on
+    world-frame motion (:func:`~vidforecast.forecast.world_step`: canonical frame, model, back; what
+    an SMPL model's ONNX file holds), batch-1 latency on one thread and batch-256 throughput on all
+    threads, in ``rounds`` interleaved rounds (a shared machine drifts within minutes), medians over
+    all calls; torch's model alone beside them; and the largest difference of their outputs."""
     import tempfile
     from pathlib import Path
 
+    from vidforecast.forecast import world_step
     from vidforecast.onnx_model import OnnxForecaster, export_onnx, require
 
     ort = require("onnxruntime")
@@ -72,13 +75,17 @@ def bench_backends(config_name: str = DEFAULT_CONFIG, repeats: int = 300, rounds
     for channel in (model.temporal_channel, model.spatial_channel):  # decoders start at zero: X_hat == X
         torch.nn.init.normal_(channel.decoder.weight, std=0.05)
     c, n_all = model.config, os.cpu_count() or 1
-    x1, x256 = torch.randn(1, c.n_frames, c.n_params) * 0.3, torch.randn(256, c.n_frames, c.n_params) * 0.3
+    x1, x256 = torch.randn(1, c.n_observed, c.n_params) * 0.3, torch.randn(256, c.n_observed, c.n_params) * 0.3
+    padded = torch.randn(1, c.n_frames, c.n_params) * 0.3
     threads_before = torch.get_num_threads()
     with tempfile.TemporaryDirectory() as tmp:
         path = export_onnx(model, Path(tmp) / "model.onnx", {})
-        engines = {"torch": model, "onnxruntime": OnnxForecaster(path, threads=1)}
-        wide = {"torch": model, "onnxruntime": OnnxForecaster(path, threads=n_all)}
-    lat: dict[str, list] = {k: [] for k in engines}
+        engines = {
+            "torch": lambda x: world_step(model, x),
+            "onnxruntime": OnnxForecaster(path, threads=1).world_forecast,
+        }
+        wide = {"torch": engines["torch"], "onnxruntime": OnnxForecaster(path, threads=n_all).world_forecast}
+    lat: dict[str, list] = {k: [] for k in [*engines, "torch_model_alone"]}
     big: dict[str, list] = {k: [] for k in engines}
     per_round = max(1, repeats // max(1, rounds))
     try:
@@ -89,7 +96,9 @@ def bench_backends(config_name: str = DEFAULT_CONFIG, repeats: int = 300, rounds
                     lat[name] += list(_times_ms(lambda f=engines[name]: f(x1), per_round, warmup=5))
                     torch.set_num_threads(n_all)
                     big[name] += list(_times_ms(lambda f=wide[name]: f(x256), 2, warmup=1))
-            diff = float((engines["onnxruntime"](x256) - model(x256)).abs().max())
+                torch.set_num_threads(1)
+                lat["torch_model_alone"] += list(_times_ms(lambda: model(padded), per_round, warmup=5))
+            diff = float((engines["onnxruntime"](x256) - engines["torch"](x256)).abs().max())
     finally:
         torch.set_num_threads(threads_before)
     return {
@@ -243,15 +252,19 @@ def _configs_table(result: dict) -> Table:
 def _backends_table(b: dict, torch_version: str) -> Table:
     """torch and ONNX Runtime on one configuration, measured in the same run."""
     table = Table(
-        title=f"2CH-TR {b['config']} in torch and in ONNX Runtime, measured in one run ({b['rounds']} interleaved "
-        f"rounds, {b['calls']} batch-1 calls each; largest output difference {b['max_abs_diff']:.1e})"
+        title=f"2CH-TR {b['config']}'s whole step (canonical frame, model, back) in torch and in ONNX Runtime, "
+        f"measured in one run ({b['rounds']} interleaved rounds, {b['calls']} batch-1 calls each; largest output "
+        f"difference {b['max_abs_diff']:.1e})"
     )
     for col in ("backend", "batch 1, 1 thread: median ms", "p90 ms", "batch 256, all threads: forecasts/s"):
         table.add_column(col, justify="right")
-    for name, label in (("torch", f"torch {torch_version}"), ("onnxruntime", f"ONNX Runtime {b['onnxruntime']}")):
+    rows = [("torch", f"torch {torch_version}"), ("onnxruntime", f"ONNX Runtime {b['onnxruntime']}")]
+    if "torch_model_alone" in b["batch1_threads1_ms"]:
+        rows.append(("torch_model_alone", f"torch {torch_version}, the model alone"))
+    for name, label in rows:
         lat = b["batch1_threads1_ms"][name]
-        fps = b["batch256_all_threads_forecasts_per_s"][name]
-        table.add_row(label, f"{lat['median']:.3f}", f"{lat['p90']:.3f}", f"{fps:,.0f}")
+        fps = b["batch256_all_threads_forecasts_per_s"].get(name)
+        table.add_row(label, f"{lat['median']:.3f}", f"{lat['p90']:.3f}", "" if fps is None else f"{fps:,.0f}")
     return table
 
 

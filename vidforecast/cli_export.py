@@ -45,7 +45,7 @@ def export_model(
 ) -> None:
     """Write the 2CH-TR as ONNX for ONNX Runtime and other runtimes: batch axis dynamic, the model card's
     essentials (configuration, weights sha256, training steps, input/output layout) in its metadata."""
-    from vidforecast.onnx_model import INPUT, OUTPUT, export_weights
+    from vidforecast.onnx_model import export_weights, layout
     from vidforecast.weights import DEFAULT_WEIGHTS
 
     try:
@@ -53,10 +53,11 @@ def export_model(
     except InputError as err:
         fail(str(err))  # 'pip install "vidforecast[onnx]"' is no rich markup tag
     c, name = model.config, f" {meta['config_name']}" if meta["config_name"] else ""
-    shape = f"(batch, {c.n_frames}, {c.n_params})"
+    (inp, inp_t), (out, out_t) = layout(c).items()
     console.print(
         f"wrote {onnx}: 2CH-TR{name} (P={c.n_params}, N={c.n_observed}, T'={c.n_future}), "
-        f"{INPUT} {shape} float32 -> {OUTPUT} {shape}; weights sha256 {meta['weights_sha256'][:12]}",
+        f"{inp} ({', '.join(map(str, inp_t['shape']))}) float32 -> {out} ({', '.join(map(str, out_t['shape']))}); "
+        f"weights sha256 {meta['weights_sha256'][:12]}",
         highlight=False,
         soft_wrap=True,
     )

@@ -11,7 +11,7 @@ from typing import ClassVar, Literal
 
 import numpy as np
 import torch
-from torch import Tensor
+from torch import Tensor, nn
 
 from vidforecast.canonical import CanonicalFrame, frame_at, from_canonical, to_canonical
 from vidforecast.model import ForecastModel, pad_observation
@@ -128,12 +128,33 @@ def prepare(observed: Tensor, n_future: int, missing: Tensor | None = None) -> P
     return Prepared(pad_observation(to_canonical(observed, frame), n_future), frame)
 
 
+def world_step(model: ForecastModel, observed: Tensor) -> Tensor:
+    """The model's whole step on world-frame motion: (B, N, 75) without gaps -> (B, N + T', 75), the
+    observation's reconstruction then the forecast, in the world. Canonical frame at the last observed
+    frame, the model, back. A model that runs the step itself (``takes_world``: ONNX Runtime on
+    :class:`WorldForecaster`'s graph, one call where these are dozens of tiny tensor operations) does."""
+    if getattr(model, "takes_world", False):
+        return model.world_forecast(observed)
+    frame = frame_at(observed, observed.shape[1] - 1)
+    return from_canonical(model(pad_observation(to_canonical(observed, frame), model.config.n_future)), frame)
+
+
+class WorldForecaster(nn.Module):
+    """:func:`world_step` as a module, what the ONNX export traces for SMPL models."""
+
+    def __init__(self, model: ForecastModel):
+        super().__init__()
+        self.model = model
+
+    def forward(self, observed: Tensor) -> Tensor:
+        return world_step(self.model, observed)
+
+
 @torch.no_grad()
 def recover(model: ForecastModel, observed: Tensor, missing: Tensor) -> Tensor:
     """The observation (B, N, 75) with its missing values replaced by the model's reconstruction
     of the prefix, from a first pass on the interpolated input (training uses the same path)."""
-    first = prepare(observed, model.config.n_future, missing)
-    recon = from_canonical(model(first.x)[:, : observed.shape[1]], first.frame)
+    recon = world_step(model, linear_fill(observed, missing))[:, : observed.shape[1]]
     return torch.where(missing, recon, observed)
 
 
@@ -149,7 +170,6 @@ def predict(
     ``recovery`` fills missing observed values: "model" with the model's own reconstruction
     of the prefix (``recover``), "linear" by interpolation in time, "hold" with the last value seen.
     """
-    n_future = model.config.n_future
     if missing is not None and missing.any():
         if recovery == "linear":
             observed = linear_fill(observed, missing)
@@ -157,6 +177,4 @@ def predict(
             observed = recover(model, observed, missing)
         else:
             observed = hold_fill(observed, missing)
-    prep = prepare(observed, n_future)
-    out = from_canonical(model(prep.x), prep.frame)
-    return out[:, observed.shape[1] :], observed
+    return world_step(model, observed)[:, observed.shape[1] :], observed

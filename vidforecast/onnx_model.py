@@ -2,9 +2,11 @@
 
 :func:`export_onnx` writes a model as one ``.onnx`` file with a dynamic batch axis and the model
 card's essentials in its ``metadata_props``, so the file says what it holds without the card beside
-it. :class:`OnnxForecaster` runs such a file in ONNX Runtime behind the two things
-:func:`vidforecast.forecast.predict` uses of a model (``model(x)`` and ``model.config``), so the
-forecaster works unchanged on either backend. :func:`cached_forecaster` is what ``run --backend onnx``
+it. An SMPL model's file holds its whole world-frame step, canonical frame included
+(:func:`vidforecast.forecast.world_step`): on the stream engine's few windows a call, those dozens of
+tiny tensor operations cost torch more than the model. :class:`OnnxForecaster` runs such a file in ONNX
+Runtime behind what :func:`vidforecast.forecast.predict` uses of a model, so the forecaster works
+unchanged on either backend. :func:`cached_forecaster` is what ``run --backend onnx``
 loads: the chosen weights exported once into a cache folder keyed by their sha256.
 
 The exporter is torch's TorchScript-based one (``dynamo=False``): it needs only the ``onnx`` package
@@ -28,16 +30,20 @@ from types import ModuleType
 import torch
 from torch import Tensor
 
+from vidforecast.canonical import POSE_DIMS
 from vidforecast.errors import InputError
+from vidforecast.forecast import WorldForecaster
 from vidforecast.io_utils import atomic_path, check_not_overwriting, check_output_file, ensure_writable_folder
 from vidforecast.model import ForecastModel, ModelConfig, architecture_of
 
 FORMAT = "vidforecast-2chtr-onnx-v1"
-INPUT, OUTPUT = "x", "x_hat"
+INPUT, OUTPUT = "x", "x_hat"  # the model's own graph (canonical frame, padded)
+WORLD_INPUT, WORLD_OUTPUT = "observed", "motion"  # an SMPL model's whole step (forecast.WorldForecaster)
 OPSET = 18  # LayerNormalization is a single operator from opset 17 on; ONNX Runtime 1.32 runs up to 23
 # Raised when the exported graph changes for the same weights, so that ``cached_forecaster`` makes a
-# cached export again (2: sizes and the causal mask as constants, no shape arithmetic per call).
-EXPORT_VERSION = "2"
+# cached export again (2: sizes and the causal mask as constants, no shape arithmetic per call;
+# 3: SMPL models take world-frame motion, the canonical frame inside the graph).
+EXPORT_VERSION = "3"
 INSTALL = 'pip install "vidforecast[onnx]"'
 
 
@@ -66,21 +72,42 @@ def require(module: str) -> ModuleType:
         ) from err
 
 
+def takes_world(config: ModelConfig) -> bool:
+    """Whether the export of a model of ``config`` is its whole world-frame step: SMPL motion (72
+    axis-angle values and a translation), which the canonical frame applies to."""
+    return config.n_params == POSE_DIMS + 3
+
+
 def layout(config: ModelConfig) -> dict:
     """The input and output tensors, as the metadata records them (see :mod:`vidforecast.model`)."""
-    shape = ["batch", config.n_frames, config.n_params]
+    n, t = config.n_observed, config.n_frames
+    if takes_world(config):
+        return {
+            WORLD_INPUT: {
+                "shape": ["batch", n, config.n_params],
+                "dtype": "float32",
+                "holds": f"{n} observed frames at 25 fps in the y-up world: 72 SMPL axis-angle values (global "
+                "orientation first) and the pelvis translation in metres; no gaps (fill them first)",
+            },
+            WORLD_OUTPUT: {
+                "shape": ["batch", t, config.n_params],
+                "dtype": "float32",
+                "holds": f"the same world: rows 0-{n - 1} reconstruct the observation, rows {n}-{t - 1} are "
+                "the forecast, at 25 fps",
+            },
+        }
+    shape = ["batch", t, config.n_params]
     return {
         INPUT: {
             "shape": shape,
             "dtype": "float32",
-            "holds": f"{config.n_observed} observed frames in the canonical frame, padded to {config.n_frames} "
+            "holds": f"{n} observed frames in the canonical frame, padded to {t} "
             "by repeating the last (vidforecast.model.pad_observation)",
         },
         OUTPUT: {
             "shape": shape,
             "dtype": "float32",
-            "holds": f"rows 0-{config.n_observed - 1} reconstruct the observation, rows "
-            f"{config.n_observed}-{config.n_frames - 1} are the forecast, at 25 fps",
+            "holds": f"rows 0-{n - 1} reconstruct the observation, rows {n}-{t - 1} are the forecast, at 25 fps",
         },
     }
 
@@ -88,6 +115,8 @@ def layout(config: ModelConfig) -> dict:
 def export_onnx(model: ForecastModel, path: Path, metadata: dict) -> Path:
     """Write ``model`` to ``path`` as ONNX (batch axis dynamic; eval mode) with ``metadata`` (values
     JSON-encoded unless strings) plus its format, configuration and layout in ``metadata_props``.
+    An SMPL model is written as its whole world-frame step (:class:`~vidforecast.forecast.WorldForecaster`:
+    observed motion in, reconstruction and forecast out, :func:`layout`), others as the model alone.
 
     Written to a temporary file beside ``path`` and renamed, so a failed export leaves nothing."""
     onnx = require("onnx")
@@ -106,14 +135,16 @@ def export_onnx(model: ForecastModel, path: Path, metadata: dict) -> Path:
             model.eval()
             with warnings.catch_warnings():  # the legacy exporter's deprecation and tracer notes: not the user's
                 warnings.simplefilter("ignore")
+                world = takes_world(c)
+                names = (WORLD_INPUT, WORLD_OUTPUT) if world else (INPUT, OUTPUT)
                 torch.onnx.export(
-                    model,
-                    (torch.zeros(1, c.n_frames, c.n_params),),
+                    WorldForecaster(model) if world else model,
+                    (torch.zeros(1, c.n_observed if world else c.n_frames, c.n_params),),
                     str(tmp),
                     dynamo=False,
-                    input_names=[INPUT],
-                    output_names=[OUTPUT],
-                    dynamic_axes={INPUT: {0: "batch"}, OUTPUT: {0: "batch"}},
+                    input_names=[names[0]],
+                    output_names=[names[1]],
+                    dynamic_axes={name: {0: "batch"} for name in names},
                     opset_version=OPSET,
                 )
         finally:
@@ -159,8 +190,10 @@ def export_weights(weights: Path, target: Path) -> tuple[ForecastModel, dict]:
 
 
 class OnnxForecaster:
-    """An exported 2CH-TR in ONNX Runtime, called like the torch model: ``f(x)`` maps (B, T, P) float32
-    to (B, T, P) float32 on the input's device, and ``f.config`` is its :class:`ModelConfig`.
+    """An exported 2CH-TR in ONNX Runtime, behind what :mod:`vidforecast.forecast` uses of a model:
+    ``f.config`` (its :class:`ModelConfig`), and for an SMPL model (``f.takes_world``) the whole step,
+    ``f.world_forecast(observed)`` (:func:`~vidforecast.forecast.world_step`), else the model itself,
+    ``f(x)`` ((B, T, P) float32 -> (B, T, P) float32). Outputs are float32 on the input's device.
 
     ``threads``: ONNX Runtime's intra-op threads (default: torch's, so both backends use the same
     cores). Inter-op threads are 1: the graph is one chain, run sequentially. Idle pool threads do not
@@ -186,13 +219,24 @@ class OnnxForecaster:
         from vidforecast.weights import config_of
 
         self.config = config_of(path, self.metadata, "ONNX model", FORMAT)
+        self.takes_world = self.session.get_inputs()[0].name == WORLD_INPUT
 
     def __call__(self, x: Tensor) -> Tensor:
+        if self.takes_world:
+            raise ValueError(f"{self.path} holds an SMPL model's whole step: call world_forecast(observed)")
+        return self._run(x, self.config.n_frames, "padded", INPUT, OUTPUT)
+
+    def world_forecast(self, observed: Tensor) -> Tensor:
+        if not self.takes_world:
+            raise ValueError(f"{self.path} holds the model alone (not SMPL motion): call it on padded input")
+        return self._run(observed, self.config.n_observed, "observed", WORLD_INPUT, WORLD_OUTPUT)
+
+    def _run(self, x: Tensor, n_frames: int, what: str, input_name: str, output_name: str) -> Tensor:
         c = self.config
-        if x.dim() != 3 or tuple(x.shape[1:]) != (c.n_frames, c.n_params):
-            raise ValueError(f"expected (B, {c.n_frames}, {c.n_params}) padded input, got {tuple(x.shape)}")
+        if x.dim() != 3 or tuple(x.shape[1:]) != (n_frames, c.n_params):
+            raise ValueError(f"expected (B, {n_frames}, {c.n_params}) {what} input, got {tuple(x.shape)}")
         arr = x.detach().to("cpu", torch.float32).contiguous().numpy()
-        (out,) = self.session.run([OUTPUT], {INPUT: arr})
+        (out,) = self.session.run([output_name], {input_name: arr})
         return torch.from_numpy(out).to(x.device)
 
 

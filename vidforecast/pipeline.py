@@ -27,7 +27,8 @@ from vidforecast.camera import Intrinsics
 from vidforecast.camera_up import LEVEL_UP, CameraUp, estimate_up, up_from_pitch_roll
 from vidforecast.errors import InputError, display_path
 from vidforecast.forecast import PersonForecasts
-from vidforecast.inputs.frankmocap import OUTPUT_TAIL, MocapFrames, load_mocap
+from vidforecast.inputs.frankmocap import MocapFrames, load_mocap
+from vidforecast.inputs.mocap_places import OUTPUT_TAIL
 from vidforecast.io_utils import (
     atomic_path,
     check_not_overwriting,

@@ -44,8 +44,10 @@ def matrix_to_aa(mat: Tensor) -> Tensor:
 def aa_to_quat(aa: Tensor) -> Tensor:
     """(..., 3) axis-angle -> (..., 4) unit quaternions (w, x, y, z)."""
     half = aa.norm(dim=-1, keepdim=True) / 2
-    # sin(half) / (2 half) without the 0 / 0 at the identity: torch.sinc(u) = sin(pi u) / (pi u)
-    return torch.cat([torch.cos(half), aa * (0.5 * torch.sinc(half / torch.pi))], dim=-1)
+    # sin(half) / (2 half) without the 0 / 0 at the identity: its series below 1e-4 rad (error ~1e-18).
+    # Not torch.sinc, which ONNX has no operator for (the stream's graph holds this, vidforecast.onnx_model)
+    scale = torch.where(half > 1e-4, torch.sin(half) / (2 * half.clamp_min(1e-4)), 0.5 - half * half / 12)
+    return torch.cat([torch.cos(half), aa * scale], dim=-1)
 
 
 def quat_to_aa(q: Tensor) -> Tensor:
