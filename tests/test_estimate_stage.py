@@ -132,3 +132,58 @@ def test_outputs_in_a_folder_every_video_would_read_are_only_for_a_video_alone(t
     shutil.copytree(SAMPLE.parent / "walk_turn" / "mocap", tmp_path / "a_mocap")  # named after a: a's
     assert estimate.mocap_folder(a, "auto") == tmp_path / "a_mocap"
     assert estimate.mocap_folder(a, "mediapipe", quiet=True) == made[0] == tmp_path / "a" / "mocap"
+
+
+def _outputs_in_shared_mocap(folder: Path) -> None:
+    shutil.copytree(SAMPLE.parent / "walk_turn" / "mocap", folder / "mocap")
+
+
+def test_what_counts_as_another_video_beside_shared_outputs(tmp_path, monkeypatch):
+    """Review findings: hidden files, a second name of the same file and run's own output of a
+    video beside it are not other videos; an output-like name with no such video is one; a folder
+    that cannot be listed is not taken as holding the video alone."""
+    import os
+
+    from vidforecast.inputs.mocap_places import find_mocap_dir
+
+    a = tmp_path / "a.mp4"
+    shutil.copy(SAMPLE, a)
+    _outputs_in_shared_mocap(tmp_path)
+    (tmp_path / "._a.mp4").write_bytes(b"")  # macOS's companion file
+    (tmp_path / ".a_forecast.mp4.tmp123").write_bytes(b"")  # a run's temporary file
+    os.symlink(a, tmp_path / "alias.mp4")
+    (tmp_path / "a_forecast.mp4").write_bytes(b"")  # a's own output
+    assert find_mocap_dir(a) == tmp_path / "mocap"
+    (tmp_path / "b_forecast.mp4").write_bytes(b"x")  # no video b: a video of its own
+    with pytest.raises(SharedMocapError, match=r"\(b_forecast.mp4 is there too\)"):
+        find_mocap_dir(a)
+    with pytest.raises(SharedMocapError, match=r"\(a.mp4 is there too\)"):  # the other way round too
+        find_mocap_dir(tmp_path / "b_forecast.mp4")
+    (tmp_path / "b_forecast.mp4").unlink()
+    real_iterdir = Path.iterdir
+
+    def refuse(self):
+        if self == tmp_path:
+            raise PermissionError(13, "Permission denied")
+        return real_iterdir(self)
+
+    monkeypatch.setattr(Path, "iterdir", refuse)
+    with pytest.raises(SharedMocapError, match=r"its folder cannot be listed \(Permission denied\)"):
+        find_mocap_dir(a)
+
+
+def test_a_video_named_like_a_shared_folder_reads_its_own_outputs(tmp_path, monkeypatch):
+    """mocap_output.mp4's own folder is <dir>/mocap_output/mocap, where FrankMocap's README puts outputs."""
+    video = tmp_path / "mocap_output.mp4"
+    shutil.copy(SAMPLE, video)
+    shutil.copy(SAMPLE, tmp_path / "b.mp4")
+    shutil.copytree(SAMPLE.parent / "walk_turn" / "mocap", tmp_path / "mocap_output" / "mocap")
+    assert estimate.mocap_folder(video, "auto") == tmp_path / "mocap_output" / "mocap"
+
+
+def test_a_symlink_loop_gets_a_cache_folder_not_a_traceback(tmp_path):
+    import os
+
+    os.symlink(tmp_path / "l2.mp4", tmp_path / "l1.mp4")
+    os.symlink(tmp_path / "l1.mp4", tmp_path / "l2.mp4")
+    assert user_mocap_cache(tmp_path / "l1.mp4").name == "mocap"

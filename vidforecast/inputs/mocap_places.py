@@ -18,7 +18,11 @@ def user_mocap_cache(video: Path) -> Path:
     video = Path(video)
     env = os.environ.get("VIDFORECAST_CACHE")
     root = Path(env) if env else Path.home() / ".cache" / "vidforecast"
-    key = hashlib.sha1(str(video.resolve()).encode("utf-8", "surrogateescape")).hexdigest()[:12]
+    try:
+        where = video.resolve()
+    except (OSError, RuntimeError):  # a symlink loop: the path as given, made absolute
+        where = Path(os.path.abspath(video))
+    key = hashlib.sha1(str(where).encode("utf-8", "surrogateescape")).hexdigest()[:12]
     return root / "mocap" / f"{video.stem}-{key}" / "mocap"
 
 
@@ -42,27 +46,39 @@ class SharedMocapError(InputError):
     """FrankMocap outputs found only in a folder every video beside this one would read as theirs."""
 
 
-def shared_mocap_dirs(video: Path) -> tuple[Path, Path]:
+def shared_mocap_dirs(video: Path) -> list[Path]:
     """The places of :func:`mocap_dir_candidates` that are not named after the video: FrankMocap's
     files there do not say which video they came from (``image_path`` names its extracted frames)."""
     video = Path(video)
-    return video.parent / "mocap_output" / "mocap", video.parent / "mocap"
+    own = mocap_dir_candidates(video)[0]  # a video named mocap_output: <dir>/mocap_output/mocap is its own
+    return [d for d in (video.parent / "mocap_output" / "mocap", video.parent / "mocap") if d != own]
 
 
-def another_video(video: Path) -> Path | None:
-    """A video beside ``video`` other than it (``run``'s outputs not counted), or None."""
+def _is_video(p: Path) -> bool:
+    return p.suffix.lower() in VIDEO_SUFFIXES and not p.name.startswith(".") and p.is_file()
+
+
+def others_beside(video: Path) -> str | None:
+    """Why ``video`` is not alone in its folder (another video there; a folder that cannot be listed),
+    or None. Not counted: hidden files (temporary files, macOS's ``._`` companions), other names of
+    the same file, and ``run``'s own outputs (``<stem>_forecast.mp4`` beside a video ``<stem>``)."""
     video = Path(video)
     try:
-        for p in sorted(video.parent.iterdir()):
-            if (
-                p.suffix.lower() in VIDEO_SUFFIXES
-                and p.name != video.name
-                and not p.stem.endswith(OUTPUT_TAIL)
-                and p.is_file()
-            ):
-                return p
-    except OSError:
-        pass
+        videos = [p for p in sorted(video.parent.iterdir()) if _is_video(p)]
+    except OSError as err:
+        return f"its folder cannot be listed ({err.strerror or type(err).__name__}), so other videos may be there"
+    stems = {p.stem for p in videos} | {video.stem}
+    for p in videos:
+        if p.name == video.name or (
+            p.stem.endswith(OUTPUT_TAIL) and p.suffix == ".mp4" and p.stem[: -len(OUTPUT_TAIL)] in stems
+        ):
+            continue
+        try:
+            if os.path.samefile(p, video):
+                continue
+        except OSError:
+            pass
+        return f"{p.name} is there too"
     return None
 
 
@@ -86,21 +102,20 @@ def find_mocap_dir(video: Path, accept: Callable[[Path], bool] | None = None) ->
     video = Path(video)
     candidates = mocap_dir_candidates(video)
     shared = shared_mocap_dirs(video)
-    passed_over: tuple[Path, Path] | None = None
+    passed_over: tuple[Path, str] | None = None
     for folder in candidates:
         if not has_predictions(folder) or (accept is not None and not accept(folder)):
             continue
-        other = another_video(video) if folder in shared else None
-        if other is None:
+        why = others_beside(video) if folder in shared else None
+        if why is None:
             return folder
-        passed_over = passed_over or (folder, other)
+        passed_over = passed_over or (folder, why)
     if passed_over is not None:
-        folder, other = passed_over
+        folder, why = passed_over
         raise SharedMocapError(
             video,
             f"has FrankMocap outputs only in {folder}, which every video of its folder would read "
-            f"({other.name} is there too), so which video they came from is unknown; move them to "
-            f"{candidates[0]} or pass --mocap DIR",
+            f"({why}), so which video they came from is unknown; move them to {candidates[0]} or pass --mocap DIR",
         )
     looked = ", ".join(str(c) for c in candidates)
     raise InputError(video, f"has no FrankMocap outputs; looked in {looked} (pass --mocap DIR)")
