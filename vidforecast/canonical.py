@@ -50,27 +50,29 @@ def frame_at(x: Tensor, index: int) -> CanonicalFrame:
     return CanonicalFrame(yaw_matrix(yaw), x[:, index, POSE_DIMS : POSE_DIMS + 3].clone(), yaw)
 
 
-def _apply(x: Tensor, rot: Tensor, yaw: Tensor, shift_before: Tensor | None, shift_after: Tensor | None) -> Tensor:
-    """Turn sequences by ``rot`` (B, 3, 3), the yaw ``yaw`` (B,) about y, with the translation shifted
-    before or after. The root orientation turns as quaternions: a few tensor operations, where a
-    matrix round trip is dozens (each ~10 us on the stream engine's one-window batches)."""
-    out = x.clone()
-    out[..., :3] = quat_to_aa(yaw_times_quat(yaw[:, None], aa_to_quat(x[..., :3])))
+def _apply(x: Tensor, yaw: Tensor, shift_before: Tensor | None, shift_after: Tensor | None) -> Tensor:
+    """Turn sequences by the yaw ``yaw`` (B,) about y, with the translation shifted before or after.
+    The root orientation turns as quaternions and the translation by the yaw's matrix multiplied out,
+    the result put together with one ``cat``: a few tensor operations, where a matrix round trip is
+    dozens (each ~10 us on the stream engine's one-window batches), and no in-place writes (each a
+    dozen nodes of index arithmetic in the exported ONNX graph)."""
+    root = quat_to_aa(yaw_times_quat(yaw[:, None], aa_to_quat(x[..., :3])))
     t = x[..., POSE_DIMS : POSE_DIMS + 3]
     if shift_before is not None:
         t = t - shift_before[:, None]
-    t = (rot[:, None] @ t[..., None])[..., 0]
+    c, s = torch.cos(yaw)[:, None], torch.sin(yaw)[:, None]
+    tx, ty, tz = t.unbind(-1)
+    t = torch.stack([c * tx + s * tz, ty, c * tz - s * tx], dim=-1)  # yaw_matrix(yaw) @ t
     if shift_after is not None:
         t = t + shift_after[:, None]
-    out[..., POSE_DIMS : POSE_DIMS + 3] = t
-    return out
+    return torch.cat([root, x[..., 3:POSE_DIMS], t, x[..., POSE_DIMS + 3 :]], dim=-1)
 
 
 def to_canonical(x: Tensor, frame: CanonicalFrame) -> Tensor:
     """(B, F, 75) world -> canonical."""
-    return _apply(x, frame.heading.transpose(1, 2), -frame.yaw, frame.origin_m, None)
+    return _apply(x, -frame.yaw, frame.origin_m, None)
 
 
 def from_canonical(x: Tensor, frame: CanonicalFrame) -> Tensor:
     """(B, F, 75) canonical -> world (the inverse of :func:`to_canonical`)."""
-    return _apply(x, frame.heading, frame.yaw, None, frame.origin_m)
+    return _apply(x, frame.yaw, None, frame.origin_m)

@@ -194,7 +194,7 @@ class TwoChannelTransformer(nn.Module):
 
 def pad_observation(observed: Tensor, n_future: int) -> Tensor:
     """(B, N, P) -> (B, N + T', P): the last observed frame x_N repeated T' times."""
-    last = observed[:, -1:].expand(-1, n_future, -1)
+    last = observed[:, -1:].repeat(1, n_future, 1)  # not expand: its ONNX export reads the input's shape
     return torch.cat([observed, last], dim=1)
 
 

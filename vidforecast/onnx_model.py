@@ -193,7 +193,7 @@ class OnnxForecaster:
     """An exported 2CH-TR in ONNX Runtime, behind what :mod:`vidforecast.forecast` uses of a model:
     ``f.config`` (its :class:`ModelConfig`), and for an SMPL model (``f.takes_world``) the whole step,
     ``f.world_forecast(observed)`` (:func:`~vidforecast.forecast.world_step`), else the model itself,
-    ``f(x)`` ((B, T, P) float32 -> (B, T, P) float32). Outputs are float32 on the input's device.
+    ``f(x)`` ((B, T, P) -> (B, T, P)). Run in float32; outputs in the input's dtype, on its device.
 
     ``threads``: ONNX Runtime's intra-op threads (default: torch's, so both backends use the same
     cores). Inter-op threads are 1: the graph is one chain, run sequentially. Idle pool threads do not
@@ -237,7 +237,7 @@ class OnnxForecaster:
             raise ValueError(f"expected (B, {n_frames}, {c.n_params}) {what} input, got {tuple(x.shape)}")
         arr = x.detach().to("cpu", torch.float32).contiguous().numpy()
         (out,) = self.session.run([output_name], {input_name: arr})
-        return torch.from_numpy(out).to(x.device)
+        return torch.from_numpy(out).to(device=x.device, dtype=x.dtype)  # as torch keeps it (float32 inside)
 
 
 def cache_dir() -> Path:

@@ -60,13 +60,18 @@ def quat_to_aa(q: Tensor) -> Tensor:
     return vec * scale
 
 
+# q -> (-y, z, w, -x): the yaw quaternion's sine part as a signed permutation of q's components
+_YAW_SINE_PART = ((0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, -1.0), (-1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0))
+
+
 def yaw_times_quat(yaw: Tensor, q: Tensor) -> Tensor:
     """The Hamilton product of the yaw's quaternion (cos(yaw/2), 0, sin(yaw/2), 0) and q (..., 4) (w, x, y, z):
-    the rotation q, then the yaw about +y; yaw (..., 1) broadcast against q. The zeros multiplied out: a
-    third of a general product's tensor operations."""
-    c, s = torch.cos(yaw / 2), torch.sin(yaw / 2)
-    w, x, y, z = q.unbind(-1)
-    return torch.stack([c * w - s * y, c * x + s * z, c * y + s * w, c * z - s * x], dim=-1)
+    the rotation q, then the yaw about +y; yaw broadcast against q's axes but its last. The zeros
+    multiplied out, ``cos * q + sin * (q @ P)`` for a constant signed permutation P (exact: products
+    with 0 and 1): a few tensor operations, where a general product is dozens (and as many nodes in
+    the exported graph)."""
+    c, s = torch.cos(yaw / 2)[..., None], torch.sin(yaw / 2)[..., None]
+    return c * q + s * (q @ torch.tensor(_YAW_SINE_PART, dtype=q.dtype, device=q.device))
 
 
 def yaw_matrix(yaw: Tensor) -> Tensor:
