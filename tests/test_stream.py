@@ -148,3 +148,32 @@ def test_stream_notes_a_person_it_never_saw_as_run_does():
     done = subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT)
     assert done.stdout == ""
     assert "--person 99 matches no track (the track ids are: 0, 1)" in " ".join(done.stderr.split())
+
+
+def _no_estimator() -> str | None:
+    from vidforecast.inputs.blazepose import estimator_problem
+
+    return estimator_problem()
+
+
+@pytest.mark.skipif(_no_estimator() is not None, reason=f"the CPU estimator cannot run: {_no_estimator()}")
+def test_stream_live_estimates_each_frame_and_forecasts_what_the_estimates_folder_gives(tmp_path):
+    """--live: each frame estimated as it is read, nothing written; the same lines as `stream` over
+    `vidforecast estimate`'s folder of the same video."""
+    import shutil
+
+    video = tmp_path / "clip.mp4"
+    shutil.copy(SAMPLE, video)
+
+    def lines(*args: str) -> list[str]:
+        cmd = [sys.executable, "-m", "vidforecast.cli", "stream", str(video), *args]
+        return subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT).stdout.splitlines()
+
+    live = lines("--live")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["clip.mp4"]  # nothing written beside it
+    subprocess.run([sys.executable, "-m", "vidforecast.cli", "estimate", str(video), "--quiet"], check=True, cwd=ROOT)
+    assert len(live) > 100 and live == lines()
+    cmd = [sys.executable, "-m", "vidforecast.cli", "stream", str(video), "--live", "--mocap", str(SAMPLE_MOCAP)]
+    done = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    assert done.returncode == 1 and done.stdout == "" and "Traceback" not in done.stderr
+    assert "is given with --live, which estimates each frame as it is read; give one" in " ".join(done.stderr.split())

@@ -25,6 +25,12 @@ def stream(
     level: bool = CAMERA_UP_OPTS["level"],
     person: list[int] | None = FORECAST_OPTS["person"],
     realtime: bool = typer.Option(False, "--realtime", help="Pace the frames at the video's own frame rate."),
+    live: bool = typer.Option(
+        False,
+        "--live",
+        help="Estimate each frame's people on the CPU as the frame is read (BlazePose), as with a camera: "
+        "no outputs folder read or written.",
+    ),
     hold_still: bool = FORECAST_OPTS["hold_still"],
 ) -> None:
     """Print one JSON line per forecast (the fields of a JSON forecast entry, plus "person") as each frame's
@@ -46,7 +52,7 @@ def stream(
         hold_still=hold_still,
     )
     try:
-        stream_video(video, opts, sys.stdout, realtime, console)
+        stream_video(video, opts, sys.stdout, realtime, console, live)
     except BrokenPipeError:  # the reader stopped (`| head`): not an error of ours
         sys.stderr.close()
     except InputError as err:

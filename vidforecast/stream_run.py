@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
@@ -16,14 +17,15 @@ import numpy as np
 from rich.console import Console
 
 from vidforecast.camera_up import CameraUp
+from vidforecast.errors import InputError
 from vidforecast.forecast import PersonForecasts
-from vidforecast.inputs.frankmocap import MocapFrames
+from vidforecast.inputs.frankmocap import Detection, MocapFrames
 from vidforecast.model import ForecastModel
 from vidforecast.online_track import DEPTH_WINDOW_S
 from vidforecast.outputs.export import frame_ranges
 from vidforecast.still_gate import DEFAULT_GATE, StillGate
 from vidforecast.stream import ForecastStream, StreamForecast
-from vidforecast.video import VideoInfo
+from vidforecast.video import VideoInfo, probe, read_frames
 from vidforecast.wording import count, unknown_persons
 
 if TYPE_CHECKING:
@@ -91,27 +93,30 @@ def forecast_online(
 
 
 def stream_video(
-    video: Path, opts: RunOptions, out: TextIO, realtime: bool = False, console: Console | None = None
+    video: Path,
+    opts: RunOptions,
+    out: TextIO,
+    realtime: bool = False,
+    console: Console | None = None,
+    live: bool = False,
 ) -> int:
     """``vidforecast stream``: the engine over VIDEO's detections (found, given or estimated as for
-    ``run``), one JSON line per forecast on ``out`` as each frame is pushed; ``realtime`` paces the
-    frames at the video's own rate, as a live source would deliver them. Returns the lines written."""
-    from vidforecast.pipeline import _check_options, given_up, load_inputs
+    ``run``; ``live``: estimated frame by frame as the video is read, nothing written), one JSON line
+    per forecast on ``out`` as each frame is pushed; ``realtime`` paces the frames at the video's own
+    rate, as a live source would deliver them. Returns the lines written."""
+    from vidforecast.pipeline import _check_options, given_up
 
     console = console or Console(stderr=True)
     _check_options(opts)
-    inputs = load_inputs(video, opts, console)
-    info, mocap = inputs.info, inputs.mocap
-    for note in inputs.notes:
-        console.print(f"[yellow]note[/yellow] {note}", highlight=False)
+    info, model, frames = _live_source(video, opts) if live else _folder_source(video, opts, console)
     stream = ForecastStream(
-        inputs.model, info.fps, info.width, info.height, opts.focal_px, given_up(opts), gate=opts.still_gate
+        model, info.fps, info.width, info.height, opts.focal_px, given_up(opts), gate=opts.still_gate
     )
     start, lines = time.perf_counter(), 0
-    for frame in range(info.n_frames):
+    for frame, detections in frames:
         if realtime and (wait := start + frame / info.fps - time.perf_counter()) > 0:
             time.sleep(wait)
-        for f in stream.push(mocap.frames.get(frame, []), frame / info.fps, frame):
+        for f in stream.push(detections, frame / info.fps, frame):
             if opts.persons is None or f.person_id in opts.persons:
                 out.write(json.dumps(f.as_json(), separators=(",", ":")) + "\n")
                 lines += 1
@@ -119,3 +124,37 @@ def stream_video(
     if (note := unknown_persons(opts.persons, sorted(stream.detections))) is not None:
         console.print(f"[yellow]note[/yellow] {note}", highlight=False)
     return lines
+
+
+Frames = Iterator[tuple[int, list[Detection]]]
+
+
+def _folder_source(video: Path, opts: RunOptions, console: Console) -> tuple[VideoInfo, ForecastModel, Frames]:
+    """The detections of a folder (FrankMocap's, given, or the estimator's, made first if needed)."""
+    from vidforecast.pipeline import load_inputs
+
+    inputs = load_inputs(video, opts, console)
+    for note in inputs.notes:
+        console.print(f"[yellow]note[/yellow] {note}", highlight=False)
+    mocap = inputs.mocap
+    return inputs.info, inputs.model, ((f, mocap.frames.get(f, [])) for f in range(inputs.info.n_frames))
+
+
+def _live_source(video: Path, opts: RunOptions) -> tuple[VideoInfo, ForecastModel, Frames]:
+    """Each frame's detections made as the frame is read (:class:`~vidforecast.inputs.live.LiveEstimator`)."""
+    from vidforecast.inputs.live import LiveEstimator
+    from vidforecast.pipeline import _load_model
+
+    if opts.mocap_dir is not None:
+        raise InputError(opts.mocap_dir, "is given with --live, which estimates each frame as it is read; give one")
+    info = probe(video)
+    model, _ = _load_model(opts, None)
+    estimator = LiveEstimator(info.width, info.height, str(video))
+
+    def frames() -> Frames:
+        for frame, image in enumerate(read_frames(video)):
+            if frame >= info.n_frames:  # frames past those probed: the clock has no place for them
+                return
+            yield frame, estimator(image, info.fps, frame)
+
+    return info, model, frames()

@@ -167,7 +167,7 @@ def read_frame_file(path: Path) -> tuple[str, list[Detection]]:
     error: the file is untrusted, and one bad frame must be skipped, never abort the run."""
     path = Path(path)
     try:
-        return _frame_contents(path, load_pickle(path))
+        return frame_contents(path, load_pickle(path))
     except InputError:
         raise
     except Exception as err:  # a value no check above foresaw; its message is kept short, and never a repr of it
@@ -175,8 +175,9 @@ def read_frame_file(path: Path) -> tuple[str, list[Detection]]:
         raise InputError(path, f"holds values that cannot be used ({type(err).__name__}: {text})") from None
 
 
-def _frame_contents(path: Path, data: Any) -> tuple[str, list[Detection]]:
-    """What :func:`read_frame_file` returns, from the unpickled ``data``: each field checked before it is used."""
+def frame_contents(path: Path, data: Any) -> tuple[str, list[Detection]]:
+    """What :func:`read_frame_file` returns, from the unpickled ``data`` (``path``: where it came from, for
+    the sentences): each field checked before it is used."""
     if not isinstance(data, dict):
         raise InputError(path, f"holds {type_name(data)}, not the dict a FrankMocap prediction file holds")
     if "pred_output_list" not in data:

@@ -241,7 +241,23 @@ def write_frame(
     placeholders: bool = True,
     extra: dict | None = None,
 ) -> Path:
-    """Write one frame's ``<name>_prediction_result.pkl`` into ``folder`` (atomically).
+    """Write one frame's ``<name>_prediction_result.pkl`` (:func:`frame_data`) into ``folder`` (atomically)."""
+    data = frame_data(persons, image_path, demo_type, save_mesh, placeholders, extra)
+    target = Path(folder) / frame_file_name(frame_index)
+    with atomic_path(target) as tmp, open(tmp, "wb") as f:
+        pickle.dump(data, f, protocol=protocol)
+    return target
+
+
+def frame_data(
+    persons: list[dict | None],
+    image_path: str,
+    demo_type: str = "body",
+    save_mesh: bool = False,
+    placeholders: bool = True,
+    extra: dict | None = None,
+) -> OrderedDict:
+    """What one frame's prediction file holds, unpickled.
 
     persons: dicts from :func:`person_from_params` (or any dict with its keys), ``None`` where
     FrankMocap's regression failed for a bbox (a zero bbox is written for it). demo_type 'body'
@@ -274,7 +290,4 @@ def write_frame(
     data["save_mesh"] = bool(save_mesh)
     data["pred_output_list"] = pred_output_list
     data.update(extra or {})
-    target = Path(folder) / frame_file_name(frame_index)
-    with atomic_path(target) as tmp, open(tmp, "wb") as f:
-        pickle.dump(data, f, protocol=protocol)
-    return target
+    return data
