@@ -176,4 +176,37 @@ def test_stream_live_estimates_each_frame_and_forecasts_what_the_estimates_folde
     cmd = [sys.executable, "-m", "vidforecast.cli", "stream", str(video), "--live", "--mocap", str(SAMPLE_MOCAP)]
     done = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     assert done.returncode == 1 and done.stdout == "" and "Traceback" not in done.stderr
-    assert "is given with --live, which estimates each frame as it is read; give one" in " ".join(done.stderr.split())
+    assert "estimates each frame as it is read; give --mocap or --live." in " ".join(done.stderr.split())
+
+
+@pytest.mark.skipif(_no_estimator() is not None, reason=f"the CPU estimator cannot run: {_no_estimator()}")
+def test_stream_live_pushes_the_frames_that_do_not_decode_and_says_when_nobody_was_found(tmp_path, monkeypatch):
+    """A review's findings: frames probed but not decoded are pushed empty, as a folder's missing
+    frames are (people tracked then get their forecasts through the gap); a video with nobody says so."""
+    import io
+    import itertools
+
+    import cv2
+    from rich.console import Console
+
+    from vidforecast import stream_run
+    from vidforecast.pipeline import RunOptions
+
+    def live_lines(video: Path) -> tuple[list[dict], str]:
+        out, err = io.StringIO(), io.StringIO()
+        stream_run.stream_video(video, RunOptions(quiet=True), out, console=Console(file=err, width=300), live=True)
+        return [json.loads(line) for line in out.getvalue().splitlines()], err.getvalue()
+
+    real = stream_run.read_frames
+    monkeypatch.setattr(stream_run, "read_frames", lambda v: itertools.islice(real(v), 180))
+    cut, _ = live_lines(SAMPLE)
+    frames = [e["frames"][0] for e in cut]
+    assert max(frames) >= 180 and min(frames) < 180  # forecasts go on into the frames that did not decode
+    monkeypatch.setattr(stream_run, "read_frames", real)
+    blank = tmp_path / "blank.mp4"
+    writer = cv2.VideoWriter(str(blank), cv2.VideoWriter_fourcc(*"mp4v"), 25.0, (320, 240))
+    for _ in range(20):
+        writer.write(np.zeros((240, 320, 3), np.uint8))
+    writer.release()
+    lines, err = live_lines(blank)
+    assert lines == [] and f"nobody was found in {blank}" in " ".join(err.split())

@@ -349,6 +349,16 @@ class Inputs:
     notes: list[str]
 
 
+def video_notes(info: VideoInfo) -> list[str]:
+    """What a run says of the video itself: frames that do not decode, timestamps off the frame rate."""
+    notes = []
+    if (note := info.count_note()) is not None:
+        notes.append(f"{note}; forecasting its first {info.n_frames} frames only")
+    if (note := info.timing_note()) is not None:
+        notes.append(note)
+    return notes
+
+
 def load_inputs(video: Path, opts: RunOptions, console: Console, model: ForecastModel | None = None) -> Inputs:
     """The video probed, the model loaded and the detections found, given or estimated (``run``,
     ``run --online`` and ``stream`` alike)."""
@@ -361,11 +371,7 @@ def load_inputs(video: Path, opts: RunOptions, console: Console, model: Forecast
     mocap = replace(
         mocap, frames={f: d for f, d in mocap.frames.items() if f < info.n_frames}, n_frames_hint=info.n_frames
     )
-    notes = []
-    if (note := info.count_note()) is not None:
-        notes.append(f"{note}; forecasting its first {info.n_frames} frames only")
-    if (note := info.timing_note()) is not None:
-        notes.append(note)
+    notes = video_notes(info)
     if not mocap.frames:
         notes.append(f"nobody was found in {video}")
     notes += [f"skipped {Path(folder) / name}: {reason}" for name, reason in mocap.skipped]

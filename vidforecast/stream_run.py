@@ -108,7 +108,7 @@ def stream_video(
 
     console = console or Console(stderr=True)
     _check_options(opts)
-    info, model, frames = _live_source(video, opts) if live else _folder_source(video, opts, console)
+    info, model, frames = (_live_source if live else _folder_source)(video, opts, console)
     stream = ForecastStream(
         model, info.fps, info.width, info.height, opts.focal_px, given_up(opts), gate=opts.still_gate
     )
@@ -140,21 +140,33 @@ def _folder_source(video: Path, opts: RunOptions, console: Console) -> tuple[Vid
     return inputs.info, inputs.model, ((f, mocap.frames.get(f, [])) for f in range(inputs.info.n_frames))
 
 
-def _live_source(video: Path, opts: RunOptions) -> tuple[VideoInfo, ForecastModel, Frames]:
-    """Each frame's detections made as the frame is read (:class:`~vidforecast.inputs.live.LiveEstimator`)."""
+def _live_source(video: Path, opts: RunOptions, console: Console) -> tuple[VideoInfo, ForecastModel, Frames]:
+    """Each frame's detections made as the frame is read (:class:`~vidforecast.inputs.live.LiveEstimator`);
+    the notes ``stream`` prints of a folder's video, and "nobody was found" once the video has ended."""
     from vidforecast.inputs.live import LiveEstimator
-    from vidforecast.pipeline import _load_model
+    from vidforecast.pipeline import _load_model, video_notes
 
     if opts.mocap_dir is not None:
-        raise InputError(opts.mocap_dir, "is given with --live, which estimates each frame as it is read; give one")
+        raise InputError(
+            opts.mocap_dir, "is given with --live, which estimates each frame as it is read; give --mocap or --live"
+        )
     info = probe(video)
     model, _ = _load_model(opts, None)
     estimator = LiveEstimator(info.width, info.height, str(video))
+    for note in video_notes(info):
+        console.print(f"[yellow]note[/yellow] {note}", highlight=False)
 
     def frames() -> Frames:
+        anyone, frame = False, -1
         for frame, image in enumerate(read_frames(video)):
             if frame >= info.n_frames:  # frames past those probed: the clock has no place for them
-                return
-            yield frame, estimator(image, info.fps, frame)
+                break
+            detections = estimator(image, info.fps, frame)
+            anyone = anyone or bool(detections)
+            yield frame, detections
+        for rest in range(frame + 1, info.n_frames):  # fewer decoded than probed: empty, as a folder's would be
+            yield rest, []
+        if not anyone:
+            console.print(f"[yellow]note[/yellow] nobody was found in {video}", highlight=False)
 
     return info, model, frames()
