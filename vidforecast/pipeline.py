@@ -40,7 +40,7 @@ from vidforecast.io_utils import (
 from vidforecast.model import ARCHITECTURE_NAMES, ForecastModel, ModelConfig, architecture_of
 from vidforecast.motion import FPS
 from vidforecast.outputs.export import write_forecasts
-from vidforecast.run_summary import ClipSummary, PersonSummary
+from vidforecast.run_summary import ClipSummary, PersonSummary, video_notes
 from vidforecast.still_gate import DEFAULT_GATE, StillGate
 from vidforecast.track_forecast import forecast_track
 from vidforecast.tracking import Track, track
@@ -347,16 +347,6 @@ class Inputs:
     weights: Path
     mocap: MocapFrames
     notes: list[str]
-
-
-def video_notes(info: VideoInfo) -> list[str]:
-    """What a run says of the video itself: frames that do not decode, timestamps off the frame rate."""
-    notes = []
-    if (note := info.count_note()) is not None:
-        notes.append(f"{note}; forecasting its first {info.n_frames} frames only")
-    if (note := info.timing_note()) is not None:
-        notes.append(note)
-    return notes
 
 
 def load_inputs(video: Path, opts: RunOptions, console: Console, model: ForecastModel | None = None) -> Inputs:

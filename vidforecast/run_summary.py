@@ -8,9 +8,13 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from vidforecast.errors import display_path
 from vidforecast.wording import count
+
+if TYPE_CHECKING:
+    from vidforecast.video import VideoInfo
 
 
 @dataclass
@@ -62,3 +66,13 @@ class ClipSummary:
             + (f"; wrote {written}" if written else "")
         )
         return out
+
+
+def video_notes(info: VideoInfo) -> list[str]:
+    """What a run says of the video itself: frames that do not decode, timestamps off the frame rate."""
+    notes = []
+    if (note := info.count_note()) is not None:
+        notes.append(f"{note}; forecasting its first {info.n_frames} frames only")
+    if (note := info.timing_note()) is not None:
+        notes.append(note)
+    return notes

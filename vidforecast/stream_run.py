@@ -144,7 +144,8 @@ def _live_source(video: Path, opts: RunOptions, console: Console) -> tuple[Video
     """Each frame's detections made as the frame is read (:class:`~vidforecast.inputs.live.LiveEstimator`);
     the notes ``stream`` prints of a folder's video, and "nobody was found" once the video has ended."""
     from vidforecast.inputs.live import LiveEstimator
-    from vidforecast.pipeline import _load_model, video_notes
+    from vidforecast.pipeline import _load_model
+    from vidforecast.run_summary import video_notes
 
     if opts.mocap_dir is not None:
         raise InputError(
