@@ -210,3 +210,20 @@ def test_stream_live_pushes_the_frames_that_do_not_decode_and_says_when_nobody_w
     writer.release()
     lines, err = live_lines(blank)
     assert lines == [] and f"nobody was found in {blank}" in " ".join(err.split())
+
+
+@pytest.mark.skipif(_no_estimator() is not None, reason=f"the CPU estimator cannot run: {_no_estimator()}")
+def test_bench_times_stream_live_frame_by_frame():
+    from rich.console import Console
+
+    from vidforecast.bench_stream import LIVE_PARTS, bench_live, live_table
+
+    b = bench_live(rounds=1)
+    assert b["frames"] == probe(SAMPLE).n_frames and set(b["ms"]) == set(LIVE_PARTS)
+    assert all(0 < b["ms"][p]["median"] <= b["ms"][p]["p90"] for p in LIVE_PARTS)
+    assert b["ms"]["estimate"]["median"] + b["ms"]["push"]["median"] <= b["ms"]["frame"]["p90"]
+    console = Console(record=True, width=300)
+    console.print(live_table(b))
+    assert "stream --live on walk_turn.mp4 (960x540, 30 fps: 33.3 ms a frame), 251 frames x 1" in " ".join(
+        console.export_text().split()
+    )

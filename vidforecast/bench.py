@@ -322,7 +322,7 @@ def bench_sections(weights=None) -> dict:
     from vidforecast.bench_batch import batch_engines_table, bench_batch_engines
     from vidforecast.bench_map import bench_map, map_table
     from vidforecast.bench_memory import bench_long_clip, long_clip_table
-    from vidforecast.bench_stream import bench_stream, stream_table
+    from vidforecast.bench_stream import bench_live, bench_stream, live_table, stream_table
     from vidforecast.inputs.blazepose import estimator_problem
 
     def batch_engines():
@@ -334,6 +334,7 @@ def bench_sections(weights=None) -> dict:
         "pipeline": (lambda: bench_pipeline(weights=weights), _pipeline_table),
         "estimator": (lambda: bench_estimator() if estimator_problem() is None else None, _estimator_table),
         "stream": (lambda: bench_stream(weights=weights), stream_table),
+        "live": (lambda: bench_live(weights) if estimator_problem() is None else None, live_table),
         "map": (lambda: bench_map(weights=weights), map_table),
         "batch_engines": (batch_engines, batch_engines_table),
         "long_clip": (bench_long_clip, long_clip_table),

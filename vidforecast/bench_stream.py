@@ -1,5 +1,7 @@
 """``vidforecast bench``'s stream figures: the causal engine's cost per frame, one thread, estimation excluded.
 
+:func:`bench_live` times ``stream --live`` on the sample, each frame read, estimated and pushed.
+
 One frame's cost is a :meth:`~vidforecast.stream.ForecastStream.push`: its detections in, every
 person's forecast out (tracking, causal depth, the 25 fps grid, one model call for all, back to the
 camera, the checks), JSON entries made. The people are the bundled sample's longest track, copied
@@ -20,7 +22,7 @@ from rich.table import Table
 from vidforecast.inputs.frankmocap import Detection, load_mocap
 from vidforecast.stream import ForecastStream
 from vidforecast.tracking import track
-from vidforecast.video import probe
+from vidforecast.video import probe, read_frames
 
 SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
 
@@ -99,4 +101,62 @@ def stream_table(result: dict) -> Table:
         table.add_column(f"{name} median / p90", justify="right")
     for n, by_backend in result["ms_per_frame"].items():
         table.add_row(n, *(f"{by_backend[b]['median']:.2f} / {by_backend[b]['p90']:.2f}" for b in ("torch", "onnx")))
+    return table
+
+
+LIVE_PARTS = ("read", "estimate", "push", "frame")
+
+
+def bench_live(weights: Path | None = None, sample: Path = SAMPLE, rounds: int = 2) -> dict:
+    """``stream --live`` frame by frame on the sample: ms to read, estimate (BlazePose, on all cores)
+    and push each frame (ONNX Runtime where installed, else torch), and the whole frame; medians and
+    p90 over ``rounds`` passes."""
+    from vidforecast.inputs.live import LiveEstimator
+    from vidforecast.onnx_model import available, cached_forecaster
+    from vidforecast.weights import DEFAULT_WEIGHTS, load_model
+
+    weights = weights or DEFAULT_WEIGHTS
+    model = cached_forecaster(weights) if available() else load_model(weights)
+    info = probe(sample)
+    ms: dict[str, list[float]] = {part: [] for part in LIVE_PARTS}
+    for _ in range(rounds):
+        estimator = LiveEstimator(info.width, info.height, str(sample))
+        stream = ForecastStream(model, info.fps, info.width, info.height)
+        frames = read_frames(sample)
+        for frame in range(info.n_frames):
+            t0 = time.perf_counter()
+            image = next(frames, None)
+            t1 = time.perf_counter()
+            if image is None:
+                break
+            detections = estimator(image, info.fps, frame)
+            t2 = time.perf_counter()
+            stream.push(detections, frame / info.fps, frame)
+            t3 = time.perf_counter()
+            for part, seconds in zip(LIVE_PARTS, (t1 - t0, t2 - t1, t3 - t2, t3 - t0)):
+                ms[part].append(seconds * 1000)
+    return {
+        "video": sample.name,
+        "fps": info.fps,
+        "size_px": [info.width, info.height],
+        "backend": "onnx" if available() else "torch",
+        "rounds": rounds,
+        "frames": len(ms["frame"]) // rounds,  # a pass's
+        "ms": {
+            part: {"median": round(float(np.median(v)), 2), "p90": round(float(np.percentile(v, 90)), 2)}
+            for part, v in ms.items()
+        },
+    }
+
+
+def live_table(result: dict) -> Table:
+    w, h = result["size_px"]
+    table = Table(
+        title=f"stream --live on {result['video']} ({w}x{h}, {result['fps']:g} fps: {1000 / result['fps']:.1f} ms a "
+        f"frame), {result['frames']} frames x {result['rounds']}, the engine on {result['backend']}: ms per frame"
+    )
+    for col in ("part", "median", "p90"):
+        table.add_column(col, justify="right")
+    for part in LIVE_PARTS:
+        table.add_row(part, f"{result['ms'][part]['median']:.1f}", f"{result['ms'][part]['p90']:.1f}")
     return table

@@ -310,6 +310,7 @@ def bench(
     update_card: bool = typer.Option(False, help="Write the figures into the weights' model card."),
     estimator: bool = typer.Option(True, help="Also time `estimate` on a generated 720p, 30 fps clip of one person."),
     stream: bool = typer.Option(True, help="Also time the stream engine per frame, 1, 2 and 4 people, one thread."),
+    live: bool = typer.Option(True, help="Also time `stream --live` per frame on the sample: read, estimate, push."),
     draw_map: bool = typer.Option(
         True, "--map/--no-map", help="Also time `run` on the sample with the map and without."
     ),
@@ -320,12 +321,13 @@ def bench(
 ) -> None:
     """Latency (batch 1, one thread and all threads) and batch-256 throughput of every configuration,
     the real-time factor of `run` with and without rendering, and of the CPU pose estimator; the stream
-    engine's cost per frame; the map's cost; the batch engines; `run`'s memory on long clips."""
+    engine's cost per frame, alone and with each frame estimated (`stream --live`); the map's cost; the
+    batch engines; `run`'s memory on long clips."""
     from vidforecast.bench import bench_all, bench_sections, print_bench_tables
 
     result = bench_all(repeats)
     print_bench_tables(result, tables_console())  # the configurations first: the pipeline timing takes a minute more
-    wanted = {"pipeline": pipeline, "estimator": estimator, "stream": stream, "map": draw_map}
+    wanted = {"pipeline": pipeline, "estimator": estimator, "stream": stream, "live": live, "map": draw_map}
     wanted |= {"batch_engines": batch_engines, "long_clip": long_clip}
     for name, (measure, table) in bench_sections(weights).items():
         if not wanted[name]:
