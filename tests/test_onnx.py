@@ -28,6 +28,7 @@ needs_ort = pytest.mark.skipif(
     not HAVE_ORT, reason='onnxruntime or onnx is not installed: pip install "vidforecast[onnx]"'
 )
 SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
+REPO_WEIGHTS = Path(__file__).resolve().parents[1] / "weights"
 TOL = 1e-4  # model outputs, torch vs ONNX Runtime
 TOL_M = 1e-3  # run's forecasts, metres
 
@@ -213,6 +214,10 @@ def test_export_model_writes_a_file_onnx_runtime_loads(tmp_path):
     r = CliRunner().invoke(app, ["export-model", "--onnx", str(tmp_path / "m.onnx")])
     assert r.exit_code == 0, r.output
     assert "observed (batch, 10, 75) float32 -> motion (batch, 35, 75)" in _one_line(r)
+    assert "wrote" in _one_line(r) and ": 2CH-TR small (P=75, N=10, T'=25)," in _one_line(r)
+    peer = REPO_WEIGHTS / "simlpe_smpl_trans.safetensors"
+    r = CliRunner().invoke(app, ["export-model", "--onnx", str(tmp_path / "p.onnx"), "--weights", str(peer)])
+    assert r.exit_code == 0 and ": siMLPe (P=75, N=10, T'=25), observed" in _one_line(r), r.output
     assert OnnxForecaster(tmp_path / "m.onnx").metadata["weights_sha256"] == sha256_of(DEFAULT_WEIGHTS)
 
 

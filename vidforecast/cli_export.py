@@ -43,8 +43,10 @@ def export_model(
     onnx: Path = typer.Option(..., "--onnx", help="The ONNX file to write (replaced if it exists)."),
     weights: Path | None = typer.Option(None, help="Weights file (default: the shipped weights)."),
 ) -> None:
-    """Write the 2CH-TR as ONNX for ONNX Runtime and other runtimes: batch axis dynamic, the model card's
-    essentials (configuration, weights sha256, training steps, input/output layout) in its metadata."""
+    """Write the forecaster (2CH-TR or the siMLPe peer) as ONNX for ONNX Runtime and other runtimes: batch
+    axis dynamic, the model card's essentials (configuration, weights sha256, training steps, input/output
+    layout) in its metadata."""
+    from vidforecast.model import ARCHITECTURE_NAMES, architecture_of
     from vidforecast.onnx_model import export_weights, layout
     from vidforecast.weights import DEFAULT_WEIGHTS
 
@@ -52,10 +54,12 @@ def export_model(
         model, meta = export_weights(weights or DEFAULT_WEIGHTS, onnx)
     except InputError as err:
         fail(str(err))  # 'pip install "vidforecast[onnx]"' is no rich markup tag
-    c, name = model.config, f" {meta['config_name']}" if meta["config_name"] else ""
+    c, arch = model.config, architecture_of(model.config)
+    name = f" {meta['config_name']}" if meta["config_name"] not in ("", arch) else ""  # siMLPe's config is its name
     (inp, inp_t), (out, out_t) = layout(c).items()
     console.print(
-        f"wrote {onnx}: 2CH-TR{name} (P={c.n_params}, N={c.n_observed}, T'={c.n_future}), "
+        f"wrote {onnx}: {ARCHITECTURE_NAMES[arch]}{name} (P={c.n_params}, N={c.n_observed}, "
+        f"T'={c.n_future}), "
         f"{inp} ({', '.join(map(str, inp_t['shape']))}) float32 -> {out} ({', '.join(map(str, out_t['shape']))}); "
         f"weights sha256 {meta['weights_sha256'][:12]}",
         highlight=False,
