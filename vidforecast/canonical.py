@@ -13,7 +13,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from vidforecast.torch_rotations import aa_to_quat, quat_to_aa, yaw_matrix, yaw_times_quat
+from vidforecast.torch_rotations import aa_to_quat, quat_to_aa, yaw_times_quat
 
 POSE_DIMS = 72
 FORWARD = (0.0, 0.0, 1.0)
@@ -21,10 +21,9 @@ FORWARD = (0.0, 0.0, 1.0)
 
 @dataclass
 class CanonicalFrame:
-    """Per-sequence transform: world = heading @ canonical + origin. heading (B,3,3), origin_m (B,3);
-    yaw (B,) the heading's angle about y (rad)."""
+    """Per-sequence transform: world = Ry(yaw) @ canonical + origin. origin_m (B, 3); yaw (B,) the
+    heading's angle about y (rad)."""
 
-    heading: Tensor
     origin_m: Tensor
     yaw: Tensor
 
@@ -47,7 +46,7 @@ def frame_at(x: Tensor, index: int) -> CanonicalFrame:
     w, qx, qy, qz = aa_to_quat(x[:, index, :3]).unbind(-1)
     # the body's forward R @ (0, 0, 1), from the quaternion: its x and z components
     yaw = torch.atan2(2 * (qx * qz + w * qy), 1 - 2 * (qx * qx + qy * qy))
-    return CanonicalFrame(yaw_matrix(yaw), x[:, index, POSE_DIMS : POSE_DIMS + 3].clone(), yaw)
+    return CanonicalFrame(x[:, index, POSE_DIMS : POSE_DIMS + 3].clone(), yaw)
 
 
 def _apply(x: Tensor, yaw: Tensor, shift_before: Tensor | None, shift_after: Tensor | None) -> Tensor:
@@ -62,7 +61,7 @@ def _apply(x: Tensor, yaw: Tensor, shift_before: Tensor | None, shift_after: Ten
         t = t - shift_before[:, None]
     c, s = torch.cos(yaw)[:, None], torch.sin(yaw)[:, None]
     tx, ty, tz = t.unbind(-1)
-    t = torch.stack([c * tx + s * tz, ty, c * tz - s * tx], dim=-1)  # yaw_matrix(yaw) @ t
+    t = torch.stack([c * tx + s * tz, ty, c * tz - s * tx], dim=-1)  # Ry(yaw) @ t
     if shift_after is not None:
         t = t + shift_after[:, None]
     return torch.cat([root, x[..., 3:POSE_DIMS], t, x[..., POSE_DIMS + 3 :]], dim=-1)

@@ -135,8 +135,8 @@ def world_step(model: ForecastModel, observed: Tensor) -> Tensor:
     :class:`WorldForecaster`'s graph, one call where these are dozens of tiny tensor operations) does."""
     if getattr(model, "takes_world", False):
         return model.world_forecast(observed)
-    frame = frame_at(observed, observed.shape[1] - 1)
-    return from_canonical(model(pad_observation(to_canonical(observed, frame), model.config.n_future)), frame)
+    prep = prepare(observed, model.config.n_future)
+    return from_canonical(model(prep.x), prep.frame)
 
 
 class WorldForecaster(nn.Module):

@@ -122,8 +122,12 @@ def stream_video(
                 lines += 1
         out.flush()
     if (note := unknown_persons(opts.persons, sorted(stream.detections))) is not None:
-        console.print(f"[yellow]note[/yellow] {note}", highlight=False)
+        _note(console, note)
     return lines
+
+
+def _note(console: Console, text: str) -> None:
+    console.print(f"[yellow]note[/yellow] {text}", highlight=False)
 
 
 Frames = Iterator[tuple[int, list[Detection]]]
@@ -135,7 +139,7 @@ def _folder_source(video: Path, opts: RunOptions, console: Console) -> tuple[Vid
 
     inputs = load_inputs(video, opts, console)
     for note in inputs.notes:
-        console.print(f"[yellow]note[/yellow] {note}", highlight=False)
+        _note(console, note)
     mocap = inputs.mocap
     return inputs.info, inputs.model, ((f, mocap.frames.get(f, [])) for f in range(inputs.info.n_frames))
 
@@ -155,7 +159,7 @@ def _live_source(video: Path, opts: RunOptions, console: Console) -> tuple[Video
     model, _ = _load_model(opts, None)
     estimator = LiveEstimator(info.width, info.height, str(video))
     for note in video_notes(info):
-        console.print(f"[yellow]note[/yellow] {note}", highlight=False)
+        _note(console, note)
 
     def frames() -> Frames:
         anyone, frame = False, -1
@@ -168,6 +172,6 @@ def _live_source(video: Path, opts: RunOptions, console: Console) -> tuple[Video
         for rest in range(frame + 1, info.n_frames):  # fewer decoded than probed: empty, as a folder's would be
             yield rest, []
         if not anyone:
-            console.print(f"[yellow]note[/yellow] nobody was found in {video}", highlight=False)
+            _note(console, f"nobody was found in {video}")
 
     return info, model, frames()

@@ -74,13 +74,6 @@ def yaw_times_quat(yaw: Tensor, q: Tensor) -> Tensor:
     return c * q + s * (q @ torch.tensor(_YAW_SINE_PART, dtype=q.dtype, device=q.device))
 
 
-def yaw_matrix(yaw: Tensor) -> Tensor:
-    """(...,) rotation angle about +y -> (..., 3, 3)."""
-    c, s = torch.cos(yaw), torch.sin(yaw)
-    zero, one = torch.zeros_like(yaw), torch.ones_like(yaw)
-    return torch.stack([c, zero, s, zero, one, zero, -s, zero, c], -1).reshape(yaw.shape + (3, 3))
-
-
 def rotation_angle(a: Tensor, b: Tensor) -> Tensor:
     """Angle (radians) of the rotation between (..., 3, 3) matrices a and b."""
     rel = a.transpose(-1, -2) @ b

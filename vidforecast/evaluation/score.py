@@ -193,12 +193,10 @@ def _by_motion(run: RunForecasts, truths: list[PersonRun | None]) -> dict:
     """The same scores for the forecasts of people who stood still in their observation (moved under
     ``STILL_PCT_BOX`` % of their box height) and for the rest: where a forecaster wins and loses."""
     out = {}
+    motion = [pelvis_motion_pct(p) for p in run.persons]
     for group in ("still", "moving"):
         # a forecast with too little seen (NaN) is in neither group
-        picks = [
-            pelvis_motion_pct(p) < STILL_PCT_BOX if group == "still" else pelvis_motion_pct(p) >= STILL_PCT_BOX
-            for p in run.persons
-        ]
+        picks = [m < STILL_PCT_BOX if group == "still" else m >= STILL_PCT_BOX for m in motion]
         pooled = _pooled_or_empty(
             [person_samples(p, run.forecast_fps, k, t) for p, k, t in zip(run.persons, picks, truths)]
         )

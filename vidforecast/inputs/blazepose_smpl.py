@@ -22,6 +22,7 @@ sees them: x right, y down, z away). From those:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -37,6 +38,9 @@ from vidforecast.inputs.frankmocap_writer import (
     person_from_params,
 )
 from vidforecast.rotations import aa_to_matrix, matrix_to_aa
+
+if TYPE_CHECKING:
+    from vidforecast.inputs.blazepose import PoseLandmarks
 
 # BlazePose GHUM's 33 landmarks, in order ("left" is the subject's left)
 LANDMARK_NAMES = (
@@ -92,6 +96,15 @@ class LandmarkBatch:
     image_px: np.ndarray
     visibility: np.ndarray
     world_m: np.ndarray
+
+    @classmethod
+    def of(cls, landmarks: list[PoseLandmarks]) -> LandmarkBatch:
+        """The estimator's per-person landmarks stacked."""
+        return cls(
+            image_px=np.stack([p.image_px for p in landmarks]),
+            visibility=np.stack([p.visibility for p in landmarks]),
+            world_m=np.stack([p.world_m for p in landmarks]),
+        )
 
     def __len__(self) -> int:
         return len(self.image_px)

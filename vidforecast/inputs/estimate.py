@@ -19,7 +19,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -69,12 +68,7 @@ def _write_chunk(
     """Convert one chunk's person-frames to SMPL and write a frame file per frame."""
     if not rows:
         return
-    batch = LandmarkBatch(
-        image_px=np.stack([r.image_px for _, r in rows]),
-        visibility=np.stack([r.visibility for _, r in rows]),
-        world_m=np.stack([r.world_m for _, r in rows]),
-    )
-    people = frankmocap_people(landmarks_to_smpl(batch, intr), intr)
+    people = frankmocap_people(landmarks_to_smpl(LandmarkBatch.of([r for _, r in rows]), intr), intr)
     by_frame: dict[int, list[dict]] = {}
     for (frame, _), person in zip(rows, people):
         by_frame.setdefault(frame, []).append(person)

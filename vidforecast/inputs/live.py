@@ -48,11 +48,6 @@ class LiveEstimator:
         people = self._estimator(frame_bgr, fps)
         if not people:
             return []
-        batch = LandmarkBatch(
-            image_px=np.stack([p.image_px for p in people]),
-            visibility=np.stack([p.visibility for p in people]),
-            world_m=np.stack([p.world_m for p in people]),
-        )
-        persons = frankmocap_people(landmarks_to_smpl(batch, self.intr), self.intr)
+        persons = frankmocap_people(landmarks_to_smpl(LandmarkBatch.of(people), self.intr), self.intr)
         where = f"{self.source}#frame={frame}"
         return frame_contents(Path(where), frame_data(persons, where, placeholders=False))[1]

@@ -16,6 +16,7 @@ not cost a long video its other forecasts, and the note says which frames lost t
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 from dataclasses import replace
@@ -274,8 +275,6 @@ def write_forecasts(
     document as Python lists would take several times the memory of its arrays (about 0.2 MB per
     forecast), so no more than one entry is ever held. Checked like :func:`document` first.
     ``atomic=False``: ``path`` is already a temporary file of the caller's (``run``'s), written as it is."""
-    import contextlib
-
     from vidforecast.io_utils import atomic_path
 
     _check_persons(persons, video["width"], video["height"])
