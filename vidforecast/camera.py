@@ -197,14 +197,18 @@ def reprojection_error_px(joints_cam, joints_img, intr: Intrinsics) -> float:
     return float(np.linalg.norm(uv - joints_img[img_idx, :2], axis=-1).mean())
 
 
-def _windows(t: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
-    return (np.searchsorted(t, t - half - 1e-9, side="left"), np.searchsorted(t, t + half + 1e-9, side="right"))
+def _windows(t: np.ndarray, half: float, at: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """[lo, hi) of the samples within +-half of each time ``at`` (default: every sample's own)."""
+    at = t if at is None else at
+    return (np.searchsorted(t, at - half - 1e-9, side="left"), np.searchsorted(t, at + half + 1e-9, side="right"))
 
 
 _SHORT = 64  # up to this many samples, every window's median in one call (a K x K table)
 
 
 def _window_median(t: np.ndarray, x: np.ndarray, half: float) -> np.ndarray:
+    if len(t) and t[-1] - t[0] <= half + 0.5e-9:  # every window holds every sample (_windows' 1e-9 slack)
+        return np.full(len(t), np.median(x))
     lo, hi = _windows(t, half)
     if len(t) <= _SHORT:  # the stream engine's past-only windows, one per frame: no loop per sample
         k = np.arange(len(t))
@@ -219,23 +223,23 @@ def _local_linear(
     t: np.ndarray, x: np.ndarray, use: np.ndarray, half: float, sigma: float, only_last: bool = False
 ) -> np.ndarray:
     """Gaussian-weighted local line through the ``use`` samples within +-half, read at each t (or the last)."""
-    lo, hi = _windows(t, half)
     out = np.full(x.shape, np.nan)
-    for i in range(max(len(t) - 1, 0) if only_last else 0, len(t)):
-        a, b = lo[i], hi[i]
+    rows = np.arange(max(len(t) - 1, 0) if only_last else 0, len(t))
+    lo, hi = _windows(t, half, t[rows])
+    for i, a, b in zip(rows.tolist(), lo.tolist(), hi.tolist()):
         keep = use[a:b]
         dt, xi = t[a:b][keep] - t[i], x[a:b][keep]
         if dt.size == 0:
             continue
         w = np.exp(-0.5 * (dt / sigma) ** 2)
-        mean_dt = np.sum(w * dt) / np.sum(w)
-        var = np.sum(w * (dt - mean_dt) ** 2)
-        mean_x = np.sum(w * xi) / np.sum(w)
-        if dt.size < 2 or var <= 1e-12 * sigma**2 * np.sum(w):
+        sum_w = w.sum()
+        mean_dt, mean_x = (w @ dt) / sum_w, (w @ xi) / sum_w
+        centred = dt - mean_dt
+        var = w @ (centred * centred)
+        if dt.size < 2 or var <= 1e-12 * sigma**2 * sum_w:
             out[i] = mean_x
         else:
-            slope = np.sum(w * (dt - mean_dt) * (xi - mean_x)) / var
-            out[i] = mean_x - slope * mean_dt
+            out[i] = mean_x - ((w * centred) @ (xi - mean_x)) / var * mean_dt
     return out
 
 

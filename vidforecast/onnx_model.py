@@ -27,6 +27,7 @@ from dataclasses import asdict
 from pathlib import Path
 from types import ModuleType
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -193,7 +194,8 @@ class OnnxForecaster:
     """An exported 2CH-TR in ONNX Runtime, behind what :mod:`vidforecast.forecast` uses of a model:
     ``f.config`` (its :class:`ModelConfig`), and for an SMPL model (``f.takes_world``) the whole step,
     ``f.world_forecast(observed)`` (:func:`~vidforecast.forecast.world_step`), else the model itself,
-    ``f(x)`` ((B, T, P) -> (B, T, P)). Run in float32; outputs in the input's dtype, on its device.
+    ``f(x)`` ((B, T, P) -> (B, T, P)). Run in float32; outputs in the input's dtype, on its device
+    (numpy arrays in, numpy arrays out: the stream engine's windows skip torch's conversions).
 
     ``threads``: ONNX Runtime's intra-op threads (default: torch's, so both backends use the same
     cores). Inter-op threads are 1: the graph is one chain, run sequentially. Idle pool threads do not
@@ -231,10 +233,13 @@ class OnnxForecaster:
             raise ValueError(f"{self.path} holds the model alone (not SMPL motion): call it on padded input")
         return self._run(observed, self.config.n_observed, "observed", WORLD_INPUT, WORLD_OUTPUT)
 
-    def _run(self, x: Tensor, n_frames: int, what: str, input_name: str, output_name: str) -> Tensor:
+    def _run(self, x: Tensor | np.ndarray, n_frames: int, what: str, input_name: str, output_name: str):
         c = self.config
-        if x.dim() != 3 or tuple(x.shape[1:]) != (n_frames, c.n_params):
+        if x.ndim != 3 or tuple(x.shape[1:]) != (n_frames, c.n_params):
             raise ValueError(f"expected (B, {n_frames}, {c.n_params}) {what} input, got {tuple(x.shape)}")
+        if isinstance(x, np.ndarray):  # the stream engine's windows: numpy in and out, no torch conversions
+            (out,) = self.session.run([output_name], {input_name: np.ascontiguousarray(x, np.float32)})
+            return out.astype(x.dtype, copy=False)
         arr = x.detach().to("cpu", torch.float32).contiguous().numpy()
         (out,) = self.session.run([output_name], {input_name: arr})
         return torch.from_numpy(out).to(device=x.device, dtype=x.dtype)  # as torch keeps it (float32 inside)

@@ -46,33 +46,48 @@ def quat_to_aa(q: np.ndarray) -> np.ndarray:
     )
 
 
+def _hamilton_table() -> np.ndarray:
+    """(16, 4) T with ``quat_mul(a, b) == (a[:, None] * b[None, :]).reshape(16) @ T``: each product
+    term a_i b_j lands in one component of the result, with a sign."""
+    table = np.zeros((4, 4, 4))
+    for i, j, k, sign in [
+        (0, 0, 0, 1), (1, 1, 0, -1), (2, 2, 0, -1), (3, 3, 0, -1),
+        (0, 1, 1, 1), (1, 0, 1, 1), (2, 3, 1, 1), (3, 2, 1, -1),
+        (0, 2, 2, 1), (1, 3, 2, -1), (2, 0, 2, 1), (3, 1, 2, 1),
+        (0, 3, 3, 1), (1, 2, 3, 1), (2, 1, 3, -1), (3, 0, 3, 1),
+    ]:  # fmt: skip
+        table[i, j, k] = sign
+    return table.reshape(16, 4)
+
+
+_HAMILTON = _hamilton_table()
+
+
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product a * b of (..., 4) quaternions (w, x, y, z): the rotation b, then a."""
-    aw, ax, ay, az = np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
-    bw, bx, by, bz = np.moveaxis(np.asarray(b, dtype=np.float64), -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
+    """Hamilton product a * b of (..., 4) quaternions (w, x, y, z): the rotation b, then a (every
+    product of their components, then one table product: three array operations, not thirty)."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    outer = a[..., :, None] * b[..., None, :]
+    return outer.reshape(outer.shape[:-2] + (16,)) @ _HAMILTON
 
 
 @lru_cache(maxsize=64)
-def _fixed_rotation_aa(matrix_bytes: bytes) -> np.ndarray:
-    aa = matrix_to_aa(np.frombuffer(matrix_bytes, dtype=np.float64).reshape(3, 3))
-    aa.setflags(write=False)  # shared by every caller of the cache
-    return aa
+def _fixed_rotation_product(matrix_bytes: bytes) -> np.ndarray:
+    """(4, 4) M with ``q @ M == quat_mul(q_R, q)`` for the matrix's quaternion q_R: the Hamilton
+    product by a fixed left factor is linear in the right one."""
+    qw, qx, qy, qz = aa_to_quat(matrix_to_aa(np.frombuffer(matrix_bytes, dtype=np.float64).reshape(3, 3)))
+    left = np.array([[qw, -qx, -qy, -qz], [qx, qw, -qz, qy], [qy, qz, qw, -qx], [qz, -qy, qx, qw]])
+    product = np.ascontiguousarray(left.T)
+    product.setflags(write=False)  # shared by every caller of the cache
+    return product
 
 
 def rotate_by_matrix(rot: np.ndarray, aa: np.ndarray) -> np.ndarray:
-    """``R @ R(aa)`` as axis-angle for one fixed rotation matrix ``rot`` (3, 3) and aa (..., 3): the
-    matrix's axis-angle is remembered (a camera's turn is the same on every frame of a clip)."""
-    rot_aa = _fixed_rotation_aa(np.ascontiguousarray(rot, dtype=np.float64).tobytes())
-    return rotate_aa(rot_aa, aa)
+    """``R @ R(aa)`` as axis-angle for one fixed rotation matrix ``rot`` (3, 3) and aa (..., 3), the
+    result's angle in [0, pi]: the matrix's quaternion product is remembered (a camera's turn is the
+    same on every frame of a clip), so each call is one product of the aa's quaternions by it."""
+    product = _fixed_rotation_product(np.ascontiguousarray(rot, dtype=np.float64).tobytes())
+    return quat_to_aa(aa_to_quat(aa) @ product)
 
 
 def rotate_aa(rot_aa: np.ndarray, aa: np.ndarray) -> np.ndarray:
@@ -80,6 +95,9 @@ def rotate_aa(rot_aa: np.ndarray, aa: np.ndarray) -> np.ndarray:
     broadcast; the result's angle in [0, pi]. As quaternions: a few array operations where a round
     trip through matrices costs a scipy conversion each way (the stream engine's per-frame budget)."""
     return quat_to_aa(quat_mul(aa_to_quat(rot_aa), aa_to_quat(aa)))
+
+
+KEY_EPS = 1e-12  # slerp_aa's weights this close to 0 or 1 give the key rotation itself
 
 
 def slerp_aa(aa_from: np.ndarray, aa_to: np.ndarray, weight: np.ndarray) -> np.ndarray:
@@ -90,12 +108,35 @@ def slerp_aa(aa_from: np.ndarray, aa_to: np.ndarray, weight: np.ndarray) -> np.n
     a, b = np.asarray(aa_from, dtype=np.float64), np.asarray(aa_to, dtype=np.float64)
     w = np.asarray(weight, dtype=np.float64)
     shape = np.broadcast_shapes(a.shape, b.shape, w.shape + (3,))
+    # a weight within KEY_EPS of 0 or 1 is on a key: the key itself, not its round trip through quaternions
+    at_b, at_a = w >= 1.0 - KEY_EPS, w <= KEY_EPS
+    key = (at_a | at_b)[..., None]
+    if key.all():  # every weight on a key (a video at the grid's own rate): nothing to interpolate
+        return _key_aa(np.broadcast_to(np.where(at_b[..., None], b, a), shape))
     q0, q1 = aa_to_quat(np.broadcast_to(a, shape)), aa_to_quat(np.broadcast_to(b, shape))
     w = np.broadcast_to(w[..., None], shape[:-1] + (1,))
-    # the relative rotation q0^-1 q1 as an axis-angle of at most pi (the shortest path), scaled by w
-    q0_inv = q0 * np.array([1.0, -1.0, -1.0, -1.0])
-    step = aa_to_quat(quat_to_aa(quat_mul(q0_inv, q1)) * w)
-    return quat_to_aa(quat_mul(q0, step))
+    # q1 on q0's side of the sphere (the shortest path), then the arc between them: its angle from
+    # the chord and its complement (atan2, accurate where the two are close, unlike arccos of a dot)
+    q1 = np.where(np.einsum("...i,...i->...", q0, q1)[..., None] < 0, -q1, q1)
+    arc = 2.0 * np.arctan2(np.linalg.norm(q1 - q0, axis=-1), np.linalg.norm(q1 + q0, axis=-1))[..., None]
+    sin_arc = np.sin(arc)
+    close = sin_arc < 1e-9  # the same rotation: the line between them is the arc
+    safe = np.where(close, 1.0, sin_arc)
+    k0 = np.where(close, 1.0 - w, np.sin((1.0 - w) * arc) / safe)
+    k1 = np.where(close, w, np.sin(w * arc) / safe)
+    q = k0 * q0 + k1 * q1
+    out = quat_to_aa(q / np.linalg.norm(q, axis=-1, keepdims=True))
+    if key.any():  # the keys as the shortcut above gives them, whatever else shares the call
+        out = np.where(key, _key_aa(np.broadcast_to(np.where(at_b[..., None], b, a), shape)), out)
+    return out
+
+
+def _key_aa(aa: np.ndarray) -> np.ndarray:
+    """A key rotation as slerp returns it: itself, its angle brought into [0, pi] where beyond."""
+    angle = np.sqrt(np.einsum("...i,...i->...", aa, aa))
+    if (angle <= np.pi).all():
+        return np.array(aa)
+    return np.where((angle <= np.pi)[..., None], aa, quat_to_aa(aa_to_quat(aa)))
 
 
 def axis_rotation(axis: str, angle_rad: float | np.ndarray) -> np.ndarray:

@@ -147,22 +147,35 @@ def _depth_levels(parents: np.ndarray) -> list[np.ndarray]:
 _LEVELS = _depth_levels(PARENTS)  # 8 levels for SMPL's 23 non-root joints
 
 
+def _chains(parents: np.ndarray) -> np.ndarray:
+    """(J, J) 0/1: row j marks the bones (named by their child joint) on the way from the root to j."""
+    chains = np.zeros((len(parents), len(parents)))
+    for j in range(1, len(parents)):
+        chains[j] = chains[parents[j]]
+        chains[j, j] = 1.0
+    return chains
+
+
+_CHAINS = _chains(PARENTS)
+_BONES_M = REST_JOINTS_M - REST_JOINTS_M[PARENTS.clip(0)]  # each joint's offset from its parent at rest
+# Only a joint's parents' global rotations place it: the deepest level's own (the hands') are never used.
+_TURNED_LEVELS = [level for level in _LEVELS if np.isin(level, PARENTS).any()]
+
+
 def forward_kinematics_np(pose_aa: np.ndarray, translation_m: np.ndarray | None = None) -> np.ndarray:
     """Numpy form of :func:`forward_kinematics` (mean shape): (..., 72) [+ (..., 3)] -> (..., 24, 3)
-    joint positions in metres. The same chain walked in numpy, a tree level at a time: on the few
-    poses of one forecast a torch call per joint costs more than the arithmetic (the stream
-    engine's per-frame budget)."""
+    joint positions in metres. The global rotations a tree level at a time, then every bone turned
+    by its parent's and summed along each joint's chain in two batched products: on the few poses
+    of one forecast a torch call per joint costs more than the arithmetic (the stream engine's
+    per-frame budget)."""
     pose = np.asarray(pose_aa, dtype=np.float64)
     batch_shape = pose.shape[:-1]
     rot = Rotation.from_rotvec(pose.reshape(-1, 3)).as_matrix().reshape(-1, N_JOINTS, 3, 3)
-    offsets = REST_JOINTS_M - REST_JOINTS_M[PARENTS.clip(0)]
-    glob = np.empty_like(rot)
-    joints = np.empty(rot.shape[:2] + (3,))
-    glob[:, 0], joints[:, 0] = rot[:, 0], 0.0
-    for level in _LEVELS:
-        parent_rot = glob[:, PARENTS[level]]
-        glob[:, level] = parent_rot @ rot[:, level]
-        joints[:, level] = joints[:, PARENTS[level]] + (parent_rot @ offsets[level][..., None])[..., 0]
+    glob = rot.copy()  # the root's global rotation is its own; the levels below are turned in order
+    for level in _TURNED_LEVELS:
+        glob[:, level] = glob[:, PARENTS[level]] @ rot[:, level]
+    bones = np.einsum("nkab,kb->nka", glob[:, PARENTS[1:]], _BONES_M[1:])
+    joints = np.einsum("jk,nka->nja", _CHAINS[:, 1:], bones)
     if translation_m is not None:
         joints = joints + np.asarray(translation_m, dtype=np.float64).reshape(-1, 1, 3)
     return joints.reshape(batch_shape + (N_JOINTS, 3))

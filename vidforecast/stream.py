@@ -149,7 +149,8 @@ class ForecastStream:
         return self.model.config.n_observed
 
     def _forecast(self, due: list[tuple[OnlineTrack, Window]], frame: int) -> None:
-        """One model call for every window that changed; each person's forecast kept, or dropped with a note."""
+        """One model call for every window that changed, the gate and the checks on all of them at
+        once; each person's forecast kept, or dropped with a note."""
         for person, w in due:
             person.last_window, person.last_forecast = w, None
         if not due:
@@ -158,52 +159,67 @@ class ForecastStream:
         pose_w, trans_w = camera_to_world(
             np.stack([w.pose_aa for _, w in due]), np.stack([w.translation_m for _, w in due]), r_cw
         )
-        motion = torch.from_numpy(np.concatenate([pose_w, trans_w], axis=-1)).float()
         observed = np.stack([w.observed for _, w in due])
-        missing = torch.from_numpy(~observed)[..., None].expand(-1, -1, c.n_params)
-        fut, obs = predict(self.model, motion, missing, "model")
-        n = c.n_observed  # one conversion for observation and forecast: its cost is per call, not per frame
-        both = to_camera(torch.cat([obs, fut], dim=1).double().numpy(), self.intr, r_cw)
-        arrays = [a[:, :n] for a in both] + [a[:, n:] for a in both]
-        for k, (person, w) in enumerate(due):
-            p = _one_forecast(person, w, frame, observed[k], [a[k : k + 1] for a in arrays], c.n_future)
-            if self.gate is not None:
-                p = hold_still(p, self.gate, self.intr)
-            reasons = [why for why, bad in refusals(p, self.intr.width, self.intr.height).items() if bad[0]]
+        motion = _world_step(self.model, np.concatenate([pose_w, trans_w], axis=-1).astype(np.float32), observed)
+        arrays = to_camera(motion.astype(np.float64), self.intr, r_cw)  # observation and forecast in one go
+        p = _forecasts([w for _, w in due], frame, observed, arrays, c.n_observed)
+        if self.gate is not None:
+            p = hold_still(p, self.gate, self.intr)
+        refused = refusals(p, self.intr.width, self.intr.height)
+        for k, (person, _) in enumerate(due):
+            reasons = [why for why, bad in refused.items() if bad[k]]
             if reasons:
                 self.dropped.setdefault(reasons[0], []).append(frame)
                 continue
             if person.person_id is None:
                 person.person_id, self._next_id = self._next_id, self._next_id + 1
                 self.detections[person.person_id] = person.n_detections
-            p.person_id = person.person_id
-            person.last_forecast = p
+            person.last_forecast = _row(p, k, person.person_id)
 
 
-def _one_forecast(
-    person: OnlineTrack, w: Window, frame: int, observed: np.ndarray, arrays: list[np.ndarray], n_future: int
+def _world_step(model: ForecastModel, motion: np.ndarray, observed: np.ndarray) -> np.ndarray:
+    """(K, N, 75) world-frame windows, (K, N) observed -> (K, N + T', 75): the recovered observation,
+    then the forecast. A backend that runs the whole step (ONNX Runtime) is called on the arrays
+    themselves where nothing is missing (the usual frame), sparing torch's conversions."""
+    if observed.all() and getattr(model, "takes_world", False):
+        return np.concatenate([motion, model.world_forecast(motion)[:, observed.shape[1] :]], axis=1)
+    missing = torch.from_numpy(~observed)[..., None].expand(-1, -1, model.config.n_params)
+    fut, obs = predict(model, torch.from_numpy(motion), missing, "model")
+    return torch.cat([obs, fut], dim=1).numpy()
+
+
+def _forecasts(
+    windows: list[Window], frame: int, observed: np.ndarray, arrays: tuple[np.ndarray, ...], n_obs: int
 ) -> PersonForecasts:
-    """A K = 1 :class:`PersonForecasts` from a window's camera-frame observation and forecast."""
-    obs_pose, obs_trans, obs_joints, obs_px, pose, trans, joints, px = arrays
-    n_obs = len(observed)
+    """The K windows' forecasts shown at ``frame`` as one :class:`PersonForecasts` (the gate and the
+    checks run on all at once): ``arrays``, :func:`to_camera`'s, observation then forecast in time."""
+    steps = np.array([w.step for w in windows])
+    pose, trans, joints, px = arrays
+    n_future = pose.shape[1] - n_obs
     return PersonForecasts(
-        person_id=-1 if person.person_id is None else person.person_id,
-        frames=np.array([frame]),
-        frame_forecast=np.array([0]),
-        steps=np.array([w.step]),
-        time_s=np.array([w.step / FPS]),
-        observed_time_s=((w.step + np.arange(1 - n_obs, 1)) / FPS)[None],
-        observed_pose_aa=obs_pose,
-        observed_translation_m=obs_trans,
-        observed_filled=~observed[None],
-        observed_joints_m=obs_joints,
-        observed_joints_px=obs_px,
-        forecast_time_s=((w.step + np.arange(1, n_future + 1)) / FPS)[None],
-        pose_aa=pose,
-        translation_m=trans,
-        joints_m=joints,
-        joints_px=px,
+        person_id=-1,
+        frames=np.full(len(windows), frame),
+        frame_forecast=np.arange(len(windows)),
+        steps=steps,
+        time_s=steps / FPS,
+        observed_time_s=(steps[:, None] + np.arange(1 - n_obs, 1)) / FPS,
+        observed_pose_aa=pose[:, :n_obs],
+        observed_translation_m=trans[:, :n_obs],
+        observed_filled=~observed,
+        observed_joints_m=joints[:, :n_obs],
+        observed_joints_px=px[:, :n_obs],
+        forecast_time_s=(steps[:, None] + np.arange(1, n_future + 1)) / FPS,
+        pose_aa=pose[:, n_obs:],
+        translation_m=trans[:, n_obs:],
+        joints_m=joints[:, n_obs:],
+        joints_px=px[:, n_obs:],
     )
+
+
+def _row(p: PersonForecasts, k: int, person_id: int) -> PersonForecasts:
+    """Forecast ``k`` of ``p`` as a K = 1 :class:`PersonForecasts` of person ``person_id``."""
+    rows = {name: getattr(p, name)[k : k + 1] for name in p.PER_FORECAST}
+    return replace(p, person_id=person_id, frames=p.frames[k : k + 1], frame_forecast=np.array([0]), **rows)
 
 
 def _shown_at(p: PersonForecasts, frame: int) -> PersonForecasts:
