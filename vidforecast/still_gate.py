@@ -127,6 +127,8 @@ def hold_still(p: PersonForecasts, gate: StillGate, intr: Intrinsics) -> PersonF
     are most of a run's memory, and a copy of them doubled its peak)."""
     w = model_weight(p.observed_joints_px, gate, p.observed_filled)
     still, part = w <= 0.0, (w > 0.0) & (w < 1.0)
+    if not (still.any() or part.any()):  # every forecast the model's as made (people moving)
+        return p
     last = seen_ends(p.observed_filled)[1]
     held = np.flatnonzero(still)
     for name in NAMES:

@@ -119,7 +119,9 @@ class ForecastStream:
         self._people = {k: p for k, p in self._people.items() if k in open_orders}
         geometry = detection_geometry(list(detections), self.intr)  # every detection's in one go
         for k, (tr, det) in enumerate(zip(joined, detections)):
-            person = self._people.setdefault(tr.order, OnlineTrack(self.intr, self.n_observed, self.depth_window_s))
+            person = self._people.get(tr.order)
+            if person is None:
+                person = self._people[tr.order] = OnlineTrack(self.intr, self.n_observed, self.depth_window_s)
             person.add(time_s, det, geometry.row(k))
             self.up.add(person.last_sample[1])
             if person.person_id is not None:

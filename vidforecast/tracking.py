@@ -121,8 +121,10 @@ class _Open:
         if len(f) < 2:
             return boxes[-1].copy()
         fm = f.mean()
-        slope = ((f - fm)[:, None] * (boxes[:, :2] - boxes[:, :2].mean(0))).sum(0) / ((f - fm) ** 2).sum()
-        return np.r_[boxes[:, :2].mean(0) + slope * (frame - fm), boxes[-1, 2:]]
+        d, centres = f - fm, boxes[:, :2]
+        mean_centre = centres.mean(0)
+        slope = (d[:, None] * (centres - mean_centre)).sum(0) / (d * d).sum()
+        return np.concatenate([mean_centre + slope * (frame - fm), boxes[-1, 2:]])
 
 
 def _box(det: Detection) -> np.ndarray:
