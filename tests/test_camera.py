@@ -238,3 +238,35 @@ def test_smooth_scale():
     clean = cm.smooth_scale(s_true[keep], t[keep], 0.3)
     np.testing.assert_allclose(1 / clean, depth[keep], rtol=1e-9)
     assert np.isnan(cm.smooth_scale(np.array([np.nan, -1.0]), np.array([0.0, 0.04]))).all()
+
+
+def _past_only(s: np.ndarray, t: np.ndarray, window_s: float, slope_t: float) -> np.ndarray:
+    """Each sample's depth as the stream engine reads it: the samples up to it, the last one's value."""
+    return np.array(
+        [
+            1
+            / cm.smooth_scale(
+                s[max(0, i - 40) : i + 1], t[max(0, i - 40) : i + 1], window_s, only_last=True, slope_t=slope_t
+            )[-1]
+            for i in range(10, len(t))
+        ]
+    )
+
+
+def test_a_past_only_lines_slope_within_noise_is_shrunk_and_a_clear_one_kept():
+    rng = np.random.default_rng(1)
+    t = np.arange(120) / 7.2  # the CC BY clip's frame rate
+    noise = 1 + rng.normal(0, 0.03, t.size)
+    still = _past_only((1 / 4.0) * noise, t, 3.2, 0.0), _past_only((1 / 4.0) * noise, t, 3.2, 2.0)
+    # a still person: the plain line read at its end wobbles with each new sample; shrunk, much less
+    assert np.abs(still[1] - 4.0).mean() < 0.7 * np.abs(still[0] - 4.0).mean()
+    assert np.median(np.abs(np.diff(still[1]))) < 0.7 * np.median(np.abs(np.diff(still[0])))
+    # walking away at 1 m/s from 2 m: the slope is clear and kept, so the depth does not trail behind
+    t = t[:45]
+    depth = 2.0 + 1.0 * t
+    walking = _past_only((1 / depth) * noise[:45], t, 3.2, 2.0)
+    assert np.abs(walking - depth[10:]).mean() < 0.2
+    assert abs(np.mean(walking - depth[10:])) < 0.15  # the mean of the last 1.6 s would trail by 0.76 m
+    # a clean line is kept whole
+    clean = 1 / cm.smooth_scale(1 / depth[:30], t[:30], 3.2, only_last=True, slope_t=2.0)[-1]
+    assert clean == pytest.approx(depth[29], rel=1e-9)

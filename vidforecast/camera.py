@@ -219,10 +219,31 @@ def _window_median(t: np.ndarray, x: np.ndarray, half: float) -> np.ndarray:
     return np.array([np.median(x[a:b]) for a, b in zip(lo, hi)])
 
 
+def _slope_shrinkage(
+    slope: float, w: np.ndarray, centred: np.ndarray, dev: np.ndarray, var: float, slope_t: float
+) -> float:
+    """max(0, 1 - (slope_t / t)^2) for a weighted least-squares line's slope, t = slope / its standard
+    error (n - 2 degrees of freedom): a slope within noise of zero goes, a clear one stays (a smooth
+    positive-part shrinkage, so a person starting to walk does not jump from one reading to the other)."""
+    resid = dev - slope * centred
+    se2 = (w @ (resid * resid)) / (len(w) - 2) / var
+    if slope == 0.0:
+        return 0.0
+    t2 = slope * slope / se2 if se2 > 0 else np.inf
+    return max(0.0, 1.0 - slope_t**2 / t2)
+
+
 def _local_linear(
-    t: np.ndarray, x: np.ndarray, use: np.ndarray, half: float, sigma: float, only_last: bool = False
+    t: np.ndarray,
+    x: np.ndarray,
+    use: np.ndarray,
+    half: float,
+    sigma: float,
+    only_last: bool = False,
+    slope_t: float = 0.0,
 ) -> np.ndarray:
-    """Gaussian-weighted local line through the ``use`` samples within +-half, read at each t (or the last)."""
+    """Gaussian-weighted local line through the ``use`` samples within +-half, read at each t (or the
+    last); its slope shrunk by :func:`_slope_shrinkage` where ``slope_t`` > 0."""
     out = np.full(x.shape, np.nan)
     rows = np.arange(max(len(t) - 1, 0) if only_last else 0, len(t))
     lo, hi = _windows(t, half, t[rows])
@@ -239,11 +260,16 @@ def _local_linear(
         if dt.size < 2 or var <= 1e-12 * sigma**2 * sum_w:
             out[i] = mean_x
         else:
-            out[i] = mean_x - ((w * centred) @ (xi - mean_x)) / var * mean_dt
+            slope = ((w * centred) @ (xi - mean_x)) / var
+            if slope_t > 0 and dt.size > 2:
+                slope *= _slope_shrinkage(slope, w, centred, xi - mean_x, var, slope_t)
+            out[i] = mean_x - slope * mean_dt
     return out
 
 
-def smooth_scale(s, times_s, window_s: float = 0.3, outlier_rel: float = 0.05, only_last: bool = False) -> np.ndarray:
+def smooth_scale(
+    s, times_s, window_s: float = 0.3, outlier_rel: float = 0.05, only_last: bool = False, slope_t: float = 0.0
+) -> np.ndarray:
     """Robust temporal smoothing of the weak-perspective scale s (one track).
 
     Depth is proportional to 1/s, so 1/s is smoothed, on the sample times (frames missing from
@@ -262,7 +288,10 @@ def smooth_scale(s, times_s, window_s: float = 0.3, outlier_rel: float = 0.05, o
     shape); all NaN if no entry is valid.
 
     ``only_last``: only the last sample's value is wanted (the stream engine, which smooths over
-    the past): the others are then returned equal to it.
+    the past): the others are then returned equal to it. ``slope_t`` > 0: each local line's slope is
+    shrunk toward zero by its significance, by max(0, 1 - (slope_t / t)^2) for its t statistic, so
+    that a line read at the end of its window (the stream's) does not extrapolate the noise of a
+    depth that is not changing; 0 (the default): the plain line.
 
     Depth is 2 f / (s b), so where the crop side b changes from frame to frame (detector jitter,
     which s then partly undoes) smooth the product s * b (pixels per metre) instead and divide
@@ -285,7 +314,7 @@ def smooth_scale(s, times_s, window_s: float = 0.3, outlier_rel: float = 0.05, o
         resid = np.abs(inv - ref)
         sigma = _MAD_TO_SIGMA * np.median(resid)
         inlier = (resid <= _OUTLIER_SIGMAS * sigma) | (resid <= outlier_rel * np.abs(ref))
-        smooth = _local_linear(tv, inv, inlier, half, window_s / 4.0, only_last and valid[-1])
+        smooth = _local_linear(tv, inv, inlier, half, window_s / 4.0, only_last and valid[-1], slope_t)
         ok = np.isfinite(smooth)
         if ok.any():
             tv, inv = tv[ok], smooth[ok]

@@ -4,7 +4,11 @@ Each detection becomes a camera-frame sample at once (:func:`~vidforecast.trajec
 its depth smoothed over the past :data:`DEPTH_WINDOW_S` only: the offline run's smoother fits a
 local line through the samples around a time, this one through the samples before it and the new
 one, read at the new one (the same :func:`~vidforecast.camera.smooth_scale`, given only the past,
-on a window twice as long so that its past half is ``depth_window_s``). A sample is never revised.
+on a window twice as long so that its past half is ``depth_window_s``). Read at the end of its
+samples, a line's slope carries their noise into the depth (a still person's depth wobbles as
+each new sample tilts it), so its slope is shrunk by its significance (:data:`DEPTH_SLOPE_T`): a
+slope within noise of zero goes, that of a person walking toward the camera stays. A sample is
+never revised.
 
 The 25 fps grid grows as samples arrive: the grid times between the previous sample and the new
 one are interpolated between the two (slerp, linear), exactly as the offline resampling
@@ -34,6 +38,14 @@ EPS_S = 1e-9  # resample_to's slack on sample times
 # observations): 2D joints 10.2 / 8.1 / 7.6 % of the box on the sample and 2.53 / 2.44 / 2.20 on
 # the clip with 0.3 / 0.8 / 1.6 s, against 7.8 and 2.34 offline.
 DEPTH_WINDOW_S = 1.6
+# The depth line's slope is shrunk by max(0, 1 - (2 / t)^2) for its t statistic (camera.smooth_scale's
+# slope_t): 2, the usual two standard errors, not a value fitted to a clip. Measured at 1.0 s with
+# `run --online` scored against the offline run's observations (pelvis 3D m, 2D % of the box), the
+# plain line (0) against 1 / 2 / 3: the CC BY clip's pelvis 0.0599 against 0.0574 / 0.0528 / 0.0520
+# (offline 0.0537), its 2D 1.69 throughout; the sample's pelvis 0.215 against 0.201 / 0.185 / 0.190,
+# its 2D 7.65 against 7.57 / 7.45 / 7.41. The step-to-step wobble of the last observed depth on the
+# clip was 11 mm (median), offline's 7 mm.
+DEPTH_SLOPE_T = 2.0
 
 
 @dataclass
@@ -82,7 +94,7 @@ class OnlineTrack:
         while self._recent[0][0] < time_s - self.depth_window_s - EPS_S:
             self._recent.popleft()
         times, px_per_m, cut = (np.array(v) for v in zip(*self._recent))
-        scale = smoothed_scale(px_per_m, cut, times, 2 * self.depth_window_s, only_last=True)[-1:]
+        scale = smoothed_scale(px_per_m, cut, times, 2 * self.depth_window_s, True, DEPTH_SLOPE_T)[-1:]
         if not np.isfinite(scale).all():
             scale = geo.px_per_m
         translation = geo.translation_m(scale, self.intr)[0]

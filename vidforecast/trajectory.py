@@ -110,17 +110,24 @@ def detection_geometry(dets: list, intr: Intrinsics) -> DetectionGeometry:
 
 
 def smoothed_scale(
-    px_per_m: np.ndarray, cut: np.ndarray, times_s: np.ndarray, smooth_window_s: float, only_last: bool = False
+    px_per_m: np.ndarray,
+    cut: np.ndarray,
+    times_s: np.ndarray,
+    smooth_window_s: float,
+    only_last: bool = False,
+    slope_t: float = 0.0,
 ) -> np.ndarray:
     """(K,) body scales (``DetectionGeometry.px_per_m``) smoothed over time
-    (:func:`~vidforecast.camera.smooth_scale`, ``only_last`` as there), those of boxes ``cut`` by the
+    (:func:`~vidforecast.camera.smooth_scale`, ``only_last`` and ``slope_t`` as there), those of boxes ``cut`` by the
     frame's edge taken from the others (unless every one is cut)."""
     px_per_m = np.array(px_per_m, dtype=np.float64)
     cut = np.asarray(cut, dtype=bool)
     if cut.any() and not cut.all():
         px_per_m[cut] = np.nan  # the box of a half-visible body says little of its size: from the neighbours
     if len(px_per_m) > 1 and (smooth_window_s > 0 or np.isnan(px_per_m).any()):
-        px_per_m = smooth_scale(px_per_m, times_s, smooth_window_s, only_last=only_last)  # window 0: fills gaps
+        px_per_m = smooth_scale(
+            px_per_m, times_s, smooth_window_s, only_last=only_last, slope_t=slope_t
+        )  # 0: fills gaps
     return px_per_m
 
 
