@@ -270,3 +270,14 @@ def test_a_past_only_lines_slope_within_noise_is_shrunk_and_a_clear_one_kept():
     # a clean line is kept whole
     clean = 1 / cm.smooth_scale(1 / depth[:30], t[:30], 3.2, only_last=True, slope_t=2.0)[-1]
     assert clean == pytest.approx(depth[29], rel=1e-9)
+
+
+def test_two_samples_keep_their_line_and_a_third_is_judged():
+    s, t = np.array([1.0, 1.1]), np.array([0.0, 0.04])
+    # two samples have no spread to judge a slope by: read at the newer, as the plain line does
+    assert cm.smooth_scale(s, t, 3.2, only_last=True, slope_t=2.0)[-1] == pytest.approx(1.1)
+    s3, t3 = np.array([1.0, 1.05, 0.98]), np.array([0.0, 0.04, 0.08])  # no clear trend in three: shrunk
+    held = 1 / np.mean(1 / s3)  # what no slope at all would read (1/s is what is smoothed)
+    plain = cm.smooth_scale(s3, t3, 3.2, only_last=True)[-1]
+    shrunk = cm.smooth_scale(s3, t3, 3.2, only_last=True, slope_t=2.0)[-1]
+    assert abs(shrunk - held) < 0.2 * abs(plain - held)

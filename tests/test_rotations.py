@@ -89,3 +89,9 @@ def test_smoothing_only_the_last_sample_reads_what_the_whole_run_does_there(span
     full = cm.smooth_scale(s, t, window_s=2.0)
     last = cm.smooth_scale(s, t, window_s=2.0, only_last=True)
     assert last[-1] == pytest.approx(full[-1], rel=1e-12)
+
+
+def test_slerp_extrapolates_beyond_its_keys_as_before():
+    a, b = np.array([0.0, 0.0, 0.2]), np.array([0.0, 0.0, 0.5])
+    got = rot.slerp_aa(a, b, np.array([-0.2, 1.3]))
+    np.testing.assert_allclose(got, [[0.0, 0.0, 0.14], [0.0, 0.0, 0.59]], atol=1e-12)

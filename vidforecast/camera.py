@@ -261,7 +261,7 @@ def _local_linear(
             out[i] = mean_x
         else:
             slope = ((w * centred) @ (xi - mean_x)) / var
-            if slope_t > 0 and dt.size > 2:
+            if slope_t > 0 and dt.size > 2:  # two samples have no spread to judge a slope by: their line stands
                 slope *= _slope_shrinkage(slope, w, centred, xi - mean_x, var, slope_t)
             out[i] = mean_x - slope * mean_dt
     return out
@@ -289,9 +289,10 @@ def smooth_scale(
 
     ``only_last``: only the last sample's value is wanted (the stream engine, which smooths over
     the past): the others are then returned equal to it. ``slope_t`` > 0: each local line's slope is
-    shrunk toward zero by its significance, by max(0, 1 - (slope_t / t)^2) for its t statistic, so
-    that a line read at the end of its window (the stream's) does not extrapolate the noise of a
-    depth that is not changing; 0 (the default): the plain line.
+    shrunk toward zero by its significance, by max(0, 1 - (slope_t / t)^2) for its t statistic (the
+    line through two samples stands: a track's second sample is read as it came), so that a line
+    read at the end of its window (the stream's) does not extrapolate the noise of a depth that is
+    not changing; 0 (the default): the plain line.
 
     Depth is 2 f / (s b), so where the crop side b changes from frame to frame (detector jitter,
     which s then partly undoes) smooth the product s * b (pixels per metre) instead and divide

@@ -109,7 +109,7 @@ def slerp_aa(aa_from: np.ndarray, aa_to: np.ndarray, weight: np.ndarray) -> np.n
     w = np.asarray(weight, dtype=np.float64)
     shape = np.broadcast_shapes(a.shape, b.shape, w.shape + (3,))
     # a weight within KEY_EPS of 0 or 1 is on a key: the key itself, not its round trip through quaternions
-    at_b, at_a = w >= 1.0 - KEY_EPS, w <= KEY_EPS
+    at_b, at_a = np.abs(w - 1.0) <= KEY_EPS, np.abs(w) <= KEY_EPS  # beyond [0, 1]: extrapolated
     key = (at_a | at_b)[..., None]
     if key.all():  # every weight on a key (a video at the grid's own rate): nothing to interpolate
         return _key_aa(np.broadcast_to(np.where(at_b[..., None], b, a), shape))

@@ -167,7 +167,8 @@ def forward_kinematics_np(pose_aa: np.ndarray, translation_m: np.ndarray | None 
     joint positions in metres. The global rotations a tree level at a time, then every bone turned
     by its parent's and summed along each joint's chain in two batched products: on the few poses
     of one forecast a torch call per joint costs more than the arithmetic (the stream engine's
-    per-frame budget)."""
+    per-frame budget). A NaN or inf anywhere in a pose makes all of that pose's joints NaN (the
+    chains' product takes every bone); inputs and forecasts are checked finite before and after."""
     pose = np.asarray(pose_aa, dtype=np.float64)
     batch_shape = pose.shape[:-1]
     rot = Rotation.from_rotvec(pose.reshape(-1, 3)).as_matrix().reshape(-1, N_JOINTS, 3, 3)

@@ -31,6 +31,7 @@ from vidforecast.inputs.frankmocap import Detection
 from vidforecast.model import ForecastModel
 from vidforecast.motion import FPS
 from vidforecast.online_track import DEPTH_WINDOW_S, OnlineTrack, Window
+from vidforecast.onnx_model import OnnxForecaster
 from vidforecast.outputs.export import forecast_json, refusals
 from vidforecast.still_gate import DEFAULT_GATE, StillGate, hold_still
 from vidforecast.track_forecast import to_camera
@@ -183,7 +184,7 @@ def _world_step(model: ForecastModel, motion: np.ndarray, observed: np.ndarray) 
     """(K, N, 75) world-frame windows, (K, N) observed -> (K, N + T', 75): the recovered observation,
     then the forecast. A backend that runs the whole step (ONNX Runtime) is called on the arrays
     themselves where nothing is missing (the usual frame), sparing torch's conversions."""
-    if observed.all() and getattr(model, "takes_world", False):
+    if observed.all() and isinstance(model, OnnxForecaster) and model.takes_world:
         return np.concatenate([motion, model.world_forecast(motion)[:, observed.shape[1] :]], axis=1)
     missing = torch.from_numpy(~observed)[..., None].expand(-1, -1, model.config.n_params)
     fut, obs = predict(model, torch.from_numpy(motion), missing, "model")
