@@ -3,6 +3,7 @@ alone, with its reason, leaves no temporary file, and the rerun finishes only wh
 
 import os
 import signal
+import time
 from pathlib import Path
 
 import pytest
@@ -108,7 +109,7 @@ def test_a_worker_that_dies_while_another_reports_still_has_its_clip_reported(mo
             row, self.job = batch_local.BatchRow(os.path.basename(self.job.video), how), None
             return row
 
-        def stop(self):
+        def stop(self, told_to_exit=False):
             pass
 
     passes = []
@@ -137,3 +138,24 @@ def test_a_worker_that_dies_while_another_reports_still_has_its_clip_reported(mo
         ("a.mp4", "done"),
         ("b.mp4", "its worker process ended mid-clip"),
     ]
+
+
+def test_idle_workers_told_to_exit_end_by_themselves_not_by_a_sigterm():
+    """A SIGTERM racing an idle worker's own exit once printed a traceback on a finished batch's
+    stderr (its SystemExit raised inside a finalizer); told to exit, they are now left to do so."""
+    from multiprocessing.connection import wait
+
+    from vidforecast import batch_local
+
+    workers = [batch_local._Worker(1) for _ in range(2)]
+    try:
+        deadline = time.monotonic() + 300
+        while not all(w.ready for w in workers) and time.monotonic() < deadline:
+            ready = wait([w.conn for w in workers if not w.ready], 1.0)
+            for w in workers:
+                if not w.ready:
+                    w.started(ready)
+        assert all(w.ready for w in workers), "the workers did not start"
+    finally:
+        batch_local._stop_all(workers)
+    assert [w.proc.returncode for w in workers] == [0, 0]  # 143: ended by the SIGTERM's SystemExit

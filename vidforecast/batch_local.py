@@ -124,8 +124,13 @@ class _Worker:
         self.job = None
         return row
 
-    def stop(self) -> None:
-        """End the worker (its clip unwinds; if it cannot in time, it is killed and swept)."""
+    def stop(self, told_to_exit: bool = False) -> None:
+        """End the worker (its clip unwinds; if it cannot in time, it is killed and swept). One
+        ``told_to_exit`` (sent None) is first given the grace to end by itself: a SIGTERM racing its
+        exit could land in a finalizer, where the SystemExit it raises is printed as a traceback."""
+        if told_to_exit:
+            with suppress(subprocess.TimeoutExpired):
+                self.proc.wait(STOP_GRACE_S)
         if self.proc.poll() is None:
             self.proc.terminate()
         try:
@@ -207,11 +212,13 @@ def _wait_s(watched: list[_Worker], timeout_s: float | None) -> float | None:
 
 def _stop_all(workers: list[_Worker]) -> None:
     """Idle workers are told to exit; busy or starting ones (an interrupt) are stopped, all at once."""
+    told = []
     for w in workers:
         if w.ready and w.job is None:
             with suppress(OSError):  # it has ended already
                 w.jobs.send(None)
+            told.append(w)
         elif w.proc.poll() is None:
             w.proc.terminate()
     for w in workers:
-        w.stop()  # waits; one that did not end in time is killed, and its clip swept
+        w.stop(told_to_exit=w in told)  # waits; one that did not end in time is killed, and its clip swept
