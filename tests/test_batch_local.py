@@ -159,3 +159,27 @@ def test_idle_workers_told_to_exit_end_by_themselves_not_by_a_sigterm():
     finally:
         batch_local._stop_all(workers)
     assert [w.proc.returncode for w in workers] == [0, 0]  # 143: ended by the SIGTERM's SystemExit
+
+
+def test_a_workers_signal_inside_a_finalizer_is_sent_again_not_dropped(monkeypatch):
+    """Seen mid-render: the SIGTERM that unwinds a clip landed in pyrender's Renderer.__del__, where
+    Python printed the SystemExit as a traceback and dropped it. It is now delivered again."""
+    import sys
+
+    from vidforecast import batch_local
+
+    sent = []
+    monkeypatch.setattr(batch_local.os, "kill", lambda pid, sig: sent.append((pid, sig)))
+
+    class Finalized:
+        def __del__(self):
+            batch_local._end_by_signal(signal.SIGTERM, sys._getframe())
+
+    Finalized()  # its __del__ runs at once
+    deadline = time.monotonic() + 5
+    while not sent and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert sent == [(os.getpid(), signal.SIGTERM)]
+    with pytest.raises(SystemExit) as raised:  # anywhere else: at once
+        batch_local._end_by_signal(signal.SIGTERM, sys._getframe())
+    assert raised.value.code == 128 + signal.SIGTERM

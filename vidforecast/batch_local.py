@@ -53,7 +53,19 @@ def signals_deferred() -> Iterator[None]:
             signal.raise_signal(pending[0])
 
 
-def _end_by_signal(signum: int, _frame) -> None:
+FINALIZER_RETRY_S = 0.05  # how soon a signal that landed in a finalizer is delivered again
+
+
+def _end_by_signal(signum: int, frame) -> None:
+    """A worker's SIGTERM: SystemExit, which unwinds its clip. Inside a finalizer (a ``__del__``,
+    a weakref callback: pyrender's renderer, mid-render) Python prints such an exception as a
+    traceback and drops it, the clip going on; there the signal is sent again a moment later."""
+    while frame is not None:
+        code = frame.f_code
+        if code.co_name == "__del__" or code.co_filename.endswith("weakref.py"):
+            threading.Timer(FINALIZER_RETRY_S, os.kill, (os.getpid(), signum)).start()
+            return
+        frame = frame.f_back
     raise SystemExit(128 + signum)
 
 
