@@ -224,13 +224,13 @@ def _wait_s(watched: list[_Worker], timeout_s: float | None) -> float | None:
 
 def _stop_all(workers: list[_Worker]) -> None:
     """Idle workers are told to exit; busy or starting ones (an interrupt) are stopped, all at once."""
-    told = []
     for w in workers:
         if w.ready and w.job is None:
             with suppress(OSError):  # it has ended already
                 w.jobs.send(None)
-            told.append(w)
         elif w.proc.poll() is None:
             w.proc.terminate()
     for w in workers:
-        w.stop(told_to_exit=w in told)  # waits; one that did not end in time is killed, and its clip swept
+        w.stop(
+            told_to_exit=w.ready and w.job is None
+        )  # the idle ones were sent None above; waits; one that did not end in time is killed, and its clip swept

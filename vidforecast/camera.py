@@ -225,10 +225,10 @@ def _slope_shrinkage(
     """max(0, 1 - (slope_t / t)^2) for a weighted least-squares line's slope, t = slope / its standard
     error (n - 2 degrees of freedom): a slope within noise of zero goes, a clear one stays (a smooth
     positive-part shrinkage, so a person starting to walk does not jump from one reading to the other)."""
-    resid = dev - slope * centred
-    se2 = (w @ (resid * resid)) / (len(w) - 2) / var
     if slope == 0.0:
         return 0.0
+    resid = dev - slope * centred
+    se2 = (w @ (resid * resid)) / (len(w) - 2) / var
     t2 = slope * slope / se2 if se2 > 0 else np.inf
     return max(0.0, 1.0 - slope_t**2 / t2)
 

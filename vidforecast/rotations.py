@@ -75,9 +75,8 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _fixed_rotation_product(matrix_bytes: bytes) -> np.ndarray:
     """(4, 4) M with ``q @ M == quat_mul(q_R, q)`` for the matrix's quaternion q_R: the Hamilton
     product by a fixed left factor is linear in the right one."""
-    qw, qx, qy, qz = aa_to_quat(matrix_to_aa(np.frombuffer(matrix_bytes, dtype=np.float64).reshape(3, 3)))
-    left = np.array([[qw, -qx, -qy, -qz], [qx, qw, -qz, qy], [qy, qz, qw, -qx], [qz, -qy, qx, qw]])
-    product = np.ascontiguousarray(left.T)
+    q_r = aa_to_quat(matrix_to_aa(np.frombuffer(matrix_bytes, dtype=np.float64).reshape(3, 3)))
+    product = np.ascontiguousarray(np.einsum("i,ijk->jk", q_r, _HAMILTON.reshape(4, 4, 4)))
     product.setflags(write=False)  # shared by every caller of the cache
     return product
 
