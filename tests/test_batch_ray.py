@@ -164,3 +164,30 @@ def test_the_local_engine_never_imports_ray(tmp_path):
         "done",
         "False",
     ]
+
+
+def _listening_beyond_loopback() -> set[tuple[str, str]]:
+    """(address, port) in hex of every TCP socket listening on an address other than the loopback."""
+    loopback = {"0100007F", "00000000000000000000000001000000", "0000000000000000FFFF00000100007F"}
+    found = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with open(table) as f:
+            for line in f.readlines()[1:]:
+                local, state = line.split()[1], line.split()[3]
+                address, port = local.split(":")
+                if state == "0A" and address not in loopback:
+                    found.add((address, port))
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="reads the listening sockets from Linux's /proc")
+def test_a_local_ray_listens_on_the_loopback_only():
+    """Ray has no authentication: the Ray a batch starts for itself must not be reachable from outside."""
+    from vidforecast import batch_ray
+
+    before = _listening_beyond_loopback()
+    with batch_ray._connected(ray, None, 1):
+        assert ray.get(ray.remote(lambda: 1).remote()) == 1  # a worker started too
+        opened = _listening_beyond_loopback() - before
+    assert not opened, f"Ray listens beyond the loopback: {sorted(opened)}"
+    assert os.environ.get(batch_ray._RAY_CLUSTER_SWITCH) is None  # the environment as it was

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -66,9 +67,52 @@ def test_estimate_out_never_replaces_a_file_or_a_folder_it_did_not_write(tmp_pat
     assert sorted(p.name for p in tmp_path.iterdir()) == ["frankmocap", "notes.txt"]
     ours = tmp_path / "ours"
     ours.mkdir()
-    (ours / estimate.SUMMARY_FILE).write_text("{}")
+    (ours / estimate.SUMMARY_FILE).write_text(json.dumps(_summary("00003_prediction_result.pkl")))
+    (ours / "00003_prediction_result.pkl").write_bytes(b"ours")
     estimate._check_replaceable(ours)  # an earlier estimate may be replaced
     estimate._check_replaceable(tmp_path / "new")
+
+
+def _summary(*files: str) -> dict:
+    return {"estimator": estimate.ESTIMATOR_NAME, "written_by": estimate.WRITTEN_BY, "files": list(files)}
+
+
+def test_a_folder_holding_a_users_files_beside_an_estimate_json_is_never_replaced(tmp_path):
+    """A user's project with its own estimate.json, and an earlier estimate a user put notes into:
+    estimate refuses both, with one sentence, and every file stays."""
+    project = tmp_path / "project"
+    (project / "src").mkdir(parents=True)
+    (project / "estimate.json").write_text('{"budget_eur": 1200}')
+    (project / "thesis.txt").write_text("thesis")
+    notes = tmp_path / "mocap"
+    notes.mkdir()
+    (notes / estimate.SUMMARY_FILE).write_text(json.dumps(_summary("00000_prediction_result.pkl")))
+    (notes / "00000_prediction_result.pkl").write_bytes(b"ours")
+    (notes / "notes.txt").write_text("mine")
+    before = {p: sorted(q.name for q in p.rglob("*")) for p in (project, notes)}
+    from typer.testing import CliRunner
+
+    from vidforecast.cli import app
+
+    for target in (project, notes):
+        r = CliRunner().invoke(app, ["estimate", str(SAMPLE), "--out", str(target), "--quiet"])
+        assert r.exit_code == 1 and "already holds files not written by" in " ".join(r.output.split()), r.output
+    assert {p: sorted(q.name for q in p.rglob("*")) for p in (project, notes)} == before
+    assert (project / "thesis.txt").read_text() == "thesis" and (notes / "notes.txt").read_text() == "mine"
+    assert not estimate.is_estimated(project)  # a user's estimate.json is not the estimator's summary
+    assert estimate.is_estimated(notes)
+
+
+def test_run_estimates_into_the_cache_where_the_mocap_folder_holds_a_users_notes(tmp_path, monkeypatch):
+    """<stem>/mocap/ with a stale estimate and a user's notes.txt: run's estimate goes elsewhere."""
+    video = tmp_path / "clip.mp4"
+    shutil.copy(SAMPLE, video)
+    first = estimate.mocap_dir_candidates(video)[0]
+    first.mkdir(parents=True)
+    (first / estimate.SUMMARY_FILE).write_text(json.dumps(_summary()))
+    (first / "notes.txt").write_text("mine")
+    monkeypatch.setenv("VIDFORECAST_CACHE", str(tmp_path / "cache"))
+    assert estimate.default_estimate_dir(video) == user_mocap_cache(video)
 
 
 def test_an_estimate_older_than_its_video_is_made_again_and_is_never_frankmocaps(tmp_path, monkeypatch):
@@ -79,8 +123,9 @@ def test_an_estimate_older_than_its_video_is_made_again_and_is_never_frankmocaps
     shutil.copy(SAMPLE, video)
     old = estimate.default_estimate_dir(video)
     old.mkdir(parents=True)
-    shutil.copy(next((SAMPLE.parent / "walk_turn" / "mocap").glob("*.pkl")), old)
-    (old / estimate.SUMMARY_FILE).write_text("{}")
+    frame_file = next((SAMPLE.parent / "walk_turn" / "mocap").glob("*.pkl"))
+    shutil.copy(frame_file, old)
+    (old / estimate.SUMMARY_FILE).write_text(json.dumps(_summary(frame_file.name)))
     os.utime(old / estimate.SUMMARY_FILE, (1, 1))  # written long before the video
     made = []
     monkeypatch.setattr(estimate, "estimator_problem", lambda: None)

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 import torch
 
+from vidforecast.errors import InputError
 from vidforecast.evaluation.baselines import damped_constant_velocity, zero_velocity
 from vidforecast.evaluation.evaluate import errors
 from vidforecast.forecast import predict
@@ -162,3 +163,23 @@ def test_h36m_mirror_reflects_the_skeleton_and_its_root_path(tmp_path):
     assert np.abs(original[:, 0] - original[0, 0]).max() > 0.1  # the root really travels
     np.testing.assert_allclose(mirrored[:, symmetric], expected[:, symmetric], atol=1e-4)
     assert np.array_equal(H36M_MIRROR(H36M_MIRROR(raw)), raw)
+
+
+class _Planted:
+    """What a hostile checkpoint carries: unpickling it would call ``os.system``."""
+
+    def __reduce__(self):
+        import os
+
+        return (os.system, ("touch PLANTED",))
+
+
+def test_resume_never_runs_code_from_a_checkpoint(one_thread, tmp_path, monkeypatch):
+    """A planted pickle as the checkpoint is refused with one sentence, and nothing it names runs."""
+    monkeypatch.chdir(tmp_path)
+    planted = tmp_path / "ckpt.pt"
+    torch.save({"model": _Planted(), "optimizer": {}, "meta": "{}"}, planted)
+    cfg = TrainConfig(model="tiny", steps=5, batch=8, warmup=1, threads=1, occlusion_share=0.0)
+    with pytest.raises(InputError, match="is not a checkpoint this tool wrote"):
+        train(generated_windows(), cfg, checkpoint=planted, resume=True)
+    assert not (tmp_path / "PLANTED").exists()

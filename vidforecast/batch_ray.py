@@ -30,6 +30,12 @@ from vidforecast.wording import count
 
 LOCAL_OBJECT_STORE = 256 * 2**20  # only the clips' rows travel through it
 _RAY_SETTINGS = {"log_to_driver": False, "logging_level": logging.ERROR}  # a table, not Ray's logs
+# Ray has no authentication, and on Linux a Ray started by ray.init listens on every interface (its
+# node address is the machine's outward one, and 127.0.0.1 passed as that address is swapped for
+# it). With this switch off, as on macOS and Windows, the node's address is the loopback and Ray's
+# processes (which inherit the environment) listen only there. Ray reads it at import, and its
+# processes read it at their start.
+_RAY_CLUSTER_SWITCH = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
 
 
 def ray_clip(job: ClipJob) -> BatchRow:
@@ -69,6 +75,25 @@ def _check_reachable(address: str) -> None:
 
 
 @contextmanager
+def _loopback_only(ray) -> Iterator[None]:
+    """A Ray started inside the block listens on 127.0.0.1 only (see ``_RAY_CLUSTER_SWITCH``); the
+    process's environment and Ray's switch are as before once it ends."""
+    from ray._private import ray_constants
+
+    before_env, before_switch = os.environ.get(_RAY_CLUSTER_SWITCH), ray_constants.ENABLE_RAY_CLUSTER
+    os.environ[_RAY_CLUSTER_SWITCH] = "0"
+    ray_constants.ENABLE_RAY_CLUSTER = False
+    try:
+        yield
+    finally:
+        ray_constants.ENABLE_RAY_CLUSTER = before_switch
+        if before_env is None:
+            os.environ.pop(_RAY_CLUSTER_SWITCH, None)
+        else:
+            os.environ[_RAY_CLUSTER_SWITCH] = before_env
+
+
+@contextmanager
 def _connected(ray, address: str | None, jobs: int | None) -> Iterator[str]:
     """Connected to the cluster (a local one started, when no address is given) until the block ends;
     yields where the clips run, with the cluster's size."""
@@ -85,13 +110,14 @@ def _connected(ray, address: str | None, jobs: int | None) -> Iterator[str]:
         else:
             cpus = jobs or os.cpu_count() or 1
             # "local": a new Ray even where one is running (ray.init would join the last one `ray start` began)
-            ray.init(
-                address="local",
-                num_cpus=cpus,
-                include_dashboard=False,
-                object_store_memory=LOCAL_OBJECT_STORE,
-                **_RAY_SETTINGS,
-            )
+            with _loopback_only(ray):
+                ray.init(
+                    address="local",
+                    num_cpus=cpus,
+                    include_dashboard=False,
+                    object_store_memory=LOCAL_OBJECT_STORE,
+                    **_RAY_SETTINGS,
+                )
         for sig, handler in handlers.items():  # Ray's own SIGTERM handler aborts the process, unwinding nothing
             if handler is not None:
                 signal.signal(sig, handler)

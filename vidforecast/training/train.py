@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import math
 import os
+import pickle
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -294,12 +296,19 @@ def _resume(
     """Restore weights, optimiser, sampling state and progress from a checkpoint. The run goes on to
     the checkpoint's step count (or ``extend_to``), whatever ``cfg.steps`` says, so a resumed run
     keeps the schedule it started with."""
-    saved = torch.load(path, map_location=device, weights_only=False)  # our own file
+    # a checkpoint is data: torch's weights-only unpickler builds tensors and plain containers and
+    # refuses anything that names a function; the rest of the state is JSON
+    try:
+        saved = torch.load(path, map_location=device, weights_only=True)
+        meta = json.loads(saved["meta"])
+    except (pickle.UnpicklingError, RuntimeError, ValueError, KeyError, TypeError, EOFError) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise InputError(path, f"is not a checkpoint this tool wrote, so --resume cannot use it ({first})") from None
     model.load_state_dict(saved["model"])
     opt.load_state_dict(saved["optimizer"])
-    rng.bit_generator.state = saved["rng"]
-    progress = {k: v for k, v in saved["state"].items() if k != "config"}
-    steps = max(saved["config"]["steps"], extend_to or 0)
+    rng.bit_generator.state = meta["rng"]
+    progress = {k: v for k, v in meta["state"].items() if k != "config"}
+    steps = max(meta["config"]["steps"], extend_to or 0)
     return replace(TrainState(**progress), resumed_at_step=progress["step"], config=replace(cfg, steps=steps))
 
 
@@ -315,14 +324,6 @@ def _save_checkpoint(
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
     progress = {f.name: getattr(state, f.name) for f in fields(state) if f.name != "config"}
-    torch.save(
-        {
-            "model": model.state_dict(),
-            "optimizer": opt.state_dict(),
-            "state": progress,
-            "rng": rng.bit_generator.state,
-            "config": asdict(cfg),
-        },
-        tmp,
-    )
+    meta = {"state": progress, "rng": rng.bit_generator.state, "config": asdict(cfg)}
+    torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "meta": json.dumps(meta)}, tmp)
     os.replace(tmp, path)
