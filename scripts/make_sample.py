@@ -40,10 +40,10 @@ from pathlib import Path
 import numpy as np
 
 from vidforecast import synthetic as syn
+from vidforecast.core.motion import SmplMotion
 from vidforecast.datasets.catalog import spec_for_file
 from vidforecast.datasets.convert import resample_motion
 from vidforecast.datasets.retarget import retarget
-from vidforecast.motion import SmplMotion
 
 FPS = 30.0
 SIZE = (960, 540)

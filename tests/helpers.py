@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from vidforecast import skeleton as smpl
+from vidforecast.core import skeleton as smpl
+from vidforecast.core.rotations import aa_to_matrix
 from vidforecast.datasets.retarget import JointMap
 from vidforecast.datasets.source import SourceMotion, SourceSkeleton
-from vidforecast.rotations import aa_to_matrix
 
 
 def smpl_like_source(n_frames: int = 60, seed: int = 0, scale: float = 1.1, fps: float = 50.0):

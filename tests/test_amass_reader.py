@@ -5,10 +5,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vidforecast.camera import SMPL_PELVIS_REST_M
+from vidforecast.core.errors import InputError
+from vidforecast.core.rotations import aa_to_matrix
 from vidforecast.datasets.amass import read_amass
-from vidforecast.errors import InputError
-from vidforecast.rotations import aa_to_matrix
+from vidforecast.geometry.camera import SMPL_PELVIS_REST_M
 
 
 def write_npz(path: Path, **arrays) -> Path:

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from vidforecast.core.errors import InputError
 from vidforecast.datasets.asfamc import AsfSkeleton, read_amc, read_asf
 from vidforecast.datasets.source import source_forward_kinematics
-from vidforecast.errors import InputError
 
 ASF = """# tiny test skeleton
 :version 1.10

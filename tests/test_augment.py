@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from vidforecast import skeleton as smpl
+from vidforecast.core import skeleton as smpl
 from vidforecast.training.augment import EstimatorNoise, estimator_like
 
 

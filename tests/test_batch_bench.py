@@ -2,8 +2,8 @@
 
 from rich.console import Console
 
-from vidforecast.batch import _videos
-from vidforecast.bench_batch import SAMPLE, _copies, batch_engines_table
+from vidforecast.batch.runner import _videos
+from vidforecast.bench.batch import SAMPLE, _copies, batch_engines_table
 from vidforecast.inputs.mocap_places import find_mocap_dir
 
 

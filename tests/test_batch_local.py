@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 from test_batch_signals import batch_cli, clip_copies, hidden, holder, needs_render, start_batch, table_rows, wait_until
 
-from vidforecast.batch import ClipJob, sweep
-from vidforecast.io_utils import lock_path
+from vidforecast.batch.runner import ClipJob, sweep
+from vidforecast.core.files import lock_path
 
 
 @needs_render
@@ -75,7 +75,7 @@ def test_sweep_removes_what_a_killed_clip_left_and_nothing_a_live_run_holds(tmp_
 def test_a_worker_that_dies_while_another_reports_still_has_its_clip_reported(monkeypatch):
     """The race a review found: worker B is killed right after the wait that woke for worker A's row.
     The next pass dropped every dead worker, B's clip with it, and the batch ended on a KeyError."""
-    from vidforecast import batch_local
+    from vidforecast.batch import local_engine as batch_local
 
     made = []
 
@@ -145,7 +145,7 @@ def test_idle_workers_told_to_exit_end_by_themselves_not_by_a_sigterm():
     stderr (its SystemExit raised inside a finalizer); told to exit, they are now left to do so."""
     from multiprocessing.connection import wait
 
-    from vidforecast import batch_local
+    from vidforecast.batch import local_engine as batch_local
 
     workers = [batch_local._Worker(1) for _ in range(2)]
     try:
@@ -166,7 +166,7 @@ def test_a_workers_signal_inside_a_finalizer_is_sent_again_not_dropped(monkeypat
     Python printed the SystemExit as a traceback and dropped it. It is now delivered again."""
     import sys
 
-    from vidforecast import batch_local
+    from vidforecast.batch import local_engine as batch_local
 
     sent = []
     monkeypatch.setattr(batch_local.os, "kill", lambda pid, sig: sent.append((pid, sig)))

@@ -24,9 +24,9 @@ from test_batch_signals import (
     wait_until,
 )
 
-from vidforecast import batch
-from vidforecast.batch import run_batch
-from vidforecast.errors import InputError
+from vidforecast.batch import runner as batch
+from vidforecast.batch.runner import run_batch
+from vidforecast.core.errors import InputError
 
 ray = pytest.importorskip("ray", reason="Ray is not installed (pip install vidforecast[ray]; make install does)")
 
@@ -183,7 +183,7 @@ def _listening_beyond_loopback() -> set[tuple[str, str]]:
 @pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="reads the listening sockets from Linux's /proc")
 def test_a_local_ray_listens_on_the_loopback_only():
     """Ray has no authentication: the Ray a batch starts for itself must not be reachable from outside."""
-    from vidforecast import batch_ray
+    from vidforecast.batch import ray_engine as batch_ray
 
     before = _listening_beyond_loopback()
     with batch_ray._connected(ray, None, 1):

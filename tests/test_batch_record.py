@@ -4,11 +4,11 @@ import os
 import shutil
 from pathlib import Path
 
-from vidforecast import batch
-from vidforecast.batch import run_batch
-from vidforecast.batch_record import record_path
-from vidforecast.pipeline import ClipSummary
-from vidforecast.weights import DEFAULT_WEIGHTS
+from vidforecast.batch import runner as batch
+from vidforecast.batch.record import record_path
+from vidforecast.batch.runner import run_batch
+from vidforecast.forecast.weights import DEFAULT_WEIGHTS
+from vidforecast.run.pipeline import ClipSummary
 
 
 def _fake_run(ran: list[str]):

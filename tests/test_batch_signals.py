@@ -18,7 +18,7 @@ from vidforecast.outputs import render
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE = REPO / "samples" / "walk_turn.mp4"
 SAMPLE_MOCAP = REPO / "samples" / "walk_turn" / "mocap"
-CLI = "import sys; from vidforecast.cli import main; sys.argv[0] = 'vidforecast'; main()"
+CLI = "import sys; from vidforecast.cli.app import main; sys.argv[0] = 'vidforecast'; main()"
 GL_OK, GL_REASON = render.renderer_available()
 needs_render = pytest.mark.skipif(not GL_OK, reason=f"offscreen OpenGL (OSMesa) is not available: {GL_REASON}")
 

@@ -2,7 +2,7 @@
 
 from rich.console import Console
 
-from vidforecast.bench import print_bench_tables
+from vidforecast.bench.suite import print_bench_tables
 
 CONFIGS = {
     "default": "small",

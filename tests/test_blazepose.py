@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
-from vidforecast.errors import InputError
+from vidforecast.core.errors import InputError
 from vidforecast.inputs import blazepose
 from vidforecast.inputs.blazepose import (
     BlazePoseEstimator,

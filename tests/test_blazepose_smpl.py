@@ -12,9 +12,16 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from vidforecast import skeleton as smpl
-from vidforecast.camera import Intrinsics, crop_geometry, crop_ray_rotation, pelvis_pixel, pelvis_translation, project
+from vidforecast.core import skeleton as smpl
 from vidforecast.datasets.retarget import with_virtual_joints
+from vidforecast.geometry.camera import (
+    Intrinsics,
+    crop_geometry,
+    crop_ray_rotation,
+    pelvis_pixel,
+    pelvis_translation,
+    project,
+)
 from vidforecast.inputs.blazepose_smpl import (
     LANDMARK_NAMES,
     LandmarkBatch,

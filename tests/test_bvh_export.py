@@ -14,14 +14,14 @@ import pytest
 from scipy.spatial.transform import Rotation
 from typer.testing import CliRunner
 
-from vidforecast import skeleton as smpl
-from vidforecast.camera_up import rotation_from_up, up_from_pitch_roll
-from vidforecast.cli import app
+from vidforecast.cli.app import app
+from vidforecast.core import skeleton as smpl
 from vidforecast.datasets.bvh import read_bvh
 from vidforecast.datasets.source import source_forward_kinematics
-from vidforecast.forecast import PersonForecasts
+from vidforecast.forecast.predict import PersonForecasts
+from vidforecast.geometry.camera_up import rotation_from_up, up_from_pitch_roll
+from vidforecast.geometry.trajectory import R_CW, world_to_camera
 from vidforecast.outputs.export import document, keep_forecasts, write_document
-from vidforecast.trajectory import R_CW, world_to_camera
 
 N = 60  # grid steps of the synthetic track: 2.4 s
 HEAD, ANKLES = 15, (7, 8)

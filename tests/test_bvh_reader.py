@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from helpers import write_text
 
+from vidforecast.core.errors import InputError
 from vidforecast.datasets.bvh import read_bvh
 from vidforecast.datasets.source import source_forward_kinematics
-from vidforecast.errors import InputError
 
 # Root: 6 channels with X Z Y rotation order; Spine: 6 channels whose positions repeat the
 # offset (as Bandai-Namco writes them); Head: 3 channels in the order X Z Y.

@@ -15,11 +15,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vidforecast import camera as cm
+from vidforecast.core.rotations import aa_to_matrix, matrix_to_aa
+from vidforecast.core.skeleton import forward_kinematics_np
+from vidforecast.geometry import camera as cm
 from vidforecast.inputs.frankmocap import Detection, load_mocap
 from vidforecast.inputs.frankmocap_writer import crop_of_bbox, person_from_params, write_frame
-from vidforecast.rotations import aa_to_matrix, matrix_to_aa
-from vidforecast.skeleton import forward_kinematics_np
 
 R_CW = np.diag([1.0, -1.0, -1.0])  # camera (y down, z forward) <-> model world (y up)
 INTR = cm.Intrinsics.default(1920, 1080)  # f = 2202.9 px

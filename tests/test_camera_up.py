@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from test_camera import upright_pose
 
-from vidforecast.camera_up import (
+from vidforecast.core.rotations import aa_to_matrix, axis_rotation, matrix_to_aa
+from vidforecast.geometry.camera_up import (
     LEVEL_UP,
     MIN_SAMPLES,
     CameraUp,
@@ -13,8 +14,7 @@ from vidforecast.camera_up import (
     rotation_from_up,
     up_from_pitch_roll,
 )
-from vidforecast.rotations import aa_to_matrix, axis_rotation, matrix_to_aa
-from vidforecast.trajectory import R_CW
+from vidforecast.geometry.trajectory import R_CW
 
 
 def _seen_by(pose_world_upright: np.ndarray, pitch_deg: float, roll_deg: float = 0.0) -> np.ndarray:
@@ -77,7 +77,7 @@ def test_run_records_the_up_direction_it_was_given_and_refuses_two_at_once(tmp_p
 
     from typer.testing import CliRunner
 
-    from vidforecast.cli import app
+    from vidforecast.cli.app import app
 
     sample = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
     base = ["run", str(sample), "--no-video", "--quiet"]

@@ -2,8 +2,8 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
-from vidforecast.canonical import frame_at, from_canonical, to_canonical
-from vidforecast.torch_rotations import aa_to_matrix, matrix_to_aa
+from vidforecast.core.torch_rotations import aa_to_matrix, matrix_to_aa
+from vidforecast.geometry.canonical import frame_at, from_canonical, to_canonical
 
 
 def _sequences(n=6, frames=35, seed=0):

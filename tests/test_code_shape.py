@@ -41,7 +41,7 @@ def _modules_loaded_by_run(tmp_path: Path, sample_video: Path, args: list[str]) 
     """Run ``vidforecast run`` in a fresh interpreter and list the vidforecast modules it imported."""
     script = (
         "import sys, json\n"
-        "from vidforecast.cli import app\n"
+        "from vidforecast.cli.app import app\n"
         "try:\n"
         f"    app({args!r})\n"
         "except SystemExit as e:\n"
@@ -60,6 +60,6 @@ def test_run_imports_no_training_evaluation_or_synthetic(tmp_path):
     sample = PACKAGE.parent / "samples" / "walk_turn.mp4"
     args = ["run", str(sample), "--no-video", "--json", str(tmp_path / "f.json"), "--quiet"]
     modules = _modules_loaded_by_run(tmp_path, sample, args)
-    assert "vidforecast.pipeline" in modules and "vidforecast.forecast" in modules  # it did run
+    assert "vidforecast.run.pipeline" in modules and "vidforecast.forecast.predict" in modules  # it did run
     assert [m for m in modules if m.startswith(NOT_ON_RUN_PATH)] == []
     assert (tmp_path / "f.json").stat().st_size > 0

@@ -13,11 +13,11 @@ import torch
 from test_training_run import _h36m_folder
 from typer.testing import CliRunner
 
-from vidforecast.cli import app
-from vidforecast.model import CONFIGS, ModelConfig, TwoChannelTransformer, pad_observation
-from vidforecast.rotations import matrix_to_aa
-from vidforecast.torch_rotations import aa_to_matrix, continuous_expmap
-from vidforecast.weights import load_model, read_card, save_model
+from vidforecast.cli.app import app
+from vidforecast.core.rotations import matrix_to_aa
+from vidforecast.core.torch_rotations import aa_to_matrix, continuous_expmap
+from vidforecast.forecast.model import CONFIGS, ModelConfig, TwoChannelTransformer, pad_observation
+from vidforecast.forecast.weights import load_model, read_card, save_model
 
 TINY_CONT = ModelConfig(n_params=9, d_model=16, n_heads=2, n_layers=1, d_ff=16, expmap_columns=(3, 9))
 
@@ -99,7 +99,7 @@ def test_train_continuous_expmap_records_it(one_thread, tmp_path: Path, monkeypa
 
 @pytest.mark.skipif(importlib.util.find_spec("onnxruntime") is None, reason="onnxruntime is not installed")
 def test_a_continuous_model_exports_to_onnx_and_agrees(tmp_path: Path):
-    from vidforecast.onnx_model import OnnxForecaster, export_onnx
+    from vidforecast.forecast.onnx_model import OnnxForecaster, export_onnx
 
     torch.manual_seed(0)
     model = TwoChannelTransformer(TINY_CONT).eval()

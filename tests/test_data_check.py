@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from vidforecast.cli import app
+from vidforecast.cli.app import app
 from vidforecast.datasets.check import run_check
 from vidforecast.datasets.convert import read_cache
 

@@ -12,13 +12,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vidforecast import skeleton as smpl
-from vidforecast.camera import Intrinsics, project
+from vidforecast.core import skeleton as smpl
+from vidforecast.core.video import VideoWriter, read_frames
+from vidforecast.geometry.camera import Intrinsics, project
+from vidforecast.geometry.trajectory import trajectory_of
 from vidforecast.inputs.blazepose import estimator_problem
 from vidforecast.inputs.frankmocap import load_mocap
-from vidforecast.tracking import track
-from vidforecast.trajectory import trajectory_of
-from vidforecast.video import VideoWriter, read_frames
+from vidforecast.tracking.tracker import track
 
 ROOT = Path(__file__).resolve().parents[1]
 REAL_CLIP = ROOT.parent / "shared" / "video" / "one-by-one-person-detection.mp4"

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 import vidforecast.inputs.estimate as estimate
-from vidforecast.errors import InputError
+from vidforecast.core.errors import InputError
 from vidforecast.inputs.mocap_places import SharedMocapError, user_mocap_cache
 
 SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
@@ -43,7 +43,7 @@ def test_frankmocap_outputs_win_under_auto():
 
 
 def test_the_command_lines_estimator_choices_are_the_stages():
-    from vidforecast.cli import Estimator
+    from vidforecast.cli.app import Estimator
 
     assert tuple(e.value for e in Estimator) == estimate.SOURCES
 
@@ -52,7 +52,7 @@ def test_estimate_out_never_replaces_a_file_or_a_folder_it_did_not_write(tmp_pat
     """Found by trying: `estimate --out FILE` replaced the file by a folder; a user's folder was replaced whole."""
     from typer.testing import CliRunner
 
-    from vidforecast.cli import app
+    from vidforecast.cli.app import app
 
     a_file = tmp_path / "notes.txt"
     a_file.write_text("mine")
@@ -92,7 +92,7 @@ def test_a_folder_holding_a_users_files_beside_an_estimate_json_is_never_replace
     before = {p: sorted(q.name for q in p.rglob("*")) for p in (project, notes)}
     from typer.testing import CliRunner
 
-    from vidforecast.cli import app
+    from vidforecast.cli.app import app
 
     for target in (project, notes):
         r = CliRunner().invoke(app, ["estimate", str(SAMPLE), "--out", str(target), "--quiet"])

@@ -8,11 +8,11 @@ import numpy as np
 from test_training_run import tiny_train_args
 from typer.testing import CliRunner
 
-from vidforecast import skeleton as smpl
-from vidforecast.cli import app
+from vidforecast.cli.app import app
+from vidforecast.core import skeleton as smpl
+from vidforecast.forecast.weights import read_card
 from vidforecast.training.data import windows_from_clips
 from vidforecast.training.estimator_view import estimator_view
-from vidforecast.weights import read_card
 
 # the joints the estimator never turns: feet, collars, head, wrists, hands
 STRAIGHT = [smpl.JOINT_NAMES.index(n) for n in ("left_foot", "right_foot", "left_collar", "right_collar", "head")]

@@ -12,11 +12,11 @@ import torch
 from test_protocols import _smooth_expmaps, _write, make_tiny_subject
 from typer.testing import CliRunner
 
-from vidforecast.cli import EvalProtocol, app
+from vidforecast.cli.app import EvalProtocol, app
 from vidforecast.evaluation.evaluate import evaluate
 from vidforecast.evaluation.protocols import PROTOCOLS, evaluate_protocol, model_forecaster, zero_velocity_forecaster
-from vidforecast.model import CONFIGS, ModelConfig, TwoChannelTransformer
-from vidforecast.weights import save_model
+from vidforecast.forecast.model import CONFIGS, ModelConfig, TwoChannelTransformer
+from vidforecast.forecast.weights import save_model
 
 TINY_99 = ModelConfig(n_params=99, d_model=16, n_heads=2, n_layers=1, d_ff=16)
 

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from helpers import write_text
 
+from vidforecast.core.errors import InputError
 from vidforecast.datasets.expmap import (
     CMU_SKELETON,
     CMU_UNIT_M,
@@ -25,7 +26,6 @@ from vidforecast.datasets.expmap import (
     read_h36m_expmap_array,
 )
 from vidforecast.datasets.source import SourceMotion, source_forward_kinematics
-from vidforecast.errors import InputError
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from vidforecast.cli import app
-from vidforecast.forecast import PersonForecasts
+from vidforecast.cli.app import app
+from vidforecast.forecast.predict import PersonForecasts
 from vidforecast.outputs.export import document, schema
 
 

@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vidforecast.errors import InputError
+from vidforecast.core.errors import InputError
+from vidforecast.core.rotations import aa_to_matrix
 from vidforecast.inputs.frankmocap import (
     Detection,
     MocapFrames,
@@ -23,7 +24,6 @@ from vidforecast.inputs.frankmocap import (
 from vidforecast.inputs.frankmocap_writer import crop_of_bbox, person_from_params, write_frame
 from vidforecast.inputs.mocap_places import find_mocap_dir, mocap_dir_candidates
 from vidforecast.inputs.safe_pickle import UnloadedTorchTensor, load_pickle, loads_pickle
-from vidforecast.rotations import aa_to_matrix
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -26,15 +26,15 @@ from test_export import META, _person
 from test_frankmocap import body_frame_dict, dump, good_person_dict
 from typer.testing import CliRunner
 
-from vidforecast import video
-from vidforecast.cli import app
-from vidforecast.errors import InputError
+from vidforecast.cli.app import app
+from vidforecast.core import video
+from vidforecast.core.errors import InputError
+from vidforecast.core.files import write_text_atomic
+from vidforecast.forecast.weights import H36M_WEIGHTS, load_model, read_card, sha256_of
 from vidforecast.inputs.frankmocap import load_mocap, read_frame_file
 from vidforecast.inputs.safe_pickle import load_pickle
-from vidforecast.io_utils import write_text_atomic
 from vidforecast.outputs.export import document, read_json
-from vidforecast.pipeline import RunOptions, run_clip
-from vidforecast.weights import H36M_WEIGHTS, load_model, read_card, sha256_of
+from vidforecast.run.pipeline import RunOptions, run_clip
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLES = REPO / "samples"
@@ -266,8 +266,8 @@ def test_weights_that_would_fill_memory_are_refused_from_the_header(tmp_path, mo
 
     import torch
 
-    from vidforecast import weights
-    from vidforecast.model import ModelConfig, TwoChannelTransformer
+    from vidforecast.forecast import weights
+    from vidforecast.forecast.model import ModelConfig, TwoChannelTransformer
 
     config = ModelConfig(d_model=4096, n_heads=8, n_layers=2, d_ff=4096)
     with torch.device("meta"):
@@ -303,9 +303,9 @@ def test_a_fifo_as_a_model_card_or_a_forecast_json_is_one_sentence_not_a_hang(tm
 ENDLESS = r"""
 import resource, sys
 baseline = int(open("/proc/self/statm").read().split()[0]) * resource.getpagesize()
-from vidforecast.errors import InputError
+from vidforecast.core.errors import InputError
 from vidforecast.outputs.export import read_json
-from vidforecast.weights import read_card
+from vidforecast.forecast.weights import read_card
 soft = baseline + 2**30  # what the imports need, and a GiB: reading /dev/zero to its end would need it all
 resource.setrlimit(resource.RLIMIT_AS, (soft, resource.getrlimit(resource.RLIMIT_AS)[1]))
 for call in (lambda: read_card(sys.argv[1] + "/w.safetensors"), lambda: read_json(sys.argv[1] + "/w.json", "x")):
@@ -482,7 +482,7 @@ def test_the_json_names_a_video_that_is_not_utf8_printably(not_utf8):
 
 
 def test_the_batch_table_names_a_clip_that_is_not_utf8_printably():
-    from vidforecast.batch import BatchRow, print_batch_table
+    from vidforecast.batch.runner import BatchRow, print_batch_table
 
     out = StringIO()
     print_batch_table([BatchRow(os.fsdecode(b"caf\xe9.mp4"), "done")], Console(file=out, width=120))
@@ -492,7 +492,7 @@ def test_the_batch_table_names_a_clip_that_is_not_utf8_printably():
 # ----------------------------------------------------------------------------- what the CLI prints
 HOSTILE = r"""
 import sys
-from vidforecast.cli import main
+from vidforecast.cli.app import main
 for case in sys.argv[1:]:
     name, *args = case.split("|")
     print(f"=== {name}", file=sys.stderr, flush=True)
@@ -575,7 +575,7 @@ def test_batch_with_a_name_that_is_not_utf8_and_two_jobs_finishes_with_its_summa
     for stem in (os.fsdecode(b"caf\xe9"), "b"):
         shutil.copy(short / "v.mp4", folder / f"{stem}.mp4")
         shutil.copytree(short / "v" / "mocap", folder / stem / "mocap")
-    code = "import sys; from vidforecast.cli import main; sys.argv[0] = 'vidforecast'; main()"
+    code = "import sys; from vidforecast.cli.app import main; sys.argv[0] = 'vidforecast'; main()"
     done = subprocess.run(
         [sys.executable, "-c", code, "batch", str(folder), "--out", str(tmp_path / "out"), "--jobs", "2", "--json"],
         capture_output=True,

@@ -13,7 +13,10 @@ from test_camera import INTR
 from test_export import META, _person
 from test_trajectory import walking_track
 
-from vidforecast.model import CONFIGS, TwoChannelTransformer
+from vidforecast.core.video import VideoInfo
+from vidforecast.forecast.model import CONFIGS, TwoChannelTransformer
+from vidforecast.forecast.track_forecast import NO_SAMPLE, forecast_track
+from vidforecast.geometry.trajectory import trajectory_of
 from vidforecast.outputs.export import (
     MAX_FRAMES_OFF,
     MIN_DEPTH_M,
@@ -23,10 +26,7 @@ from vidforecast.outputs.export import (
     refusals,
     schema,
 )
-from vidforecast.pipeline import RunOptions, _forecast_all, run_clip
-from vidforecast.track_forecast import NO_SAMPLE, forecast_track
-from vidforecast.trajectory import trajectory_of
-from vidforecast.video import VideoInfo
+from vidforecast.run.pipeline import RunOptions, _forecast_all, run_clip
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
 INFO = VideoInfo(Path("generated.mp4"), 25.0, INTR.width, INTR.height, 75)

@@ -16,12 +16,12 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from vidforecast import batch
-from vidforecast.batch import BatchRow, run_batch
-from vidforecast.cli import app
-from vidforecast.errors import InputError
-from vidforecast.io_utils import atomic_path, lock_path, write_text_atomic
-from vidforecast.pipeline import RunOptions, run_clip
+from vidforecast.batch import runner as batch
+from vidforecast.batch.runner import BatchRow, run_batch
+from vidforecast.cli.app import app
+from vidforecast.core.errors import InputError
+from vidforecast.core.files import atomic_path, lock_path, write_text_atomic
+from vidforecast.run.pipeline import RunOptions, run_clip
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
 
@@ -222,8 +222,8 @@ def test_the_lock_is_held_during_the_write_and_released_after_the_rename(tmp_pat
 def test_a_json_or_render_step_that_fails_leaves_neither_new_output(video, tmp_path, monkeypatch):
     """Neither output is renamed into place before both are complete (the video used to be renamed
     before the JSON was written, so a failing JSON step left a new video without its JSON)."""
-    from vidforecast import pipeline
     from vidforecast.outputs import overlay
+    from vidforecast.run import pipeline
 
     out, js = tmp_path / "out" / "f.mp4", tmp_path / "out" / "f.json"
     out.parent.mkdir()

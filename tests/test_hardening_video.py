@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vidforecast import video
-from vidforecast.errors import InputError, display_path
+from vidforecast.core import video
+from vidforecast.core.errors import InputError, display_path
 
 SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
 SAMPLE_FRAMES = 251
@@ -47,8 +47,8 @@ def _python(script: str, tmp_path: Path, env: dict[str, str] | None = None) -> s
 NON_UTF8_SCRIPT = r"""
 import json, os, sys, warnings
 import numpy as np
-from vidforecast import video
-from vidforecast.errors import InputError
+from vidforecast.core import video
+from vidforecast.core.errors import InputError
 
 def opened(name):
     try:
@@ -139,8 +139,8 @@ def test_container_without_duration_is_counted_by_decoding(tmp_path):
 
 QUIET_SCRIPT = r"""
 import sys
-from vidforecast import video
-from vidforecast.errors import InputError
+from vidforecast.core import video
+from vidforecast.core.errors import InputError
 for name in sys.argv[1:]:
     try:
         print(video.probe(name).count_note())

@@ -11,11 +11,11 @@ import torch
 from safetensors.torch import load_file, save_file
 from typer.testing import CliRunner
 
-from vidforecast import weights as weights_module
-from vidforecast.cli import app
-from vidforecast.errors import InputError
-from vidforecast.model import ModelConfig, TwoChannelTransformer
-from vidforecast.weights import FORMAT, H36M_WEIGHTS, card_path, load_model, read_card, save_model
+from vidforecast.cli.app import app
+from vidforecast.core.errors import InputError
+from vidforecast.forecast import weights as weights_module
+from vidforecast.forecast.model import ModelConfig, TwoChannelTransformer
+from vidforecast.forecast.weights import FORMAT, H36M_WEIGHTS, card_path, load_model, read_card, save_model
 
 TINY = ModelConfig(d_model=16, n_heads=2, n_layers=1, d_ff=16)
 SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"

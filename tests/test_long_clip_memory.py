@@ -12,12 +12,12 @@ import pytest
 from test_camera import INTR
 from test_tracking import scene, walker
 
+from vidforecast.core.video import VideoInfo
+from vidforecast.forecast.track_forecast import forecast_track
+from vidforecast.forecast.weights import DEFAULT_WEIGHTS, load_model
+from vidforecast.geometry.trajectory import trajectory_of
 from vidforecast.outputs.export import document, keep_forecasts, write_document, write_forecasts
-from vidforecast.track_forecast import forecast_track
-from vidforecast.tracking import track
-from vidforecast.trajectory import trajectory_of
-from vidforecast.video import VideoInfo
-from vidforecast.weights import DEFAULT_WEIGHTS, load_model
+from vidforecast.tracking.tracker import track
 
 MB = 2**20
 

@@ -1,5 +1,5 @@
-from vidforecast.pipeline import ClipSummary, PersonSummary
-from vidforecast.wording import count
+from vidforecast.core.wording import count
+from vidforecast.run.pipeline import ClipSummary, PersonSummary
 
 
 def test_counts_are_singular_for_one_only():
@@ -21,7 +21,7 @@ def test_a_skipped_frame_file_is_named_with_its_folder(tmp_path):
 
     from typer.testing import CliRunner
 
-    from vidforecast.cli import app
+    from vidforecast.cli.app import app
 
     sample = Path(__file__).resolve().parents[1] / "samples"
     mocap = tmp_path / "mocap"

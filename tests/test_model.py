@@ -1,4 +1,4 @@
-"""Tests for the 2-Channel Transformer (vidforecast.model). Fast: tiny models, CPU only."""
+"""Tests for the 2-Channel Transformer (vidforecast.forecast.model). Fast: tiny models, CPU only."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import pytest
 import torch
 
-from vidforecast.model import (
+from vidforecast.forecast.model import (
     CONFIGS,
     ModelConfig,
     TwoChannelTransformer,

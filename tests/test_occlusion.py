@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import torch
 
-from vidforecast.forecast import hold_fill, linear_fill
+from vidforecast.forecast.predict import hold_fill, linear_fill
 from vidforecast.training.masks import expand_mask, time_consistent_mask, whole_prefix_mask
 
 

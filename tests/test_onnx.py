@@ -15,13 +15,13 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from vidforecast.cli import app
-from vidforecast.errors import InputError
-from vidforecast.forecast import predict, world_step
-from vidforecast.model import CONFIGS, TwoChannelTransformer
-from vidforecast.onnx_model import FORMAT, OnnxForecaster, cache_dir, cached_forecaster, export_onnx
-from vidforecast.pipeline import RunOptions, run_clip
-from vidforecast.weights import DEFAULT_WEIGHTS, load_model, read_card, sha256_of
+from vidforecast.cli.app import app
+from vidforecast.core.errors import InputError
+from vidforecast.forecast.model import CONFIGS, TwoChannelTransformer
+from vidforecast.forecast.onnx_model import FORMAT, OnnxForecaster, cache_dir, cached_forecaster, export_onnx
+from vidforecast.forecast.predict import predict, world_step
+from vidforecast.forecast.weights import DEFAULT_WEIGHTS, load_model, read_card, sha256_of
+from vidforecast.run.pipeline import RunOptions, run_clip
 
 HAVE_ORT = importlib.util.find_spec("onnxruntime") is not None and importlib.util.find_spec("onnx") is not None
 needs_ort = pytest.mark.skipif(
@@ -54,7 +54,7 @@ class Recorder:
 def shipped(tmp_path_factory) -> tuple[TwoChannelTransformer, OnnxForecaster]:
     if not HAVE_ORT:
         pytest.skip('onnxruntime or onnx is not installed: pip install "vidforecast[onnx]"')
-    from vidforecast.onnx_model import export_weights
+    from vidforecast.forecast.onnx_model import export_weights
 
     path = tmp_path_factory.mktemp("onnx") / "shipped.onnx"
     model, _ = export_weights(DEFAULT_WEIGHTS, path)
@@ -260,7 +260,7 @@ def test_a_missing_onnxruntime_is_one_sentence(tmp_path, monkeypatch):
 
 @needs_ort
 def test_auto_is_onnx_runtime_where_installed_else_torch(monkeypatch):
-    from vidforecast.onnx_model import resolve_backend
+    from vidforecast.forecast.onnx_model import resolve_backend
 
     assert resolve_backend("auto") == "onnx" and resolve_backend("torch") == "torch"
     with pytest.raises(InputError, match="the backend must be auto, torch or onnx"):
@@ -273,7 +273,7 @@ def test_auto_is_onnx_runtime_where_installed_else_torch(monkeypatch):
 def test_bench_times_both_backends_in_one_run():
     from rich.console import Console
 
-    from vidforecast.bench import bench_backends, print_bench_tables
+    from vidforecast.bench.suite import bench_backends, print_bench_tables
 
     b = bench_backends("tiny", repeats=10, rounds=2)
     assert b["calls"] == 10 and set(b["batch1_threads1_ms"]) == {"torch", "onnxruntime", "torch_model_alone"}

@@ -42,7 +42,11 @@ def test_wheel_installs_with_its_weights(tmp_path):
     subprocess.run([str(py), "-m", "pip", "install", "--no-deps", "-q", str(wheel)], check=True)
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     out = subprocess.run(
-        [str(py), "-c", "import vidforecast.weights as w; print(w.DEFAULT_WEIGHTS); print(w.DEFAULT_WEIGHTS.exists())"],
+        [
+            str(py),
+            "-c",
+            "import vidforecast.forecast.weights as w; print(w.DEFAULT_WEIGHTS); print(w.DEFAULT_WEIGHTS.exists())",
+        ],
         capture_output=True,
         text=True,
         check=True,

@@ -12,20 +12,20 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from vidforecast import pipeline
-from vidforecast.batch import _outputs as batch_outputs
-from vidforecast.batch import run_batch
-from vidforecast.cli import app
-from vidforecast.errors import InputError
+from vidforecast.batch.runner import _outputs as batch_outputs
+from vidforecast.batch.runner import run_batch
+from vidforecast.cli.app import app
+from vidforecast.core.errors import InputError
+from vidforecast.core.video import read_frames
+from vidforecast.forecast.model import CONFIGS, TwoChannelTransformer
+from vidforecast.forecast.weights import save_model
 from vidforecast.inputs.frankmocap import load_mocap
-from vidforecast.model import CONFIGS, TwoChannelTransformer
 from vidforecast.outputs import overlay
 from vidforecast.outputs.export import schema
 from vidforecast.outputs.render import renderer_available
-from vidforecast.pipeline import RunOptions, default_output, run_clip
+from vidforecast.run import pipeline
+from vidforecast.run.pipeline import RunOptions, default_output, run_clip
 from vidforecast.synthetic import EstimatorNoise, generated_walk, make_clip
-from vidforecast.video import read_frames
-from vidforecast.weights import save_model
 
 needs_render = pytest.mark.skipif(
     not renderer_available()[0], reason=f"offscreen rendering unavailable: {renderer_available()[1]}"

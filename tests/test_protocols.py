@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from vidforecast.errors import InputError
+from vidforecast.core.errors import InputError
+from vidforecast.core.rotations import aa_to_matrix, matrix_to_aa
 from vidforecast.evaluation.h36m_angles import (
     euler_error,
     euler_to_expmap,
@@ -28,7 +29,6 @@ from vidforecast.evaluation.h36m_positions import (
     mpjpe_3d,
 )
 from vidforecast.evaluation.protocols import evaluate_protocol, print_table, zero_velocity_forecaster
-from vidforecast.rotations import aa_to_matrix, matrix_to_aa
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
+from vidforecast.core.skeleton import PARENTS, REST_JOINTS_M
 from vidforecast.outputs import composite, mesh, overlay, render
-from vidforecast.skeleton import PARENTS, REST_JOINTS_M
 
 GL_OK, GL_REASON = render.renderer_available()
 needs_gl = pytest.mark.skipif(not GL_OK, reason=f"offscreen OpenGL (OSMesa) is not available: {GL_REASON}")

@@ -9,10 +9,17 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from vidforecast.cli import app
-from vidforecast.errors import InputError
-from vidforecast.results import DEFAULT_PAGES, H36M_CARD, SMPL_CARD, fill_markers, render_blocks, write_results
-from vidforecast.weights import WEIGHTS_DIR
+from vidforecast.cli.app import app
+from vidforecast.core.errors import InputError
+from vidforecast.evaluation.results import (
+    DEFAULT_PAGES,
+    H36M_CARD,
+    SMPL_CARD,
+    fill_markers,
+    render_blocks,
+    write_results,
+)
+from vidforecast.forecast.weights import WEIGHTS_DIR
 
 REPO = Path(__file__).resolve().parents[1]
 

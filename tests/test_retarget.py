@@ -1,7 +1,7 @@
 import numpy as np
 from helpers import smpl_like_source
 
-from vidforecast import skeleton as smpl
+from vidforecast.core import skeleton as smpl
 from vidforecast.datasets.retarget import plan_segments, retarget
 from vidforecast.datasets.source import source_forward_kinematics
 

@@ -9,9 +9,9 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation, Slerp
 
-from vidforecast import camera as cm
-from vidforecast import rotations as rot
-from vidforecast import skeleton as smpl
+from vidforecast.core import rotations as rot
+from vidforecast.core import skeleton as smpl
+from vidforecast.geometry import camera as cm
 
 
 def _same_rotation(a: np.ndarray, b: np.ndarray) -> float:

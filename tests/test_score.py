@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from vidforecast.camera import Intrinsics, project
-from vidforecast.cli import app
+from vidforecast.cli.app import app
 from vidforecast.evaluation.score import HORIZONS_S, MEASURES, MODELS, score_file
-from vidforecast.forecast import PersonForecasts
+from vidforecast.forecast.predict import PersonForecasts
+from vidforecast.geometry.camera import Intrinsics, project
 from vidforecast.outputs.export import document, schema
 
 SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"

@@ -11,8 +11,8 @@ from vidforecast.datasets.convert import convert_file
 from vidforecast.evaluation.baselines import zero_velocity
 from vidforecast.evaluation.evaluate import errors
 from vidforecast.evaluation.horizons import HORIZONS_MS
-from vidforecast.forecast import predict
-from vidforecast.weights import WEIGHTS_DIR, load_model
+from vidforecast.forecast.predict import predict
+from vidforecast.forecast.weights import WEIGHTS_DIR, load_model
 
 
 def held_out_windows(data: Path, name: str, n_files: int, stride: int = 10) -> torch.Tensor:
@@ -72,7 +72,7 @@ def test_the_default_weights_fine_tuned_for_video_stay_well_below_zero_velocity(
 
 
 def test_shipped_h36m_weights_load_as_the_99_value_model():
-    from vidforecast.weights import H36M_WEIGHTS
+    from vidforecast.forecast.weights import H36M_WEIGHTS
 
     model = load_model(H36M_WEIGHTS)
     assert model.config.n_params == 99
@@ -83,7 +83,7 @@ def test_shipped_h36m_weights_load_as_the_99_value_model():
 @pytest.mark.slow
 def test_h36m_model_beats_zero_velocity_on_average_on_s11(shared_data):
     from vidforecast.evaluation import protocols as h36m
-    from vidforecast.weights import H36M_WEIGHTS
+    from vidforecast.forecast.weights import H36M_WEIGHTS
 
     forecasters = {
         "2CH-TR": h36m.model_forecaster(load_model(H36M_WEIGHTS)),

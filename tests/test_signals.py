@@ -20,7 +20,7 @@ GL_OK, GL_REASON = render.renderer_available()
 def test_sigterm_mid_render_removes_the_temporary_file_and_keeps_the_old_output(tmp_path):
     out = tmp_path / "annotated.mp4"
     out.write_bytes(b"the previous run's video")
-    code = "import sys; from vidforecast.cli import main; sys.argv[0] = 'vidforecast'; main()"
+    code = "import sys; from vidforecast.cli.app import main; sys.argv[0] = 'vidforecast'; main()"
     proc = subprocess.Popen(
         [sys.executable, "-c", code, "run", str(SAMPLE), "--out", str(out), "--quiet"],
         stdout=subprocess.PIPE,
@@ -48,7 +48,7 @@ def test_a_write_that_runs_out_of_room_is_one_sentence_and_leaves_nothing(tmp_pa
     code = (
         "import resource, signal, sys; signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "
         "resource.setrlimit(resource.RLIMIT_FSIZE, (1 << 20, 1 << 20)); "
-        "from vidforecast.cli import main; sys.argv[0] = 'vidforecast'; main()"
+        "from vidforecast.cli.app import main; sys.argv[0] = 'vidforecast'; main()"
     )
     r = subprocess.run(
         [sys.executable, "-c", code, "run", str(SAMPLE), "--no-video", "--json", str(js), "--quiet"],

@@ -15,13 +15,13 @@ from test_evaluate import TINY_99, tiny_subject  # noqa: F401 (a fixture)
 from test_training_run import _h36m_folder, tiny_train_args
 from typer.testing import CliRunner
 
-from vidforecast.cli import app
-from vidforecast.errors import InputError
+from vidforecast.cli.app import app
+from vidforecast.core.errors import InputError
 from vidforecast.evaluation.evaluate import evaluate_split, named_models
-from vidforecast.forecast import predict
-from vidforecast.model import CONFIGS, TwoChannelTransformer, architecture_of, build_model, pad_observation
-from vidforecast.simlpe import SiMLPe, SiMLPeConfig, dct_matrix
-from vidforecast.weights import load_model, read_card, save_model
+from vidforecast.forecast.model import CONFIGS, TwoChannelTransformer, architecture_of, build_model, pad_observation
+from vidforecast.forecast.predict import predict
+from vidforecast.forecast.simlpe import SiMLPe, SiMLPeConfig, dct_matrix
+from vidforecast.forecast.weights import load_model, read_card, save_model
 
 SMALL = SiMLPeConfig(n_blocks=3)
 
@@ -169,7 +169,7 @@ def test_evaluate_h36m_protocol_with_a_peer(tiny_subject: Path, tmp_path: Path):
 
 def test_run_model_simlpe_uses_the_peer_and_names_it_in_the_json(tmp_path: Path, monkeypatch):
     """`run --model simlpe` forecasts with the peer's weights and the JSON says which model made them."""
-    from vidforecast import weights as weights_module
+    from vidforecast.forecast import weights as weights_module
 
     peer = tmp_path / "peer.safetensors"
     save_model(_trained_looking(SMALL), peer)
@@ -192,8 +192,8 @@ def test_run_model_simlpe_uses_the_peer_and_names_it_in_the_json(tmp_path: Path,
 
 @pytest.mark.skipif(importlib.util.find_spec("onnxruntime") is None, reason="onnxruntime is not installed")
 def test_the_peer_exports_to_onnx_and_agrees(tmp_path: Path):
-    from vidforecast.forecast import world_step
-    from vidforecast.onnx_model import OnnxForecaster, export_onnx
+    from vidforecast.forecast.onnx_model import OnnxForecaster, export_onnx
+    from vidforecast.forecast.predict import world_step
 
     model = _trained_looking(SMALL)
     path = export_onnx(model, tmp_path / "peer.onnx", {})

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 import torch
 
-from vidforecast import skeleton as smpl
-from vidforecast.errors import InputError
+from vidforecast.core import skeleton as smpl
+from vidforecast.core.errors import InputError
 
 
 def test_zero_pose_gives_rest_joints():
@@ -42,7 +42,7 @@ def test_global_rotations_compose_down_the_tree():
     rng = np.random.default_rng(1)
     pose = torch.as_tensor(rng.normal(0, 0.4, (2, 72)))
     out = smpl.forward_kinematics(pose)
-    from vidforecast.rotations import aa_to_matrix
+    from vidforecast.core.rotations import aa_to_matrix
 
     local = aa_to_matrix(pose.numpy().reshape(2, 24, 3))
     g = out.global_rotations.numpy()

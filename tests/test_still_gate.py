@@ -1,4 +1,4 @@
-"""People who stood still are forecast still (vidforecast.still_gate), offline and in the stream engine."""
+"""People who stood still are forecast still (vidforecast.forecast.still_gate), offline and in the stream engine."""
 
 from __future__ import annotations
 
@@ -10,11 +10,10 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from vidforecast import skeleton as smpl
-from vidforecast.camera import Intrinsics, project
-from vidforecast.cli import app
-from vidforecast.forecast import PersonForecasts
-from vidforecast.still_gate import (
+from vidforecast.cli.app import app
+from vidforecast.core import skeleton as smpl
+from vidforecast.forecast.predict import PersonForecasts
+from vidforecast.forecast.still_gate import (
     DEFAULT_GATE,
     NAMES,
     StillGate,
@@ -23,6 +22,7 @@ from vidforecast.still_gate import (
     observed_motion_pct,
     pelvis_motion_pct,
 )
+from vidforecast.geometry.camera import Intrinsics, project
 
 INTR = Intrinsics.default(1280, 720)
 SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from test_tracking import scene, walker
 
+from vidforecast.core.video import probe
+from vidforecast.forecast.weights import DEFAULT_WEIGHTS, load_model
 from vidforecast.inputs.frankmocap import MocapFrames, load_mocap
-from vidforecast.stream import ForecastStream
-from vidforecast.video import probe
-from vidforecast.weights import DEFAULT_WEIGHTS, load_model
+from vidforecast.stream.engine import ForecastStream
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "samples" / "walk_turn.mp4"
@@ -100,7 +100,7 @@ def test_memory_stays_flat_on_a_long_stream(model):
 def test_run_online_writes_the_schema_and_scores_near_offline(tmp_path):
     from vidforecast.evaluation.score import score_file
     from vidforecast.outputs.export import validate
-    from vidforecast.pipeline import RunOptions, run_clip
+    from vidforecast.run.pipeline import RunOptions, run_clip
 
     runs = {}
     for online in (False, True):
@@ -117,7 +117,7 @@ def test_run_online_writes_the_schema_and_scores_near_offline(tmp_path):
 
 def test_stream_prints_one_json_line_per_forecast():
     out = subprocess.run(
-        [sys.executable, "-m", "vidforecast.cli", "stream", str(SAMPLE), "--person", "1"],
+        [sys.executable, "-m", "vidforecast.cli.app", "stream", str(SAMPLE), "--person", "1"],
         capture_output=True,
         text=True,
         check=True,
@@ -132,7 +132,7 @@ def test_stream_prints_one_json_line_per_forecast():
 
 
 def _stream_lines(*args: str) -> list[str]:
-    cmd = [sys.executable, "-m", "vidforecast.cli", "stream", str(SAMPLE), "--person", "0", *args]
+    cmd = [sys.executable, "-m", "vidforecast.cli.app", "stream", str(SAMPLE), "--person", "0", *args]
     return subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT).stdout.splitlines()
 
 
@@ -144,7 +144,7 @@ def test_stream_takes_the_camera_up_as_run_does():
 
 
 def test_stream_notes_a_person_it_never_saw_as_run_does():
-    cmd = [sys.executable, "-m", "vidforecast.cli", "stream", str(SAMPLE), "--person", "99", "--no-hold-still"]
+    cmd = [sys.executable, "-m", "vidforecast.cli.app", "stream", str(SAMPLE), "--person", "99", "--no-hold-still"]
     done = subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT)
     assert done.stdout == ""
     assert "--person 99 matches no track (the track ids are: 0, 1)" in " ".join(done.stderr.split())
@@ -166,14 +166,16 @@ def test_stream_live_estimates_each_frame_and_forecasts_what_the_estimates_folde
     shutil.copy(SAMPLE, video)
 
     def lines(*args: str) -> list[str]:
-        cmd = [sys.executable, "-m", "vidforecast.cli", "stream", str(video), *args]
+        cmd = [sys.executable, "-m", "vidforecast.cli.app", "stream", str(video), *args]
         return subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT).stdout.splitlines()
 
     live = lines("--live")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["clip.mp4"]  # nothing written beside it
-    subprocess.run([sys.executable, "-m", "vidforecast.cli", "estimate", str(video), "--quiet"], check=True, cwd=ROOT)
+    subprocess.run(
+        [sys.executable, "-m", "vidforecast.cli.app", "estimate", str(video), "--quiet"], check=True, cwd=ROOT
+    )
     assert len(live) > 100 and live == lines()
-    cmd = [sys.executable, "-m", "vidforecast.cli", "stream", str(video), "--live", "--mocap", str(SAMPLE_MOCAP)]
+    cmd = [sys.executable, "-m", "vidforecast.cli.app", "stream", str(video), "--live", "--mocap", str(SAMPLE_MOCAP)]
     done = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     assert done.returncode == 1 and done.stdout == "" and "Traceback" not in done.stderr
     assert "estimates each frame as it is read; give --mocap or --live." in " ".join(done.stderr.split())
@@ -189,8 +191,8 @@ def test_stream_live_pushes_the_frames_that_do_not_decode_and_says_when_nobody_w
     import cv2
     from rich.console import Console
 
-    from vidforecast import stream_run
-    from vidforecast.pipeline import RunOptions
+    from vidforecast.run.pipeline import RunOptions
+    from vidforecast.stream import run as stream_run
 
     def live_lines(video: Path) -> tuple[list[dict], str]:
         out, err = io.StringIO(), io.StringIO()
@@ -216,7 +218,7 @@ def test_stream_live_pushes_the_frames_that_do_not_decode_and_says_when_nobody_w
 def test_bench_times_stream_live_frame_by_frame():
     from rich.console import Console
 
-    from vidforecast.bench_stream import LIVE_PARTS, bench_live, live_table
+    from vidforecast.bench.stream import LIVE_PARTS, bench_live, live_table
 
     b = bench_live(rounds=1)
     assert b["frames"] == probe(SAMPLE).n_frames and set(b["ms"]) == set(LIVE_PARTS)

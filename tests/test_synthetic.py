@@ -9,7 +9,10 @@ import numpy as np
 import pytest
 
 from vidforecast import synthetic as syn
-from vidforecast.camera import (
+from vidforecast.core.rotations import aa_to_matrix
+from vidforecast.core.skeleton import REST_JOINTS_M
+from vidforecast.datasets.convert import resample_motion
+from vidforecast.geometry.camera import (
     SMPL_PELVIS_REST_M,
     SMPL_TO_JOINTS49,
     Intrinsics,
@@ -20,14 +23,11 @@ from vidforecast.camera import (
     weak_project,
     weak_to_perspective,
 )
-from vidforecast.canonical import heading_of
-from vidforecast.datasets.convert import resample_motion
+from vidforecast.geometry.canonical import heading_of
 from vidforecast.inputs.frankmocap import load_mocap
 from vidforecast.inputs.frankmocap_writer import fit_weak_perspective
 from vidforecast.inputs.mocap_places import find_mocap_dir
 from vidforecast.outputs import render
-from vidforecast.rotations import aa_to_matrix
-from vidforecast.skeleton import REST_JOINTS_M
 
 GL_OK, GL_REASON = render.renderer_available()
 needs_gl = pytest.mark.skipif(not GL_OK, reason=f"offscreen OpenGL (OSMesa) is not available: {GL_REASON}")
@@ -256,7 +256,7 @@ def test_bbox_covers_the_projected_joints(tmp_path):
 
 @needs_gl
 def test_short_generated_clip(tmp_path):
-    from vidforecast.video import probe, read_frames
+    from vidforecast.core.video import probe, read_frames
 
     video = tmp_path / "clip.mp4"
     res = syn.make_clip(

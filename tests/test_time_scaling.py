@@ -9,9 +9,9 @@ import pytest
 from test_training_run import tiny_train_args
 from typer.testing import CliRunner
 
-from vidforecast.cli import app
+from vidforecast.cli.app import app
+from vidforecast.forecast.weights import read_card
 from vidforecast.training.data import windows_from_clips
-from vidforecast.weights import read_card
 
 
 def _clip(n: int, offset: float = 0.0) -> np.ndarray:

@@ -11,17 +11,17 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from vidforecast import skeleton as smpl
-from vidforecast.camera import Intrinsics
-from vidforecast.camera_up import rotation_from_up, up_from_pitch_roll
-from vidforecast.cli import app
-from vidforecast.forecast import PersonForecasts
+from vidforecast.cli.app import app
+from vidforecast.core import skeleton as smpl
+from vidforecast.core.video import VideoInfo
+from vidforecast.forecast.predict import PersonForecasts
+from vidforecast.geometry.camera import Intrinsics
+from vidforecast.geometry.camera_up import rotation_from_up, up_from_pitch_roll
+from vidforecast.geometry.trajectory import R_CW, world_to_camera
 from vidforecast.outputs import topdown_map as tm
 from vidforecast.outputs.composite import OverlayCrop, track_colour_bgr
 from vidforecast.outputs.export import document, write_document
 from vidforecast.outputs.overlay import DrawnSteps, FrameDrawer, map_inset
-from vidforecast.trajectory import R_CW, world_to_camera
-from vidforecast.video import VideoInfo
 
 TILTED = rotation_from_up(up_from_pitch_roll(25.0, -8.0))  # a camera looking down 25 degrees, rolled
 
@@ -263,7 +263,7 @@ def test_export_map_refusals_are_one_sentence_and_write_nothing(tmp_path, monkey
 
 
 def test_the_benchmark_times_the_map_s_own_calls_and_puts_them_back(tmp_path):
-    from vidforecast.bench_map import _timed_map, map_table
+    from vidforecast.bench.map import _timed_map, map_table
     from vidforecast.outputs import overlay
     from vidforecast.outputs.topdown_map import MapInset
 

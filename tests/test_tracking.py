@@ -9,7 +9,7 @@ import pytest
 from test_camera import synth_detection, upright_pose
 
 from vidforecast.inputs.frankmocap import Detection, MocapFrames
-from vidforecast.tracking import Track, track
+from vidforecast.tracking.tracker import Track, track
 
 FPS = 25.0
 

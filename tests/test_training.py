@@ -2,11 +2,11 @@ import numpy as np
 import pytest
 import torch
 
-from vidforecast.errors import InputError
+from vidforecast.core.errors import InputError
 from vidforecast.evaluation.baselines import damped_constant_velocity, zero_velocity
 from vidforecast.evaluation.evaluate import errors
-from vidforecast.forecast import predict
-from vidforecast.model import CONFIGS, TwoChannelTransformer
+from vidforecast.forecast.model import CONFIGS, TwoChannelTransformer
+from vidforecast.forecast.predict import predict
 from vidforecast.training.data import SMPL_MIRROR, WindowSet
 from vidforecast.training.train import TrainConfig, train
 
@@ -109,7 +109,7 @@ def test_batch_shares_follow_the_request():
 
 
 def test_model_recovery_keeps_seen_values_and_fills_missing_ones():
-    from vidforecast.forecast import recover
+    from vidforecast.forecast.predict import recover
 
     torch.manual_seed(0)
     model = TwoChannelTransformer(CONFIGS["tiny"]).eval()

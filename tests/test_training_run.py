@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from vidforecast.cli import TrainModel, TrainTask, app
+from vidforecast.cli.app import TrainModel, TrainTask, app
+from vidforecast.core.motion import SmplMotion
 from vidforecast.datasets.convert import ClipResult, write_cache
-from vidforecast.model import CONFIGS
-from vidforecast.motion import SmplMotion
+from vidforecast.forecast.model import CONFIGS
+from vidforecast.forecast.weights import load_model, read_card
 from vidforecast.training.run import MODEL_DESCRIPTIONS, SPLITS
 from vidforecast.training.train import TASK_PARAMS, TrainConfig, train
-from vidforecast.weights import load_model, read_card
 
 
 def _smpl_clip(name: str, n_frames: int, seed: int) -> ClipResult:

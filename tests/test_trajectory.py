@@ -9,11 +9,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 from test_camera import INTR, R_CW, synth_detection, upright_pose
 
-from vidforecast.inputs.frankmocap import Detection, MocapFrames
-from vidforecast.rotations import aa_to_matrix, matrix_to_aa
-from vidforecast.skeleton import forward_kinematics_np
-from vidforecast.tracking import Track, track
-from vidforecast.trajectory import (
+from vidforecast.core.rotations import aa_to_matrix, matrix_to_aa
+from vidforecast.core.skeleton import forward_kinematics_np
+from vidforecast.geometry.trajectory import (
     Resampled,
     Trajectory,
     camera_to_world,
@@ -21,6 +19,8 @@ from vidforecast.trajectory import (
     trajectory_of,
     world_to_camera,
 )
+from vidforecast.inputs.frankmocap import Detection, MocapFrames
+from vidforecast.tracking.tracker import Track, track
 
 
 def angle_between(r1: np.ndarray, r2: np.ndarray) -> np.ndarray:
@@ -200,7 +200,7 @@ def test_tracks_to_world_motion_end_to_end():
 def test_a_box_cut_by_the_frame_edge_takes_its_depth_from_the_others():
     from dataclasses import replace
 
-    from vidforecast.trajectory import cut_by_frame_edge
+    from vidforecast.geometry.trajectory import cut_by_frame_edge
 
     tr, truth = walking_track()
     dets = list(tr.detections)

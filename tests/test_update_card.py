@@ -2,8 +2,8 @@ import json
 
 import pytest
 
-from vidforecast.errors import InputError
-from vidforecast.weights import card_path, read_card, update_card
+from vidforecast.core.errors import InputError
+from vidforecast.forecast.weights import card_path, read_card, update_card
 
 
 def test_update_card_sets_one_entry_and_keeps_the_rest(tmp_path):

@@ -3,8 +3,8 @@ import os
 import numpy as np
 import pytest
 
-from vidforecast import video
-from vidforecast.errors import InputError
+from vidforecast.core import video
+from vidforecast.core.errors import InputError
 
 
 def _frames(n, w, h):

@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 import torch
 
-from vidforecast.errors import InputError
-from vidforecast.forecast import predict
-from vidforecast.model import CONFIGS, ModelConfig, TwoChannelTransformer
-from vidforecast.weights import DEFAULT_WEIGHTS, load_model, read_card, save_model
+from vidforecast.core.errors import InputError
+from vidforecast.forecast.model import CONFIGS, ModelConfig, TwoChannelTransformer
+from vidforecast.forecast.predict import predict
+from vidforecast.forecast.weights import DEFAULT_WEIGHTS, load_model, read_card, save_model
 
 
 def test_save_and_load_round_trip(tmp_path):

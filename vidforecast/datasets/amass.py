@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from vidforecast.camera import SMPL_PELVIS_REST_M
+from vidforecast.core.errors import InputError
+from vidforecast.core.motion import SmplMotion
+from vidforecast.core.rotations import aa_to_matrix, matrix_to_aa
 from vidforecast.datasets.source import read_bytes, stem_without_xz
-from vidforecast.errors import InputError
-from vidforecast.motion import SmplMotion
-from vidforecast.rotations import aa_to_matrix, matrix_to_aa
+from vidforecast.geometry.camera import SMPL_PELVIS_REST_M
 
 # The pelvis rest position J0 of the mean (zero-beta) body is camera.SMPL_PELVIS_REST_M (metres,
 # the body model's own y-up frame; see there for its source).  The reference npz

@@ -28,8 +28,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from vidforecast.core.errors import InputError
 from vidforecast.datasets.source import SourceMotion, SourceSkeleton, open_text
-from vidforecast.errors import InputError
 
 INCH_M = 0.0254
 # CMU's ASF files say ``:units length 0.45``: one length unit is 1/0.45 inch (5.644 cm). Their

@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from vidforecast.core.errors import InputError
 from vidforecast.datasets.asfamc import CMU_UNIT_M, INCH_M
 from vidforecast.datasets.source import SourceMotion, SourceSkeleton, open_text
-from vidforecast.errors import InputError
 
 _CHANNELS = {
     "xposition": ("pos", 0),

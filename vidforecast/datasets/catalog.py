@@ -12,11 +12,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from vidforecast.core.errors import InputError
+from vidforecast.core.motion import SmplMotion
 from vidforecast.datasets import joint_maps
 from vidforecast.datasets.retarget import JointMap
 from vidforecast.datasets.source import SourceMotion, stem_without_xz
-from vidforecast.errors import InputError
-from vidforecast.motion import SmplMotion
 
 
 def _bandai_split(path: Path) -> str:

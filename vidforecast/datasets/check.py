@@ -9,9 +9,9 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
+from vidforecast.core.errors import InputError
 from vidforecast.datasets.catalog import DATASETS
 from vidforecast.datasets.convert import DatasetReport, convert_dataset, default_cache_dir, write_cache
-from vidforecast.errors import InputError
 
 
 def _subset(files: list[Path], limit: int) -> list[Path]:

@@ -17,11 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
+from vidforecast.core.errors import InputError
+from vidforecast.core.motion import FPS, SmplMotion
+from vidforecast.core.rotations import aa_to_matrix, matrix_to_aa, resample_linear, resample_rotations
 from vidforecast.datasets.catalog import DatasetSpec, dataset_by_name
 from vidforecast.datasets.retarget import retarget
-from vidforecast.errors import InputError
-from vidforecast.motion import FPS, SmplMotion
-from vidforecast.rotations import aa_to_matrix, matrix_to_aa, resample_linear, resample_rotations
 
 
 @dataclass
@@ -61,7 +61,7 @@ def default_cache_dir() -> Path:
 def resample_motion(motion: SmplMotion, fps: float) -> SmplMotion:
     """The motion at ``fps`` (float32): rotations by slerp per joint, translation linearly.
 
-    On :mod:`vidforecast.rotations`' time grid, which never runs past the last frame. Resamples
+    On :mod:`vidforecast.core.rotations`' time grid, which never runs past the last frame. Resamples
     even at the motion's own rate (the slerp round trip also canonicalises the axis-angles).
     """
     rot = aa_to_matrix(np.asarray(motion.pose_aa, dtype=np.float64).reshape(-1, 24, 3))

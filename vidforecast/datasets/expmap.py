@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vidforecast.core.errors import InputError
+from vidforecast.core.rotations import aa_to_matrix, rotation_between
 from vidforecast.datasets.asfamc import CMU_FPS, CMU_UNIT_M
 from vidforecast.datasets.source import (
     SourceMotion,
@@ -27,8 +29,6 @@ from vidforecast.datasets.source import (
     open_text,
     source_forward_kinematics,
 )
-from vidforecast.errors import InputError
-from vidforecast.rotations import aa_to_matrix, rotation_between
 
 H36M_FPS = 50.0
 # Checked on the data: one step (ankle-separation period) takes 28-40 frames in the walking

@@ -7,14 +7,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from vidforecast import skeleton as smpl
-from vidforecast.canonical import heading_of
+from vidforecast.core import skeleton as smpl
+from vidforecast.core.errors import InputError
+from vidforecast.core.files import atomic_path
+from vidforecast.core.rotations import aa_to_matrix, axis_rotation
 from vidforecast.datasets.catalog import spec_for_file
 from vidforecast.datasets.retarget import retarget
 from vidforecast.datasets.source import SourceMotion, source_forward_kinematics
-from vidforecast.errors import InputError
-from vidforecast.io_utils import atomic_path
-from vidforecast.rotations import aa_to_matrix, axis_rotation
+from vidforecast.geometry.canonical import heading_of
 
 PANEL_PX = 260
 PX_PER_M = 110.0

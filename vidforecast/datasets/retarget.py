@@ -27,10 +27,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from vidforecast import skeleton as smpl
+from vidforecast.core import skeleton as smpl
+from vidforecast.core.motion import FPS, SmplMotion
+from vidforecast.core.rotations import matrix_to_aa, resample_linear, resample_rotations, rotation_between
 from vidforecast.datasets.source import SourceMotion, source_forward_kinematics
-from vidforecast.motion import FPS, SmplMotion
-from vidforecast.rotations import matrix_to_aa, resample_linear, resample_rotations, rotation_between
 
 FOOT_JOINTS = (7, 8, 10, 11)  # ankles and feet: what touches the ground
 # Bend direction of the straight-in-rest limbs, in the rest (T-pose) frame: knees bend

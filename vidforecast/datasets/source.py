@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vidforecast.errors import InputError
+from vidforecast.core.errors import InputError
 
 
 @dataclass(frozen=True)

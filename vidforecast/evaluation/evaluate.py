@@ -23,15 +23,15 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from vidforecast import skeleton as smpl
-from vidforecast.canonical import POSE_DIMS
+from vidforecast.core import skeleton as smpl
+from vidforecast.core.errors import InputError
+from vidforecast.core.torch_rotations import aa_to_matrix, rotation_angle
 from vidforecast.datasets.convert import default_cache_dir
-from vidforecast.errors import InputError
 from vidforecast.evaluation.baselines import damped_constant_velocity, zero_velocity
 from vidforecast.evaluation.horizons import HORIZON_INDICES, HORIZONS_MS
-from vidforecast.forecast import Recovery, predict
-from vidforecast.model import ARCHITECTURE_NAMES, ForecastModel, architecture_of
-from vidforecast.torch_rotations import aa_to_matrix, rotation_angle
+from vidforecast.forecast.model import ARCHITECTURE_NAMES, ForecastModel, architecture_of
+from vidforecast.forecast.predict import Recovery, predict
+from vidforecast.geometry.canonical import POSE_DIMS
 from vidforecast.training.data import load_windows
 from vidforecast.training.masks import expand_mask, time_consistent_mask
 

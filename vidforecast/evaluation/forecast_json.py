@@ -1,7 +1,7 @@
 """Reading a forecast JSON of ``vidforecast run --json`` (schema 2.0) back into arrays, for ``score``.
 
 Any file that is not one (not JSON, another ``schema_version``, not following the schema) is an
-:class:`~vidforecast.errors.InputError`: one sentence naming the file. The schema check covers
+:class:`~vidforecast.core.errors.InputError`: one sentence naming the file. The schema check covers
 the document with each person's first forecast (checking every entry with jsonschema takes about
 a minute for 8 s of video); every entry's arrays are then checked for their shapes.
 """
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vidforecast.errors import InputError
+from vidforecast.core.errors import InputError
 from vidforecast.outputs.export import SCHEMA_VERSION, read_json, validate_sampled
 
 N_OBSERVED, N_FUTURE = 10, 25  # the schema's window

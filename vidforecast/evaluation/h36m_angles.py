@@ -8,11 +8,11 @@ window's 25 ground-truth future frames exceeds 1e-4 are kept (``src/baselines.py
 ``running_average``: ``np.std(dec_out[i], 0) > 1e-4``); the Euclidean norm over those columns
 per frame; the mean over the 8 windows. Radians.
 
-The Euler conversions live here rather than in :mod:`vidforecast.rotations`: their convention
+The Euler conversions live here rather than in :mod:`vidforecast.core.rotations`: their convention
 (``R.T = Rz(E3) Ry(E2) Rx(E1)``, from Jain's Matlab code) is this metric's definition and
 nothing else in the project uses it; general Euler orders go through scipy directly.
-The exp-map <-> matrix maps are :func:`vidforecast.rotations.aa_to_matrix` and
-:func:`~vidforecast.rotations.matrix_to_aa` (exact Rodrigues; see :func:`expmap_to_euler`).
+The exp-map <-> matrix maps are :func:`vidforecast.core.rotations.aa_to_matrix` and
+:func:`~vidforecast.core.rotations.matrix_to_aa` (exact Rodrigues; see :func:`expmap_to_euler`).
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ import warnings
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from vidforecast.core.rotations import aa_to_matrix, matrix_to_aa
 from vidforecast.evaluation.h36m_data import FIRST_ROTATION_COLUMN, N_ROTATIONS, check_columns, check_pair
-from vidforecast.rotations import aa_to_matrix, matrix_to_aa
 
 STD_THRESHOLD = 1e-4  # Martinez / Jain: Euler columns with a smaller std are left out
 GIMBAL_LOCK_COS = 1e-6  # below this cos(E2), rotmat_to_euler switches to a stable conversion
@@ -76,7 +76,7 @@ def expmap_to_euler(r: np.ndarray) -> np.ndarray:
     Martinez's ``expmap2rotmat`` is Rodrigues' formula, ``R = I + sin(t) K + (1 - cos(t)) K^2``
     with ``K`` the cross-product matrix of the axis, but it divides by ``|r| + eps32`` to get
     the axis, which shrinks it by up to 1.2e-7 / |r| (matrices off by at most 3.3e-7, not
-    quite orthogonal, at small angles); we use the exact map (:func:`~vidforecast.rotations.aa_to_matrix`).
+    quite orthogonal, at small angles); we use the exact map (:func:`~vidforecast.core.rotations.aa_to_matrix`).
     The difference moves the protocol errors by less than 1e-6, so the project's one exp-map
     conversion serves here too.
     """

@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
+from vidforecast.core.errors import InputError
 from vidforecast.datasets.expmap import H36M_COLUMNS, H36M_SKELETON, read_h36m_expmap_array
-from vidforecast.errors import InputError
-from vidforecast.model import ModelConfig
+from vidforecast.forecast.model import ModelConfig
 
 ACTIONS: tuple[str, ...] = (
     "walking",
@@ -67,7 +67,7 @@ def load_subject(subject_dir: str | Path) -> dict[str, tuple[np.ndarray, np.ndar
     :func:`~vidforecast.datasets.expmap.read_h36m_expmap_array`); every second frame is kept
     from the first (``range(0, n, 2)``, Martinez's ``load_data``). An action whose two files are
     not both present is absent from the result (only :data:`ACTIONS` are looked for); a folder
-    with none of them is an :class:`~vidforecast.errors.InputError`, as a missing folder is.
+    with none of them is an :class:`~vidforecast.core.errors.InputError`, as a missing folder is.
     """
     subject_dir = Path(subject_dir)
     if not subject_dir.is_dir():

@@ -22,9 +22,9 @@ from typing import Literal
 
 import numpy as np
 
+from vidforecast.core.rotations import aa_to_matrix
 from vidforecast.datasets.expmap import H36M_SKELETON
 from vidforecast.evaluation.h36m_data import FIRST_ROTATION_COLUMN, N_ROTATIONS, check_columns, check_pair
-from vidforecast.rotations import aa_to_matrix
 
 MM_PER_M = 1000.0
 

@@ -7,7 +7,7 @@ are defined once here.
 
 from __future__ import annotations
 
-from vidforecast.motion import FPS
+from vidforecast.core.motion import FPS
 
 HORIZON_FRAMES: tuple[int, ...] = (2, 4, 8, 10, 14, 25)  # 1-based future frames
 HORIZON_INDICES: tuple[int, ...] = tuple(f - 1 for f in HORIZON_FRAMES)  # 0-based rows of a forecast

@@ -33,15 +33,15 @@ from rich import box
 from rich.console import Console
 from rich.table import Table
 
+from vidforecast.core.errors import InputError
 from vidforecast.datasets.expmap import H36M_COLUMNS
-from vidforecast.errors import InputError
 from vidforecast.evaluation.baselines import zero_velocity
 from vidforecast.evaluation.h36m_angles import euler_error
 from vidforecast.evaluation.h36m_data import ACTIONS, N_FUTURE, N_OBSERVED, load_subject, protocol_windows
 from vidforecast.evaluation.h36m_positions import mpjpe_3d
 from vidforecast.evaluation.horizons import HORIZON_FRAMES, HORIZON_INDICES, HORIZONS_MS
-from vidforecast.model import ForecastModel, ModelConfig, pad_observation
-from vidforecast.weights import load_model
+from vidforecast.forecast.model import ForecastModel, ModelConfig, pad_observation
+from vidforecast.forecast.weights import load_model
 
 Forecaster = Callable[[np.ndarray], np.ndarray]
 """(W, 10, 99) observed exp-map frames -> (W, 25, 99) forecast, same layout."""
@@ -131,7 +131,7 @@ def load_forecaster(weights: Path) -> Forecaster:
     """The 2CH-TR of a weights file as a Forecaster.
 
     Loading with the protocols' P = 99, N = 10, T' = 25 expected makes a file of another model
-    (e.g. the SMPL weights, P = 75) an :class:`~vidforecast.errors.InputError` naming the file,
+    (e.g. the SMPL weights, P = 75) an :class:`~vidforecast.core.errors.InputError` naming the file,
     not the ValueError of :func:`model_forecaster`.
     """
     return model_forecaster(load_model(weights, expect=H36M_SHAPE))

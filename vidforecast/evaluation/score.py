@@ -39,9 +39,9 @@ from rich import box
 from rich.console import Console
 from rich.table import Table
 
-from vidforecast import still_gate
 from vidforecast.evaluation.baselines import damped_constant_velocity, zero_velocity
 from vidforecast.evaluation.forecast_json import PersonRun, RunForecasts, load_run, matching_person
+from vidforecast.forecast import still_gate
 
 HORIZONS_S = (0.2, 0.4, 0.6, 0.8, 1.0)
 MODELS = ("2CH-TR", "zero-velocity", "damped-const-velocity")
@@ -113,7 +113,7 @@ def _errors(pm: np.ndarray, ppx: np.ndarray, tm: np.ndarray, tpx: np.ndarray) ->
 def pelvis_motion_pct(p: PersonRun) -> np.ndarray:
     """(K,) how far each forecast's person moved in their observation: the pelvis pixel distance
     from the first to the last frame seen, in % of the box height, NaN where too little was seen
-    (:func:`vidforecast.still_gate.pelvis_motion_pct`; ``run``'s still gate also looks at the joints'
+    (:func:`vidforecast.forecast.still_gate.pelvis_motion_pct`; ``run``'s still gate also looks at the joints'
     move around the pelvis, so a person turning in place is still here but not held)."""
     return still_gate.pelvis_motion_pct(p.observed_px, p.filled)
 

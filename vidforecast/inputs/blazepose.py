@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vidforecast.errors import InputError
+from vidforecast.core.errors import InputError
 from vidforecast.inputs.blazepose_models import (
     Detection,
     LandmarkResult,

@@ -10,7 +10,7 @@ sees them: x right, y down, z away). From those:
    bones point as the landmarks' do. The global orientation that comes out is relative to the
    crop, exactly what FrankMocap's regressor gives (it too saw only a crop).
 2. **Translation**: the camera-frame orientation is ``R_ray @ R_crop``
-   (:func:`vidforecast.camera.crop_ray_rotation`); with it, the mean-shape SMPL joints are placed
+   (:func:`vidforecast.geometry.camera.crop_ray_rotation`); with it, the mean-shape SMPL joints are placed
    so that their perspective projection best matches the landmarks' pixels: a linear least-squares
    problem in the pelvis position t, weighted by visibility (the skeleton drawn is SMPL's, so
    fitting SMPL's joints, not BlazePose's own metric guess, keeps the drawing on the person).
@@ -26,9 +26,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from vidforecast import skeleton as smpl
-from vidforecast.camera import Intrinsics, crop_ray_rotation, project
+from vidforecast.core import skeleton as smpl
+from vidforecast.core.rotations import aa_to_matrix, matrix_to_aa
 from vidforecast.datasets.retarget import JointMap, pose_from_positions, with_virtual_joints
+from vidforecast.geometry.camera import Intrinsics, crop_ray_rotation, project
 from vidforecast.inputs.frankmocap_writer import (
     HEAD_TOP,
     JOINTS49_FROM_SMPL,
@@ -37,7 +38,6 @@ from vidforecast.inputs.frankmocap_writer import (
     fit_weak_perspective,
     person_from_params,
 )
-from vidforecast.rotations import aa_to_matrix, matrix_to_aa
 
 if TYPE_CHECKING:
     from vidforecast.inputs.blazepose import PoseLandmarks

@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from vidforecast.errors import InputError
+from vidforecast.core.errors import InputError
+from vidforecast.core.wording import count
 from vidforecast.inputs.frankmocap_values import (
     MAX_AA,
     MAX_BETA,
@@ -32,7 +33,6 @@ from vidforecast.inputs.frankmocap_values import (
     type_name,
 )
 from vidforecast.inputs.safe_pickle import load_pickle
-from vidforecast.wording import count
 
 SUFFIX = "_prediction_result.pkl"
 N_BODY_JOINTS_IMG = 49

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from vidforecast.errors import InputError, a_or_an
+from vidforecast.core.errors import InputError, a_or_an
 from vidforecast.inputs.safe_pickle import UnloadedTorchTensor
 
 # Bounds far beyond any real frame: past them its numbers overflow downstream or put the person where no

@@ -24,7 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from vidforecast.camera import (
+from vidforecast.core.files import atomic_path
+from vidforecast.core.rotations import aa_to_matrix, matrix_to_aa
+from vidforecast.geometry.camera import (
     IMG_RES,
     SMPL_PELVIS_REST_M,
     SMPL_TO_JOINTS49,
@@ -32,8 +34,6 @@ from vidforecast.camera import (
     crop_geometry,
     crop_ray_rotation,
 )
-from vidforecast.io_utils import atomic_path
-from vidforecast.rotations import aa_to_matrix, matrix_to_aa
 
 # For each of FrankMocap's 49 joints (docs/frankmocap_format.md, "Joints"): the SMPL joint whose
 # projection stands for it, HEAD_TOP (one past SMPL's 24) for the top of the head. Exact for the
@@ -74,7 +74,7 @@ def crop_of_bbox(bbox_xywh: np.ndarray, res: int = IMG_RES) -> tuple[np.ndarray,
 def crop_window(bbox_xywh: np.ndarray) -> tuple[np.ndarray, float]:
     """(crop centre (2,) px, crop side px) of a bbox's crop, exactly as a reader of the file finds them.
 
-    The crop of :func:`crop_of_bbox` read back through :func:`vidforecast.camera.crop_geometry`, so
+    The crop of :func:`crop_of_bbox` read back through :func:`vidforecast.geometry.camera.crop_geometry`, so
     a weak camera fitted in this window is the one the reader applies.
     """
     top_left, ratio = crop_of_bbox(bbox_xywh)
@@ -85,7 +85,7 @@ def body_space(joints_cam: np.ndarray) -> np.ndarray:
     """(J, 3) camera-frame joints (SMPL order, pelvis first) -> FrankMocap's body space.
 
     SMPL's model space as FrankMocap's camera maps it: the pelvis sits at
-    ``camera.SMPL_PELVIS_REST_M`` (J0), not at the origin (see :mod:`vidforecast.camera`).
+    ``camera.SMPL_PELVIS_REST_M`` (J0), not at the origin (see :mod:`vidforecast.geometry.camera`).
     """
     joints = np.asarray(joints_cam, dtype=np.float64)
     return joints - joints[0] + SMPL_PELVIS_REST_M

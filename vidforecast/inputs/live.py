@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vidforecast.camera import Intrinsics
-from vidforecast.errors import InputError
+from vidforecast.core.errors import InputError
+from vidforecast.geometry.camera import Intrinsics
 from vidforecast.inputs.blazepose import BlazePoseEstimator, EstimatorConfig, estimator_problem
 from vidforecast.inputs.blazepose_smpl import LandmarkBatch, frankmocap_people, landmarks_to_smpl
 from vidforecast.inputs.frankmocap import Detection, frame_contents

@@ -8,7 +8,7 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 
-from vidforecast.errors import InputError
+from vidforecast.core.errors import InputError
 from vidforecast.inputs.frankmocap import has_predictions
 
 

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from vidforecast.errors import InputError, a_or_an
+from vidforecast.core.errors import InputError, a_or_an
 
 __all__ = ["RestrictedUnpickler", "UnloadedTorchTensor", "load_pickle", "loads_pickle", "TORCH_TENSOR_NAMES"]
 

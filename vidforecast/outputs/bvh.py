@@ -3,7 +3,7 @@
 Why BVH: every animation tool (Blender, MotionBuilder, Maya, Unity and Unreal importers) reads it,
 and it carries exactly what the forecasts hold: one skeleton, joint rotations and a root path.
 
-**Skeleton**: the SMPL mean-shape tree (:mod:`vidforecast.skeleton`), SMPL's 24 joint names, each
+**Skeleton**: the SMPL mean-shape tree (:mod:`vidforecast.core.skeleton`), SMPL's 24 joint names, each
 joint's OFFSET its rest position relative to its parent (``REST_JOINTS_M``), so every bone has
 the length and rest direction the forecaster's skeleton has. The rest pose is SMPL's T-pose,
 facing +z with the left side at +x. Leaves get an End Site for display only (the head's top, the
@@ -22,8 +22,8 @@ shows the person at their real size, and :func:`vidforecast.datasets.bvh.read_bv
 **World frame** (BVH cannot say it in the file): y up, x the camera's right made horizontal,
 z = x * y, i.e. pointing from the scene toward the camera, the camera at the origin. It is the
 camera frame of the forecast JSON (OpenCV: x right, y down, z forward) turned by the level-camera
-turn ``diag(1, -1, -1)`` (:data:`vidforecast.trajectory.R_CW`), or, when the JSON's ``camera``
-records ``up_camera`` (world up in camera axes), by :func:`vidforecast.camera_up.rotation_from_up`
+turn ``diag(1, -1, -1)`` (:data:`vidforecast.geometry.trajectory.R_CW`), or, when the JSON's ``camera``
+records ``up_camera`` (world up in camera axes), by :func:`vidforecast.geometry.camera_up.rotation_from_up`
 of it, so people stand upright under a camera that looks down. Blender's importer with its
 defaults (forward -Z, up Y) maps BVH y to Blender's Z: the person stands on Blender's XY plane
 seen from the camera's side when looking along Blender's +Y (the front view).
@@ -41,11 +41,11 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from vidforecast import skeleton as smpl
-from vidforecast.camera_up import rotation_from_up
-from vidforecast.errors import InputError
+from vidforecast.core import skeleton as smpl
+from vidforecast.core.errors import InputError
+from vidforecast.geometry.camera_up import rotation_from_up
+from vidforecast.geometry.trajectory import R_CW, camera_to_world
 from vidforecast.outputs.export import SCHEMA_VERSION, read_json, validate_sampled
-from vidforecast.trajectory import R_CW, camera_to_world
 
 ROTATION_ORDER = "ZXY"  # CHANNELS Zrotation Xrotation Yrotation; scipy's upper case = intrinsic
 ROTATION_CHANNELS = " ".join(f"{axis}rotation" for axis in ROTATION_ORDER)

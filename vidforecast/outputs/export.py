@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:  # the forecaster's output; imported for types only, so `vidforecast schema` loads no torch
-    from vidforecast.forecast import PersonForecasts
+    from vidforecast.forecast.predict import PersonForecasts
 
 SCHEMA_VERSION = "2.0"
 MIN_DEPTH_M = 0.05  # a pelvis this near the camera, or behind it, is no person the video shows
@@ -48,8 +48,8 @@ def validate(doc: dict) -> None:
 def read_json(path: Path, what: str) -> dict:
     """A forecast JSON's text parsed, one sentence when it cannot be read, is not JSON or has no
     ``schema_version`` (``what``: how the reading command names the file)."""
-    from vidforecast.errors import InputError
-    from vidforecast.io_utils import check_regular_file
+    from vidforecast.core.errors import InputError
+    from vidforecast.core.files import check_regular_file
 
     if Path(path).exists():  # a FIFO would block the read forever, a link to /dev/zero fill memory
         check_regular_file(path, f"a {what} file")
@@ -73,7 +73,7 @@ def validate_sampled(path: Path, doc: dict) -> None:
     a minute for 8 s of video; readers check the arrays they use one by one); one sentence if it fails."""
     import jsonschema
 
-    from vidforecast.errors import InputError
+    from vidforecast.core.errors import InputError
 
     sample = doc
     persons = doc.get("persons")
@@ -256,7 +256,7 @@ def document(
 
 
 def write_document(path: Path, doc: dict) -> None:
-    from vidforecast.io_utils import write_text_atomic
+    from vidforecast.core.files import write_text_atomic
 
     write_text_atomic(Path(path), json.dumps(doc, separators=(",", ":")) + "\n")
 
@@ -275,7 +275,7 @@ def write_forecasts(
     document as Python lists would take several times the memory of its arrays (about 0.2 MB per
     forecast), so no more than one entry is ever held. Checked like :func:`document` first.
     ``atomic=False``: ``path`` is already a temporary file of the caller's (``run``'s), written as it is."""
-    from vidforecast.io_utils import atomic_path
+    from vidforecast.core.files import atomic_path
 
     _check_persons(persons, video["width"], video["height"])
     head = {"schema_version": SCHEMA_VERSION, "video": video, "camera": camera, "model": model}

@@ -18,19 +18,19 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from vidforecast import skeleton as smpl
-from vidforecast.camera import Intrinsics, project
-from vidforecast.errors import InputError
+from vidforecast.core import skeleton as smpl
+from vidforecast.core.errors import InputError
+from vidforecast.geometry.camera import Intrinsics, project
 from vidforecast.outputs.composite import composite, draw_label, track_colour_bgr
 from vidforecast.outputs.render import RGBA, SkeletonRenderer, renderer_available
 
 if TYPE_CHECKING:  # types only: this module draws, it loads no model
     from rich.progress import Progress
 
-    from vidforecast.forecast import PersonForecasts
+    from vidforecast.core.video import VideoInfo
+    from vidforecast.forecast.predict import PersonForecasts
     from vidforecast.outputs.composite import OverlayCrop
     from vidforecast.outputs.topdown_map import MapInset
-    from vidforecast.video import VideoInfo
 
 OBSERVED_RGBA: RGBA = (0.90, 0.08, 0.08, 1.0)
 # forecast skeletons: light green at the first shown future step -> dark green at the last (1 s)
@@ -147,7 +147,7 @@ def map_inset(
     Its ground is the world of ``up_camera`` (world up in camera axes: the one the forecasts were made
     in); without one, the up direction the people's own observed poses give, as ``run`` estimates it.
     """
-    from vidforecast.camera_up import estimate_up, rotation_from_up
+    from vidforecast.geometry.camera_up import estimate_up, rotation_from_up
     from vidforecast.outputs.topdown_map import build_inset
 
     if not persons:
@@ -171,8 +171,8 @@ def render_video(
 ) -> None:
     """Write ``out``: every frame of ``video`` with the forecasts shown at it drawn over it, and the
     top-down map where ``draw_map`` and the frame has room (:func:`map_inset`)."""
+    from vidforecast.core.video import VideoWriter, read_frames
     from vidforecast.outputs.overlap import WriteBehind, read_ahead
-    from vidforecast.video import VideoWriter, read_frames
 
     n_observed = persons[0].observed_pose_aa.shape[1] if persons else N_OBSERVED
     inset = map_inset(persons, info, intr, up_camera) if draw_map else None

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from vidforecast.camera import Intrinsics
+from vidforecast.geometry.camera import Intrinsics
 from vidforecast.outputs.composite import OverlayCrop
 from vidforecast.outputs.mesh import SkeletonStyle, shade, skeleton_geometry
 

@@ -3,7 +3,7 @@
 Why: the translation forecast barely shows in the overlay (a person walking toward the camera moves
 a few pixels); seen from above it is a path.
 
-**Ground plane**: the upright world ``run`` forecasts in (:func:`vidforecast.camera_up.rotation_from_up`
+**Ground plane**: the upright world ``run`` forecasts in (:func:`vidforecast.geometry.camera_up.rotation_from_up`
 of the camera's up direction): y up, x the camera's x made horizontal, z pointing back toward the
 camera. Height is dropped; the map's right is world +x and its up is world -z, so the camera looks
 up the picture and a person walking away from it moves up the map, toward it down. A camera that
@@ -25,11 +25,11 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from vidforecast import skeleton as smpl
+from vidforecast.core import skeleton as smpl
 from vidforecast.outputs.composite import BGR, track_colour_bgr
 
 if TYPE_CHECKING:
-    from vidforecast.forecast import PersonForecasts
+    from vidforecast.forecast.predict import PersonForecasts
 
 FPS = 25.0  # the forecasts' grid
 PAST_STEPS = int(round(2.0 * FPS))  # the inset's path behind each person: 2 s

@@ -2,7 +2,7 @@
 
 Nothing here is a real person or an SMPL mesh. People are mannequins (:mod:`.mannequin`: spheres
 and cylinders on the SMPL mean-shape skeleton) driven by SMPL motions
-(:class:`vidforecast.motion.SmplMotion`, y-up world, pelvis translation; :mod:`.motions`) and
+(:class:`vidforecast.core.motion.SmplMotion`, y-up world, pelvis translation; :mod:`.motions`) and
 filmed by a level pinhole camera (:mod:`.scene`). The same ground truth, with estimator-like
 noise (:mod:`.detections`, whose docstring says what each prediction holds), is written as
 FrankMocap ``--save_pred_pkl`` outputs (:mod:`vidforecast.inputs.frankmocap_writer`), so the whole
@@ -32,9 +32,10 @@ from types import TracebackType
 
 import numpy as np
 
+from vidforecast.core.motion import SmplMotion
 from vidforecast.datasets.convert import resample_motion
+from vidforecast.geometry.trajectory import R_CW
 from vidforecast.inputs.frankmocap_writer import write_frame
-from vidforecast.motion import SmplMotion
 from vidforecast.synthetic.detections import (
     NOT_IN_VIEW,
     EstimatorNoise,
@@ -46,7 +47,6 @@ from vidforecast.synthetic.detections import (
 from vidforecast.synthetic.mannequin import DEFAULT_COLOURS, MannequinColours, MannequinPainter
 from vidforecast.synthetic.motions import FPS_TOLERANCE
 from vidforecast.synthetic.scene import SceneCamera, background, draw_label, draw_shadow
-from vidforecast.trajectory import R_CW
 
 NO_FILE = "no_file"  # the reason of a person in a frame of no_detection_frames
 
@@ -139,7 +139,7 @@ class _Film:
     """
 
     def __init__(self, path: str | Path, clip: _Clip, colours: list[MannequinColours], label: str | None) -> None:
-        from vidforecast.video import VideoWriter
+        from vidforecast.core.video import VideoWriter
 
         self.clip, self.colours, self.label = clip, colours, label
         self.painter = MannequinPainter(clip.cam)

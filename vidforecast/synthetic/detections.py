@@ -39,7 +39,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vidforecast import skeleton as smpl
+from vidforecast.core import skeleton as smpl
+from vidforecast.core.motion import SmplMotion
+from vidforecast.core.rotations import aa_to_matrix, matrix_to_aa
 from vidforecast.inputs.frankmocap_writer import (
     JOINTS49_FROM_SMPL,
     body_space,
@@ -48,8 +50,6 @@ from vidforecast.inputs.frankmocap_writer import (
     orientation_in_crop,
     person_from_params,
 )
-from vidforecast.motion import SmplMotion
-from vidforecast.rotations import aa_to_matrix, matrix_to_aa
 from vidforecast.synthetic.mannequin import HEAD, HEAD_CENTRE_ABOVE_M, HEAD_RADIUS_M, head_up
 from vidforecast.synthetic.scene import MIN_DEPTH_M, SceneCamera
 

@@ -1,12 +1,12 @@
 """Motions for the synthetic people: heading-free form, splicing, placing on the floor, a generated walk.
 
-Motions are :class:`vidforecast.motion.SmplMotion` (y-up world, pelvis translation). To cut real
+Motions are :class:`vidforecast.core.motion.SmplMotion` (y-up world, pelvis translation). To cut real
 clips together (walk, turn, walk back) they go through :class:`LocalMotion`, which takes the
 heading out so the pieces can be cross-faded where their poses match (:func:`splice`) and
 integrated again from any start (:meth:`LocalMotion.to_motion`); :func:`place_motion` then puts
 the result where the scene wants it. Resampling to the clip's rate is
 :func:`vidforecast.datasets.convert.resample_motion`; the heading is
-:func:`vidforecast.canonical.heading_of`.
+:func:`vidforecast.geometry.canonical.heading_of`.
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from vidforecast import skeleton as smpl
-from vidforecast.canonical import heading_of
-from vidforecast.motion import SmplMotion
-from vidforecast.rotations import aa_to_matrix, matrix_to_aa
+from vidforecast.core import skeleton as smpl
+from vidforecast.core.motion import SmplMotion
+from vidforecast.core.rotations import aa_to_matrix, matrix_to_aa
+from vidforecast.geometry.canonical import heading_of
 
 FPS_TOLERANCE = 1e-9  # frame rates closer than this are the same rate
 # a motion whose pelvis travels less than this (m) is placed by its body heading, not its travel

@@ -3,12 +3,12 @@
 Camera (:class:`SceneCamera`)
     A level pinhole at ``position_m`` (world, y up) looking along world -z. Its axes are
     OpenCV's (x right, y down, z forward): ``R_CW = diag(1, -1, -1)``
-    (:data:`vidforecast.trajectory.R_CW`, the pipeline's own camera-to-world turn) holds the
+    (:data:`vidforecast.geometry.trajectory.R_CW`, the pipeline's own camera-to-world turn) holds the
     camera axes as columns in world coordinates, so a world point p is ``R_CW.T @ (p - position_m)``
     in the camera frame, and a world rotation R (a body's global orientation) is ``R_CW.T @ R`` there.
     Focal length f = sqrt(W^2 + H^2) by default (the project's default guess, so the pipeline's
     default intrinsics are the true ones), principal point (W/2, H/2), square pixels, pixel
-    centres at integers (as :mod:`vidforecast.camera` and the renderer use them).
+    centres at integers (as :mod:`vidforecast.geometry.camera` and the renderer use them).
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from vidforecast.camera import Intrinsics
-from vidforecast.trajectory import R_CW
+from vidforecast.geometry.camera import Intrinsics
+from vidforecast.geometry.trajectory import R_CW
 
 # nearest camera-frame depth (m) at which something is still drawn: closer, or behind, is skipped
 MIN_DEPTH_M = 0.3
@@ -66,7 +66,7 @@ class SceneCamera:
         return R_CW.T @ np.asarray(rot_world, dtype=np.float64)
 
     def project(self, points_cam: np.ndarray) -> np.ndarray:
-        """(..., 3) camera-frame points -> (..., 2) pixels (:func:`vidforecast.camera.project`)."""
+        """(..., 3) camera-frame points -> (..., 2) pixels (:func:`vidforecast.geometry.camera.project`)."""
         return self.intrinsics.project(points_cam)
 
 

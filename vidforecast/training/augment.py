@@ -32,7 +32,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from vidforecast.torch_rotations import aa_to_matrix, matrix_to_aa
+from vidforecast.core.torch_rotations import aa_to_matrix, matrix_to_aa
 
 POSE_DIMS = 72
 

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
-from vidforecast import skeleton as smpl
+from vidforecast.core import skeleton as smpl
+from vidforecast.core.errors import InputError
+from vidforecast.core.rotations import slerp_aa
 from vidforecast.datasets.convert import read_cache
 from vidforecast.datasets.expmap import H36M_SKELETON, read_h36m_expmap_array
-from vidforecast.errors import InputError
-from vidforecast.rotations import slerp_aa
 
 
 @dataclass(frozen=True)

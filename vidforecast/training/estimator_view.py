@@ -17,10 +17,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from vidforecast import skeleton as smpl
+from vidforecast.core import skeleton as smpl
+from vidforecast.core.rotations import matrix_to_aa
 from vidforecast.datasets.retarget import pose_from_positions, with_virtual_joints
 from vidforecast.inputs.blazepose_smpl import BLAZEPOSE, VIRTUAL_JOINTS, virtual_joint_weights
-from vidforecast.rotations import matrix_to_aa
 
 # The SMPL joints standing for BlazePose's landmarks (the SMPL joint sits where the landmark does),
 # under the landmarks' names, so that BlazePose's own virtual joints and map apply unchanged.

@@ -19,13 +19,13 @@ import torch
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+from vidforecast.core.errors import InputError
 from vidforecast.datasets.catalog import dataset_by_name
 from vidforecast.datasets.convert import default_cache_dir
-from vidforecast.errors import InputError
-from vidforecast.model import ARCHITECTURE_NAMES, ForecastModel, architecture_of
+from vidforecast.forecast.model import ARCHITECTURE_NAMES, ForecastModel, architecture_of
+from vidforecast.forecast.weights import save_model
 from vidforecast.training.data import WindowSet, h36m_windows, load_windows
 from vidforecast.training.train import TrainConfig, TrainState, task_recipe, train
-from vidforecast.weights import save_model
 
 # What the card says the weights forecast and which data were held out, per task.
 MODEL_DESCRIPTIONS: dict[str, str] = {
@@ -176,7 +176,7 @@ def _init_model(cfg: TrainConfig, run: TrainRun) -> ForecastModel | None:
     """The weights ``--init`` names, checked for the recipe's configuration before any data are read."""
     if run.init is None:
         return None
-    from vidforecast.weights import load_model
+    from vidforecast.forecast.weights import load_model
 
     model = load_model(run.init)
     if model.config != cfg.model_config():
@@ -190,7 +190,7 @@ def _init_model(cfg: TrainConfig, run: TrainRun) -> ForecastModel | None:
 def init_record(weights: Path) -> dict:
     """What a fine-tuning run started from: the file, its hash, and the training its own card records
     (with what that started from, if anything), so the whole cost of the weights can be read off the card."""
-    from vidforecast.weights import read_card, sha256_of
+    from vidforecast.forecast.weights import read_card, sha256_of
 
     before = (read_card(weights) or {}).get("training", {})
     record = {"weights": Path(weights).name, "sha256": sha256_of(weights)}

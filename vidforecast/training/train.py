@@ -15,12 +15,12 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from vidforecast import skeleton as smpl
-from vidforecast.canonical import to_canonical
-from vidforecast.errors import InputError
-from vidforecast.forecast import prepare, recover
-from vidforecast.model import CONFIGS, ForecastConfig, ForecastModel, ModelConfig, build_model, pad_observation
-from vidforecast.torch_rotations import continuous_expmap
+from vidforecast.core import skeleton as smpl
+from vidforecast.core.errors import InputError
+from vidforecast.core.torch_rotations import continuous_expmap
+from vidforecast.forecast.model import CONFIGS, ForecastConfig, ForecastModel, ModelConfig, build_model, pad_observation
+from vidforecast.forecast.predict import prepare, recover
+from vidforecast.geometry.canonical import to_canonical
 from vidforecast.training.augment import EstimatorNoise, estimator_like, hold_still
 from vidforecast.training.data import WindowSet
 from vidforecast.training.masks import expand_mask, time_consistent_mask, whole_prefix_mask

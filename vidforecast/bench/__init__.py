@@ -1,0 +1,1 @@
+"""``vidforecast bench``: the speed and memory benchmarks."""

@@ -1,0 +1,1 @@
+"""The command line (typer): each command a thin wrapper over its stage."""

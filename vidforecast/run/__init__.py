@@ -1,0 +1,1 @@
+"""``vidforecast run``: its options, its inputs, the stages in order and the summary."""

@@ -1,0 +1,1 @@
+"""The causal stream engine: each person forecast frame by frame from the past only."""

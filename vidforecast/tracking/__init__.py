@@ -1,0 +1,1 @@
+"""People across frames: detections linked into tracks with stable ids."""
