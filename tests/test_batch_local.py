@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from test_batch_signals import batch_cli, clip_copies, hidden, holder, needs_render, start_batch, table_rows, wait_until
 
-from vidforecast.batch.runner import ClipJob, sweep
+from vidforecast.batch.jobs import ClipJob, sweep
 from vidforecast.core.files import lock_path
 
 

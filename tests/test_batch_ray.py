@@ -154,10 +154,10 @@ def test_the_local_engine_never_imports_ray(tmp_path):
     (tmp_path / "in").mkdir()
     (tmp_path / "in" / "a.mp4").write_bytes(b"never read")
     code = (
-        "import sys; from vidforecast import batch; "
-        "batch.require_renderer = lambda hint: None; "
-        "batch._one = lambda job: batch.BatchRow('a.mp4', 'done'); "
-        f"rows = batch.run_batch({str(tmp_path / 'in')!r}, {str(tmp_path / 'out')!r}, jobs=1); "
+        "import sys; from vidforecast.batch import jobs, local_engine, runner; "
+        "runner.require_renderer = lambda hint: None; "
+        "local_engine.run_job = lambda job: jobs.BatchRow('a.mp4', 'done'); "
+        f"rows = runner.run_batch({str(tmp_path / 'in')!r}, {str(tmp_path / 'out')!r}, jobs=1); "
         "print(rows[0].status, 'ray' in sys.modules)"
     )
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True).stdout.split() == [

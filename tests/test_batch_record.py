@@ -4,11 +4,12 @@ import os
 import shutil
 from pathlib import Path
 
+from vidforecast.batch import jobs
 from vidforecast.batch import runner as batch
 from vidforecast.batch.record import record_path
 from vidforecast.batch.runner import run_batch
 from vidforecast.forecast.weights import DEFAULT_WEIGHTS
-from vidforecast.run.pipeline import ClipSummary
+from vidforecast.run.summary import ClipSummary
 
 
 def _fake_run(ran: list[str]):
@@ -25,8 +26,8 @@ def _fake_run(ran: list[str]):
 def test_the_record_catches_a_pickle_rewritten_in_place_other_weights_options_and_outputs(tmp_path, monkeypatch):
     ran: list[str] = []
     monkeypatch.setattr(batch, "require_renderer", lambda hint: None)
-    monkeypatch.setattr(batch, "run_clip", _fake_run(ran))
-    monkeypatch.setattr(batch, "_model", lambda weights: None)  # the fake run reads no weights (some are junk)
+    monkeypatch.setattr(jobs, "run_clip", _fake_run(ran))
+    monkeypatch.setattr(jobs, "cached_model", lambda weights: None)  # the fake run reads no weights (some are junk)
     src, out = tmp_path / "in", tmp_path / "out"
     (src / "a" / "mocap").mkdir(parents=True)
     (src / "a.mp4").write_bytes(b"video a")
@@ -59,7 +60,7 @@ def test_the_record_catches_a_pickle_rewritten_in_place_other_weights_options_an
 def test_a_clip_without_outputs_yet_is_never_up_to_date(tmp_path, monkeypatch):
     ran: list[str] = []
     monkeypatch.setattr(batch, "require_renderer", lambda hint: None)
-    monkeypatch.setattr(batch, "run_clip", _fake_run(ran))
+    monkeypatch.setattr(jobs, "run_clip", _fake_run(ran))
     (tmp_path / "in").mkdir()
     (tmp_path / "in" / "b.mp4").write_bytes(b"video b")  # no FrankMocap outputs: the run would estimate them
     for _ in range(2):
@@ -83,10 +84,10 @@ def test_a_pickle_rewritten_during_the_run_leaves_no_record(tmp_path, monkeypatc
         return summary
 
     monkeypatch.setattr(batch, "require_renderer", lambda hint: None)
-    monkeypatch.setattr(batch, "run_clip", rewritten_meanwhile)
-    monkeypatch.setattr(batch, "_model", lambda weights: None)
+    monkeypatch.setattr(jobs, "run_clip", rewritten_meanwhile)
+    monkeypatch.setattr(jobs, "cached_model", lambda weights: None)
     assert [r.status for r in run_batch(src, out)] == ["done"]
     assert not record_path(out / "a_forecast.mp4").exists()
-    monkeypatch.setattr(batch, "run_clip", fake)
+    monkeypatch.setattr(jobs, "run_clip", fake)
     assert [r.status for r in run_batch(src, out)] == ["done"]  # made again, from the frame as it is now
     assert [r.status for r in run_batch(src, out)] == ["skipped"]

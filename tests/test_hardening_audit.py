@@ -34,7 +34,8 @@ from vidforecast.forecast.weights import H36M_WEIGHTS, load_model, read_card, sh
 from vidforecast.inputs.frankmocap import load_mocap, read_frame_file
 from vidforecast.inputs.safe_pickle import load_pickle
 from vidforecast.outputs.export import document, read_json
-from vidforecast.run.pipeline import RunOptions, run_clip
+from vidforecast.run.options import RunOptions
+from vidforecast.run.pipeline import run_clip
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLES = REPO / "samples"
@@ -482,7 +483,8 @@ def test_the_json_names_a_video_that_is_not_utf8_printably(not_utf8):
 
 
 def test_the_batch_table_names_a_clip_that_is_not_utf8_printably():
-    from vidforecast.batch.runner import BatchRow, print_batch_table
+    from vidforecast.batch.jobs import BatchRow
+    from vidforecast.batch.runner import print_batch_table
 
     out = StringIO()
     print_batch_table([BatchRow(os.fsdecode(b"caf\xe9.mp4"), "done")], Console(file=out, width=120))

@@ -26,7 +26,8 @@ from vidforecast.outputs.export import (
     refusals,
     schema,
 )
-from vidforecast.run.pipeline import RunOptions, _forecast_all, run_clip
+from vidforecast.run.options import RunOptions
+from vidforecast.run.pipeline import _forecast_all, run_clip
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
 INFO = VideoInfo(Path("generated.mp4"), 25.0, INTR.width, INTR.height, 75)

@@ -16,12 +16,15 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
+from vidforecast.batch import local_engine
 from vidforecast.batch import runner as batch
-from vidforecast.batch.runner import BatchRow, run_batch
+from vidforecast.batch.jobs import BatchRow
+from vidforecast.batch.runner import run_batch
 from vidforecast.cli.app import app
 from vidforecast.core.errors import InputError
 from vidforecast.core.files import atomic_path, lock_path, write_text_atomic
-from vidforecast.run.pipeline import RunOptions, run_clip
+from vidforecast.run.options import RunOptions
+from vidforecast.run.pipeline import run_clip
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
 
@@ -173,7 +176,9 @@ def test_batch_into_its_input_folder_leaves_its_outputs_out(tmp_path, monkeypatc
     """Chosen: with --out IN_DIR, files named like outputs (*_forecast.mp4) are not inputs."""
     monkeypatch.setattr(batch, "require_renderer", lambda hint: None)
     ran: list[str] = []
-    monkeypatch.setattr(batch, "_one", lambda job: ran.append(Path(job[0]).name) or BatchRow(Path(job[0]).name, "done"))
+    monkeypatch.setattr(
+        local_engine, "run_job", lambda job: ran.append(Path(job[0]).name) or BatchRow(Path(job[0]).name, "done")
+    )
     for name in ("a.mp4", "a_forecast.mp4", "b.mov"):
         (tmp_path / name).write_bytes(b"")
     rows = run_batch(tmp_path, tmp_path / ".", force=True)

@@ -1,5 +1,5 @@
 from vidforecast.core.wording import count
-from vidforecast.run.pipeline import ClipSummary, PersonSummary
+from vidforecast.run.summary import ClipSummary, PersonSummary
 
 
 def test_counts_are_singular_for_one_only():

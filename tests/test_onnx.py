@@ -21,7 +21,8 @@ from vidforecast.forecast.model import CONFIGS, TwoChannelTransformer
 from vidforecast.forecast.onnx_model import FORMAT, OnnxForecaster, cache_dir, cached_forecaster, export_onnx
 from vidforecast.forecast.predict import predict, world_step
 from vidforecast.forecast.weights import DEFAULT_WEIGHTS, load_model, read_card, sha256_of
-from vidforecast.run.pipeline import RunOptions, run_clip
+from vidforecast.run.options import RunOptions
+from vidforecast.run.pipeline import run_clip
 
 HAVE_ORT = importlib.util.find_spec("onnxruntime") is not None and importlib.util.find_spec("onnx") is not None
 needs_ort = pytest.mark.skipif(

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from vidforecast.batch.runner import _outputs as batch_outputs
+from vidforecast.batch.jobs import clip_outputs as batch_outputs
 from vidforecast.batch.runner import run_batch
 from vidforecast.cli.app import app
 from vidforecast.core.errors import InputError
@@ -23,8 +23,9 @@ from vidforecast.inputs.frankmocap import load_mocap
 from vidforecast.outputs import overlay
 from vidforecast.outputs.export import schema
 from vidforecast.outputs.render import renderer_available
-from vidforecast.run import pipeline
-from vidforecast.run.pipeline import RunOptions, default_output, run_clip
+from vidforecast.run import inputs as run_inputs
+from vidforecast.run.options import RunOptions, default_output
+from vidforecast.run.pipeline import run_clip
 from vidforecast.synthetic import EstimatorNoise, generated_walk, make_clip
 
 needs_render = pytest.mark.skipif(
@@ -232,7 +233,7 @@ def mocap_reads(monkeypatch):
         reads.append(folder)
         return load_mocap(folder, *args, **kwargs)
 
-    monkeypatch.setattr(pipeline, "load_mocap", recording)
+    monkeypatch.setattr(run_inputs, "load_mocap", recording)
     return reads
 
 

@@ -8,7 +8,8 @@ import pytest
 
 from vidforecast.evaluation.score import score_file
 from vidforecast.inputs.blazepose import estimator_problem
-from vidforecast.run.pipeline import RunOptions, run_clip
+from vidforecast.run.options import RunOptions
+from vidforecast.run.pipeline import run_clip
 
 REAL_CLIP = Path(__file__).resolve().parents[2] / "shared" / "video" / "one-by-one-person-detection.mp4"
 

@@ -100,7 +100,8 @@ def test_memory_stays_flat_on_a_long_stream(model):
 def test_run_online_writes_the_schema_and_scores_near_offline(tmp_path):
     from vidforecast.evaluation.score import score_file
     from vidforecast.outputs.export import validate
-    from vidforecast.run.pipeline import RunOptions, run_clip
+    from vidforecast.run.options import RunOptions
+    from vidforecast.run.pipeline import run_clip
 
     runs = {}
     for online in (False, True):
@@ -191,7 +192,7 @@ def test_stream_live_pushes_the_frames_that_do_not_decode_and_says_when_nobody_w
     import cv2
     from rich.console import Console
 
-    from vidforecast.run.pipeline import RunOptions
+    from vidforecast.run.options import RunOptions
     from vidforecast.stream import run as stream_run
 
     def live_lines(video: Path) -> tuple[list[dict], str]:

@@ -8,7 +8,7 @@ pool breaks as a whole). Workers are fresh interpreters in a session of their ow
 terminal's Ctrl-C (sent to its foreground process group) reaches only this process, which decides,
 and nothing is forked from a process whose threads (the renderer's, the progress bar's) may hold
 locks. Stopping a worker is SIGTERM, which unwinds its clip's open outputs (their temporary files
-are removed); what a worker that had to be killed left behind, :func:`vidforecast.batch.runner.sweep` removes.
+are removed); what a worker that had to be killed left behind, :func:`vidforecast.batch.jobs.sweep` removes.
 """
 
 from __future__ import annotations
@@ -20,37 +20,15 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Iterator
-from contextlib import contextmanager, suppress
+from contextlib import suppress
 from multiprocessing.connection import Connection, wait
 
-from vidforecast.batch import runner as batch
-from vidforecast.batch.runner import BatchProgress, BatchRow, ClipJob
+from vidforecast.batch.jobs import BatchProgress, BatchRow, ClipJob, run_job, sweep
+from vidforecast.batch.stopping import STOP_GRACE_S, signals_deferred
 from vidforecast.core.wording import count
 
-STOP_GRACE_S = 5.0  # how long a stopped worker has to unwind before it is killed
-_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _READY = "ready"
 _SERVE = "from vidforecast.batch.local_engine import serve; serve()"
-
-
-@contextmanager
-def signals_deferred() -> Iterator[None]:
-    """SIGINT and SIGTERM wait until the block has run (the workers stopped and their clips swept),
-    then act as they would have. Handlers, not a signal mask: a mask holds one thread, and any other
-    thread (the progress bar's, Ray's) would take the signal."""
-    if threading.current_thread() is not threading.main_thread():  # only the main thread sets handlers
-        yield
-        return
-    pending: list[int] = []
-    old = {sig: signal.signal(sig, lambda signum, _frame: pending.append(signum)) for sig in _SIGNALS}
-    try:
-        yield
-    finally:
-        for sig, handler in old.items():
-            signal.signal(sig, handler)
-        if pending:
-            signal.raise_signal(pending[0])
 
 
 FINALIZER_RETRY_S = 0.05  # how soon a signal that landed in a finalizer is delivered again
@@ -82,7 +60,7 @@ def serve() -> None:
     rows.send(_READY)
     with suppress(EOFError):  # the parent is gone
         while (job := jobs.recv()) is not None:
-            rows.send(batch._one(job))
+            rows.send(run_job(job))
     # no clip left to unwind: the parent's SIGTERM, racing this exit, must not raise inside the
     # interpreter's shutdown (an "Exception ignored ... SystemExit" traceback on the batch's stderr)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
@@ -158,7 +136,7 @@ class _Worker:
             if hasattr(os, "killpg"):
                 with suppress(OSError):
                     os.killpg(self.proc.pid, signal.SIGKILL)
-            batch.sweep(self.job)
+            sweep(self.job)
 
 
 def _failed(job: ClipJob, reason: str) -> BatchRow:
@@ -183,7 +161,7 @@ def run_local(
     if n == 1 and timeout_s is None:
         progress.start("this machine, one at a time in this process")
         for job in todo:
-            progress.done(batch._one(job))
+            progress.done(run_job(job))
         return
     progress.start(f"this machine: {count(n, 'worker')} ({count(os.cpu_count() or 1, 'CPU')})")
     _pool(todo, n, timeout_s, progress)

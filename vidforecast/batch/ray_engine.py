@@ -1,13 +1,13 @@
 """The Ray engine of ``vidforecast batch`` (``--engine ray``): each clip a Ray task on a cluster.
 
 The cluster is the one at ``--address`` (or ``RAY_ADDRESS``), or a local Ray started for the run
-and shut down after it. Every worker runs what the local engine runs (:func:`vidforecast.batch.runner._one`)
+and shut down after it. Every worker runs what the local engine runs (:func:`vidforecast.batch.jobs.run_job`)
 in a process Ray reuses from clip to clip, so the model is loaded once per worker (the module keeps
 it), and reads and writes the same paths: inputs and outputs must be on a filesystem every machine
 shares, under the same absolute paths. At most one clip per CPU is handed to the cluster at a
 time, each to a worker a warm-up task has readied, so a clip's time limit runs from when it
 starts, and after Ctrl-C or SIGTERM no queued clip starts: the running ones are cancelled (their
-workers killed) and what they left is swept (:func:`vidforecast.batch.runner.sweep`). Ray is imported
+workers killed) and what they left is swept (:func:`vidforecast.batch.jobs.sweep`). Ray is imported
 only here, only for ``--engine ray``.
 """
 
@@ -22,9 +22,8 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 
-from vidforecast.batch import runner as batch
-from vidforecast.batch.local_engine import STOP_GRACE_S, signals_deferred
-from vidforecast.batch.runner import BatchProgress, BatchRow, ClipJob
+from vidforecast.batch.jobs import BatchProgress, BatchRow, ClipJob, cached_model, run_job, sweep
+from vidforecast.batch.stopping import STOP_GRACE_S, signals_deferred
 from vidforecast.core.errors import InputError
 from vidforecast.core.wording import count
 
@@ -40,7 +39,7 @@ _RAY_CLUSTER_SWITCH = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
 
 def ray_clip(job: ClipJob) -> BatchRow:
     """One clip on a Ray worker (the task's name in its process title: ``ray::ray_clip``)."""
-    return batch._one(job)
+    return run_job(job)
 
 
 def ray_warm_up(weights: str | None) -> None:
@@ -48,7 +47,7 @@ def ray_warm_up(weights: str | None) -> None:
     ``--timeout-s`` measures the clip, not the worker's start. Weights that do not load are the
     clips' to report."""
     with suppress(Exception):
-        batch._model(weights)
+        cached_model(weights)
 
 
 def _import_ray():
@@ -203,7 +202,7 @@ def _run_tasks(ray, todo: list[ClipJob], progress: BatchProgress, slots: int, ti
             # swept when each died, and once more now: an encoder the killed worker had just started
             # lives on and may have made its temporary file again (it exits when its input ends)
             for job in gone + [job for job, _ in running.values() if job is not None]:
-                batch.sweep(job, wait_s=1.0)
+                sweep(job, wait_s=1.0)
 
 
 def _over(timeout_s: float) -> str:
@@ -224,7 +223,7 @@ def _row(ray, ref, job: ClipJob) -> tuple[BatchRow, bool]:
     try:
         return ray.get(ref), False
     except ray.exceptions.RayError as err:
-        batch.sweep(job)
+        sweep(job)
         why = str(err).strip().splitlines()[0] if str(err).strip() else ""
         reason = f"its Ray worker died mid-clip ({type(err).__name__}: {why})"
         return BatchRow(os.path.basename(job.video), "failed", reason=reason), True
@@ -240,4 +239,4 @@ def _cancel(ray, running: dict) -> None:
     ray.wait(refs, num_returns=len(refs), timeout=STOP_GRACE_S)
     for job, _ in running.values():
         if job is not None:
-            batch.sweep(job)
+            sweep(job)

@@ -1,157 +1,29 @@
 """``vidforecast batch``: every video of a folder, one summary row each.
 
-This module is the part every engine shares: finding the videos, deciding which are up to date,
-the one function that runs a clip (:func:`_one`, in whatever process the engine gives it), the
-clean-up after a clip whose process was killed (:func:`sweep`), the progress bar and the table.
-The engines hand clips out: ``local`` (:mod:`vidforecast.batch.local_engine`: this process or a pool on
-this machine) and ``ray`` (:mod:`vidforecast.batch.ray_engine`: tasks on a Ray cluster).
+This module finds the videos, decides which are up to date and prints the table; what runs one
+clip is in :mod:`vidforecast.batch.jobs`. The engines hand clips out: ``local``
+(:mod:`vidforecast.batch.local_engine`: this process or a pool on this machine) and ``ray``
+(:mod:`vidforecast.batch.ray_engine`: tasks on a Ray cluster).
 """
 
 from __future__ import annotations
 
-import glob
 import math
 import os
-import shutil
-import time
-from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from vidforecast.batch.record import made_from, record_path, up_to_date, write_record
+from vidforecast.batch.jobs import BatchProgress, BatchRow, ClipJob, clip_outputs, record_options, sweep
+from vidforecast.batch.record import made_from, up_to_date
 from vidforecast.core.errors import InputError, display_path
-from vidforecast.core.files import claim_outputs, ensure_writable_folder, lock_path, release_output, same_file
-from vidforecast.core.wording import count
-from vidforecast.forecast.still_gate import DEFAULT_GATE
+from vidforecast.core.files import ensure_writable_folder, same_file
 from vidforecast.inputs.mocap_places import VIDEO_SUFFIXES
 from vidforecast.outputs.overlay import require_renderer
-from vidforecast.run.pipeline import RUN_MODEL_SHAPE, RunOptions, default_output, run_clip
+from vidforecast.run.options import default_output
 
 ENGINES = ("local", "ray")
-
-
-@dataclass
-class BatchRow:
-    """One clip's line of the batch table."""
-
-    clip: str
-    status: str  # done | skipped | failed
-    persons: int = 0
-    frames: int = 0
-    seconds: float = 0.0
-    reason: str = ""
-
-
-class ClipJob(NamedTuple):
-    """One clip to run, as plain values: it crosses to worker processes and Ray workers by pickle."""
-
-    video: str
-    out_dir: str
-    json_out: bool
-    weights: str | None
-    estimator: str
-
-
-def _outputs(video: Path, out_dir: Path, json_out: bool) -> list[Path]:
-    """The clip's annotated video, then its JSON when asked: named as ``run`` names them."""
-    outs = [default_output(video, out_dir)]
-    return outs + [default_output(video, out_dir, ".json")] if json_out else outs
-
-
-# weights file -> (its size and modification time, the model): a worker runs many clips, one load
-_MODELS: dict[str, tuple[tuple[int, int], object]] = {}
-
-
-def _model(weights: str | None):
-    """The forecaster of ``weights``, loaded once per process and again only when the file changes;
-    None when the file cannot be read, so that ``run_clip`` says what is wrong with it."""
-    from vidforecast.forecast.weights import DEFAULT_WEIGHTS, load_model
-
-    path = Path(weights) if weights else DEFAULT_WEIGHTS
-    try:
-        st = path.stat()
-    except OSError:
-        return None
-    key, stamp = str(path.resolve()), (st.st_size, st.st_mtime_ns)
-    if key not in _MODELS or _MODELS[key][0] != stamp:
-        _MODELS[key] = (stamp, load_model(path, expect=RUN_MODEL_SHAPE))
-    return _MODELS[key][1]
-
-
-def _one(job: ClipJob) -> BatchRow:
-    """Run one clip and record what it was made from: what every engine runs, in this process, a
-    pool worker or a Ray worker. A clip that raises is a failed row; an interrupt is not caught."""
-    video = Path(job.video)
-    outs = _outputs(video, Path(job.out_dir), job.json_out)
-    opts = RunOptions(
-        out_video=outs[0],
-        json_out=outs[1] if job.json_out else None,
-        weights=Path(job.weights) if job.weights else None,
-        quiet=True,  # the batch's bar over clips stands in for each clip's bars
-        estimator=job.estimator,
-    )
-    try:
-        options = _options(job.json_out, job.estimator)
-        before = made_from(video, opts.weights, options)  # None: the run estimates them
-        s = run_clip(video, opts, Console(stderr=True, quiet=True), model=_model(job.weights))
-        fingerprint = made_from(video, opts.weights, options)
-        # inputs changed during the run: no record, so that the next batch makes the clip again
-        if fingerprint is not None and before in (None, fingerprint):
-            write_record(outs, fingerprint)
-    except InputError as err:
-        return BatchRow(video.name, "failed", reason=str(err))
-    except Exception as err:  # one broken clip must not stop the batch; say what happened
-        return BatchRow(video.name, "failed", reason=f"{type(err).__name__}: {err}")
-    finally:  # a worker lives on to the next clip: a failed clip's locks (and lock files) go now, not at its exit
-        for out in outs:
-            release_output(out)
-    return BatchRow(video.name, "done", s.persons, s.frames_forecast, round(s.wall_s, 1), "; ".join(s.notes))
-
-
-def sweep(job: ClipJob, wait_s: float = 10.0, estimates: bool = True) -> None:
-    """What a clip leaves when its process is killed (it cannot unwind), removed: the temporary files
-    beside each output (``.<name>.*``, as :mod:`vidforecast.core.files` names them), their lock files
-    and (``estimates``) a half-built estimate folder. Each output's lock is taken first, waiting up to
-    ``wait_s`` for a process still dying, so a file a live run is writing is never touched."""
-    outs = _outputs(Path(job.video), Path(job.out_dir), job.json_out)
-    for target in [*outs, record_path(outs[0])]:
-        if not list(target.parent.glob(f".{glob.escape(target.name)}.*")) or not _claim_within(target, wait_s):
-            continue
-        try:
-            for tmp in target.parent.glob(f".{glob.escape(target.name)}.*"):
-                if tmp.name != lock_path(target).name:
-                    tmp.unlink(missing_ok=True)
-        finally:
-            release_output(target)  # and its lock file
-    if estimates and job.estimator != "frankmocap":  # built beside <video dir>/<stem>/mocap, or in the cache
-        from vidforecast.inputs.mocap_places import mocap_dir_candidates, user_mocap_cache
-
-        for target in (mocap_dir_candidates(Path(job.video))[0], user_mocap_cache(Path(job.video))):
-            for partial in target.parent.glob(f".{glob.escape(target.name)}.partial-*"):
-                shutil.rmtree(partial, ignore_errors=True)
-
-
-def _claim_within(target: Path, wait_s: float) -> bool:
-    """Take ``target``'s lock, retrying while a killed process's lock is being released."""
-    deadline = time.monotonic() + wait_s
-    while True:
-        try:
-            claim_outputs([target])
-            return True
-        except InputError:
-            if time.monotonic() > deadline:
-                return False
-            time.sleep(0.1)
-
-
-def _options(json_out: bool, estimator: str) -> dict:
-    """The options that change a clip's outputs, as its record keeps them (with the package's
-    version, which changes when what ``run`` makes of the same inputs does)."""
-    return {"json": bool(json_out), "estimator": estimator, "hold_still": DEFAULT_GATE.as_dict()}
 
 
 def _videos(in_dir: Path, out_dir: Path) -> list[Path]:
@@ -195,43 +67,13 @@ def _check_settings(jobs: int | None, engine: str, timeout_s: float | None) -> N
         raise InputError(None, f"--timeout-s must be a finite number of seconds above 0 (got {timeout_s})")
 
 
-class BatchProgress:
-    """The bar over a batch's clips. The engine starts it with where the clips run (the cluster's
-    size: its first line) and reports each clip's row as it comes back."""
-
-    def __init__(self, console: Console, quiet: bool, todo: int, skipped: int):
-        self.console, self.quiet, self.todo, self.skipped = console, quiet, todo, skipped
-        self.rows: list[BatchRow] = []
-        self._bar: Progress | None = None
-
-    def start(self, where: str) -> None:
-        if self.quiet:
-            return
-        up = f" ({self.skipped} up to date)" if self.skipped else ""
-        self.console.print(f"batch: {count(self.todo, 'clip')} to run{up} on {where}", highlight=False, soft_wrap=True)
-        columns = (TextColumn("clips"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
-        self._bar = Progress(*columns, TextColumn("{task.description}"), console=self.console)
-        self._bar.add_task("", total=self.todo)
-        self._bar.start()
-
-    def done(self, row: BatchRow) -> None:
-        self.rows.append(row)
-        if self._bar is not None:
-            self._bar.update(self._bar.task_ids[0], advance=1, description=f"{row.clip} {row.status}")
-
-    def close(self) -> None:
-        if self._bar is not None:
-            self._bar.stop()
-            self._bar = None
-
-
 def _plan(videos: list[Path], out_dir: Path, json_out: bool, force: bool, weights: Path | None, estimator: str):
     """The rows of the clips already up to date, and the jobs of the others."""
     skipped: dict[str, BatchRow] = {}
     todo: list[ClipJob] = []
     for v in videos:
         if not force and up_to_date(
-            _outputs(v, out_dir, json_out), made_from(v, weights, _options(json_out, estimator))
+            clip_outputs(v, out_dir, json_out), made_from(v, weights, record_options(json_out, estimator))
         ):
             reason = "made from the same inputs, weights and options (--force redoes it)"
             skipped[v.name] = BatchRow(v.name, "skipped", reason=reason)

@@ -20,7 +20,8 @@ from pathlib import Path
 
 from rich.table import Table
 
-SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
+from vidforecast.bench import SAMPLE
+
 ENGINE_ARGS = {"local": ["--engine", "local"], "ray": ["--engine", "ray"]}
 _CLI = "import sys; from vidforecast.cli.app import main; sys.argv[0] = 'vidforecast'; main()"
 

@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 from rich.table import Table
 
+from vidforecast.bench import SAMPLE
 from vidforecast.core.errors import InputError
 
-SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
 BUDGET = 0.10  # the map may cost at most 10% of the real-time factor
 
 
@@ -67,7 +67,8 @@ def bench_map(repeats: int = 3, video: Path | None = None, weights: Path | None 
     the map's own calls (:func:`_timed_map`) per frame and as a share of the run's wall time."""
     from vidforecast.core.video import probe
     from vidforecast.forecast.weights import DEFAULT_WEIGHTS, load_model
-    from vidforecast.run.pipeline import RunOptions, run_clip
+    from vidforecast.run.options import RunOptions
+    from vidforecast.run.pipeline import run_clip
 
     video = _sample(video)
     model = load_model(weights or DEFAULT_WEIGHTS)

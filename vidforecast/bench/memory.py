@@ -22,7 +22,8 @@ import cv2
 import numpy as np
 from rich.table import Table
 
-SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
+from vidforecast.bench import SAMPLE
+
 _RUN = (
     "import json, resource, sys\n"
     "from vidforecast.cli.app import main\n"

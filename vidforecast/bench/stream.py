@@ -19,12 +19,11 @@ import numpy as np
 import torch
 from rich.table import Table
 
+from vidforecast.bench import SAMPLE
 from vidforecast.core.video import probe, read_frames
 from vidforecast.inputs.frankmocap import Detection, load_mocap
 from vidforecast.stream.engine import ForecastStream
 from vidforecast.tracking.tracker import track
-
-SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
 
 
 def _shifted(det: Detection, dx_px: float) -> Detection:

@@ -140,7 +140,8 @@ def bench_pipeline(seconds: float = 4.0, weights=None, repeats: int = 3) -> dict
     from pathlib import Path
 
     from vidforecast.forecast.weights import DEFAULT_WEIGHTS, load_model
-    from vidforecast.run.pipeline import RunOptions, run_clip
+    from vidforecast.run.options import RunOptions
+    from vidforecast.run.pipeline import run_clip
     from vidforecast.synthetic import generated_walk, make_clip
 
     n = int(seconds * 30)

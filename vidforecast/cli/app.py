@@ -106,7 +106,8 @@ def run(
     hold_still: bool = RUN_OPTS["hold_still"],
 ) -> None:
     """Forecast the next second of every person in VIDEO (from its FrankMocap outputs, or estimated on the CPU)."""
-    from vidforecast.run.pipeline import RunOptions, default_output, run_clip
+    from vidforecast.run.options import RunOptions, default_output
+    from vidforecast.run.pipeline import run_clip
 
     if out is None and not no_video:
         out = default_output(video)

@@ -35,7 +35,7 @@ def stream(
 ) -> None:
     """Print one JSON line per forecast (the fields of a JSON forecast entry, plus "person") as each frame's
     detections are pushed into the causal stream engine: every line uses only the frames up to its own."""
-    from vidforecast.run.pipeline import RunOptions
+    from vidforecast.run.options import RunOptions
     from vidforecast.stream.run import stream_video
 
     opts = RunOptions(

@@ -31,7 +31,7 @@ def _weights_dir() -> Path:
     try:
         return Path(str(resources.files("vidforecast.weights_data")))
     except ModuleNotFoundError:  # a source tree used without installing
-        return Path(__file__).resolve().parent.parent / "weights"
+        return Path(__file__).resolve().parents[2] / "weights"
 
 
 WEIGHTS_DIR = _weights_dir()

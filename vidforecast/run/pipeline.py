@@ -14,16 +14,14 @@ The forecaster over one track, and its timing, are in :mod:`vidforecast.forecast
 from __future__ import annotations
 
 import contextlib
-import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from vidforecast.core.errors import InputError, display_path
+from vidforecast.core.errors import display_path
 from vidforecast.core.files import (
     atomic_path,
     check_not_overwriting,
@@ -33,86 +31,22 @@ from vidforecast.core.files import (
     release_output,
 )
 from vidforecast.core.motion import FPS
-from vidforecast.core.video import VideoInfo, probe
+from vidforecast.core.video import VideoInfo
 from vidforecast.core.wording import unknown_persons
-from vidforecast.forecast.model import ARCHITECTURE_NAMES, ForecastModel, ModelConfig, architecture_of
+from vidforecast.forecast.model import ARCHITECTURE_NAMES, ForecastModel, architecture_of
 from vidforecast.forecast.predict import PersonForecasts
-from vidforecast.forecast.still_gate import DEFAULT_GATE, StillGate
 from vidforecast.forecast.track_forecast import forecast_track
 from vidforecast.geometry.camera import Intrinsics
-from vidforecast.geometry.camera_up import LEVEL_UP, CameraUp, estimate_up, up_from_pitch_roll
+from vidforecast.geometry.camera_up import CameraUp, estimate_up
 from vidforecast.geometry.trajectory import Trajectory, trajectory_of
-from vidforecast.inputs.frankmocap import MocapFrames, load_mocap
-from vidforecast.inputs.mocap_places import OUTPUT_TAIL
+from vidforecast.inputs.frankmocap import MocapFrames
 from vidforecast.outputs.export import write_forecasts
-from vidforecast.run.summary import ClipSummary, PersonSummary, video_notes
+from vidforecast.run.inputs import load_inputs
+from vidforecast.run.options import RUN_MODEL_SHAPE, RunOptions, check_options, given_up
+from vidforecast.run.summary import ClipSummary, PersonSummary
 from vidforecast.tracking.tracker import Track, track
 
-# The window the forecasts' JSON schema holds (P = 75: SMPL pose + translation, N = 10, T' = 25).
-RUN_MODEL_SHAPE = ModelConfig()
 SPAN_SLACK_S = 1e-6  # frame times are fractions: a track of exactly 0.36 s stays
-
-
-@dataclass
-class RunOptions:
-    """What ``run`` makes. ``every``: draw every k-th observed/forecast frame; ``json_every``: keep
-    every k-th distinct forecast in the JSON."""
-
-    out_video: Path | None = None
-    json_out: Path | None = None
-    mocap_dir: Path | None = None
-    focal_px: float | None = None
-    weights: Path | None = None
-    persons: tuple[int, ...] | None = None
-    every: int = 5
-    json_every: int = 1
-    show_ids: bool = True
-    draw_map: bool = True  # the top-down map inset in the video, where the frame has room
-    quiet: bool = False
-    estimator: str = "auto"  # where detections come from without --mocap: auto | frankmocap | mediapipe
-    # the camera's up direction (``camera_up``): given as a vector in camera axes, or as pitch/roll
-    # in degrees, or assumed level; else estimated from the people
-    up: tuple[float, float, float] | None = None
-    pitch_deg: float | None = None
-    roll_deg: float | None = None
-    level: bool = False
-    # what runs the forecaster: torch | onnx | auto (onnx where installed; onnx_model.resolve_backend).
-    # Not auto by default yet: a batch interrupted while ONNX Runtime's threads ran once aborted (SIGABRT)
-    backend: str = "torch"
-    online: bool = False  # the causal stream engine (vidforecast.stream.engine) instead of whole tracks at once
-    model: str = "2chtr"  # the shipped forecaster used without --weights: a key of RUN_WEIGHTS
-    hold_still: bool = True  # people who stood still are forecast still (vidforecast.forecast.still_gate)
-
-    @property
-    def still_gate(self) -> StillGate | None:
-        return DEFAULT_GATE if self.hold_still else None
-
-
-def default_output(video: Path, out_dir: Path | None = None, suffix: str = ".mp4") -> Path:
-    """``<stem>_forecast.mp4`` (or ``suffix``) in ``out_dir``, else beside the video: the one place
-    output names are made, so ``run`` and ``batch`` name a clip's outputs alike."""
-    video = Path(video)
-    return (Path(out_dir) if out_dir is not None else video.parent) / f"{video.stem}{OUTPUT_TAIL}{suffix}"
-
-
-def _check_options(opts: RunOptions) -> None:
-    """The numbers of ``opts`` are in range (the CLI's own checks, for callers of :func:`run_clip`)."""
-    for flag, k in (("--every", opts.every), ("--json-every", opts.json_every)):
-        if k < 1:
-            raise InputError(None, f"{flag} must be at least 1 (got {k})")
-    if opts.focal_px is not None and not (math.isfinite(opts.focal_px) and opts.focal_px > 0):
-        raise InputError(None, f"--focal must be a finite number of pixels above 0 (got {opts.focal_px})")
-    for flag, deg in (("--pitch", opts.pitch_deg), ("--roll", opts.roll_deg)):
-        if deg is not None and not (math.isfinite(deg) and abs(deg) < 90):
-            raise InputError(None, f"{flag} must be a number of degrees between -90 and 90 (got {deg})")
-    if opts.up is not None and not (np.all(np.isfinite(opts.up)) and np.linalg.norm(opts.up) > 1e-6):
-        raise InputError(None, f"--up must be a finite direction, not zero (got {','.join(map(str, opts.up))})")
-    tilt = opts.pitch_deg is not None or opts.roll_deg is not None
-    chosen = [
-        name for name, on in (("--up", opts.up is not None), ("--pitch/--roll", tilt), ("--level", opts.level)) if on
-    ]
-    if len(chosen) > 1:
-        raise InputError(None, f"give only one of --up, --pitch/--roll and --level (got {' and '.join(chosen)})")
 
 
 def _check_outputs(opts: RunOptions, video: Path | None = None) -> None:
@@ -120,7 +54,7 @@ def _check_outputs(opts: RunOptions, video: Path | None = None) -> None:
     folder or a special file (/dev/null, a FIFO), the output folders are writable, when a video is
     wanted the renderer works, and no other run is writing the same outputs (their advisory locks
     are held from here until each is renamed into place)."""
-    _check_options(opts)
+    check_options(opts)
     outs = [(Path(o), flag) for o, flag in ((opts.out_video, "--out"), (opts.json_out, "--json")) if o is not None]
     check_not_overwriting(outs, [(video, "the input video"), (opts.weights, "the weights file")])
     for out, flag in outs:
@@ -131,34 +65,6 @@ def _check_outputs(opts: RunOptions, video: Path | None = None) -> None:
 
         require_renderer("pass --no-video to forecast without drawing")
     claim_outputs([out for out, _ in outs])
-
-
-def _load_model(opts: RunOptions, model: ForecastModel | None) -> tuple[ForecastModel, Path]:
-    """The model (``model`` if given, e.g. by ``bench``) and its weights file, checked for the
-    run's window before any FrankMocap pickle is read."""
-    from vidforecast.forecast.onnx_model import resolve_backend
-    from vidforecast.forecast.weights import load_model, run_weights
-
-    weights = Path(opts.weights) if opts.weights else run_weights(opts.model)
-    backend = resolve_backend(opts.backend)
-    if model is None and backend == "onnx":  # the same weights, exported once to a cache, in ONNX Runtime
-        from vidforecast.forecast.onnx_model import cached_forecaster
-
-        return cached_forecaster(weights, expect=RUN_MODEL_SHAPE), weights
-    return model or load_model(weights, expect=RUN_MODEL_SHAPE), weights
-
-
-def _find_or_estimate(video: Path, opts: RunOptions, console: Console) -> Path:
-    """FrankMocap's outputs beside the video, or the CPU estimator's (made now if needed)."""
-    from vidforecast.inputs.estimate import mocap_folder
-
-    return mocap_folder(video, opts.estimator, console, opts.quiet)
-
-
-def _is_estimated(folder: Path) -> bool:
-    from vidforecast.inputs.estimate import is_estimated
-
-    return is_estimated(folder)
 
 
 def _tracks(mocap: MocapFrames, info: VideoInfo, persons: tuple[int, ...] | None) -> tuple[list[Track], list[str]]:
@@ -179,17 +85,6 @@ def _tracks(mocap: MocapFrames, info: VideoInfo, persons: tuple[int, ...] | None
     if (note := unknown_persons(persons, [t.id for t in tracks])) is not None:
         notes.append(note)
     return [t for t in tracks if t.id in persons], notes
-
-
-def given_up(opts: RunOptions) -> CameraUp | None:
-    """The up direction the user gave (``--up``, ``--pitch``/``--roll``, ``--level``), or None."""
-    if opts.up is not None:
-        return CameraUp(np.asarray(opts.up, dtype=np.float64) / np.linalg.norm(opts.up), "--up")
-    if opts.pitch_deg is not None or opts.roll_deg is not None:
-        return CameraUp(up_from_pitch_roll(opts.pitch_deg or 0.0, opts.roll_deg or 0.0), "--pitch/--roll")
-    if opts.level:
-        return CameraUp(LEVEL_UP, "level", note="--level")
-    return None
 
 
 def camera_up_of(trajectories: list[Trajectory], opts: RunOptions) -> CameraUp:
@@ -335,37 +230,6 @@ def run_clip(
             if out is not None:
                 release_output(Path(out))
         raise
-
-
-@dataclass
-class Inputs:
-    """What a run reads before it forecasts: the video's facts, the forecaster and its weights file,
-    the detections of the frames that decode, and notes on what was left out."""
-
-    info: VideoInfo
-    model: ForecastModel
-    weights: Path
-    mocap: MocapFrames
-    notes: list[str]
-
-
-def load_inputs(video: Path, opts: RunOptions, console: Console, model: ForecastModel | None = None) -> Inputs:
-    """The video probed, the model loaded and the detections found, given or estimated (``run``,
-    ``run --online`` and ``stream`` alike)."""
-    info = probe(video)
-    model, weights = _load_model(opts, model)
-    folder = opts.mocap_dir or _find_or_estimate(Path(video), opts, console)
-    # detections made from the whole file load; only the frames that decode are forecast
-    claimed = max(info.container_frames or 0, info.n_frames)
-    mocap = load_mocap(folder, claimed, allow_empty=_is_estimated(folder))
-    mocap = replace(
-        mocap, frames={f: d for f, d in mocap.frames.items() if f < info.n_frames}, n_frames_hint=info.n_frames
-    )
-    notes = video_notes(info)
-    if not mocap.frames:
-        notes.append(f"nobody was found in {video}")
-    notes += [f"skipped {Path(folder) / name}: {reason}" for name, reason in mocap.skipped]
-    return Inputs(info, model, weights, mocap, notes)
 
 
 def _run_checked(

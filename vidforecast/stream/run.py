@@ -11,7 +11,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, TextIO
+from typing import TextIO
 
 import numpy as np
 from rich.console import Console
@@ -25,11 +25,11 @@ from vidforecast.forecast.still_gate import DEFAULT_GATE, StillGate
 from vidforecast.geometry.camera_up import CameraUp
 from vidforecast.inputs.frankmocap import Detection, MocapFrames
 from vidforecast.outputs.export import frame_ranges
+from vidforecast.run.inputs import load_inputs, load_model
+from vidforecast.run.options import RunOptions, check_options, given_up
+from vidforecast.run.summary import video_notes
 from vidforecast.stream.engine import ForecastStream, StreamForecast
 from vidforecast.stream.online_track import DEPTH_WINDOW_S
-
-if TYPE_CHECKING:
-    from vidforecast.run.pipeline import RunOptions
 
 
 @dataclass
@@ -104,10 +104,8 @@ def stream_video(
     ``run``; ``live``: estimated frame by frame as the video is read, nothing written), one JSON line
     per forecast on ``out`` as each frame is pushed; ``realtime`` paces the frames at the video's own
     rate, as a live source would deliver them. Returns the lines written."""
-    from vidforecast.run.pipeline import _check_options, given_up
-
     console = console or Console(stderr=True)
-    _check_options(opts)
+    check_options(opts)
     info, model, frames = (_live_source if live else _folder_source)(video, opts, console)
     stream = ForecastStream(
         model, info.fps, info.width, info.height, opts.focal_px, given_up(opts), gate=opts.still_gate
@@ -135,8 +133,6 @@ Frames = Iterator[tuple[int, list[Detection]]]
 
 def _folder_source(video: Path, opts: RunOptions, console: Console) -> tuple[VideoInfo, ForecastModel, Frames]:
     """The detections of a folder (FrankMocap's, given, or the estimator's, made first if needed)."""
-    from vidforecast.run.pipeline import load_inputs
-
     inputs = load_inputs(video, opts, console)
     for note in inputs.notes:
         _note(console, note)
@@ -148,15 +144,13 @@ def _live_source(video: Path, opts: RunOptions, console: Console) -> tuple[Video
     """Each frame's detections made as the frame is read (:class:`~vidforecast.inputs.live.LiveEstimator`);
     the notes ``stream`` prints of a folder's video, and "nobody was found" once the video has ended."""
     from vidforecast.inputs.live import LiveEstimator
-    from vidforecast.run.pipeline import _load_model
-    from vidforecast.run.summary import video_notes
 
     if opts.mocap_dir is not None:
         raise InputError(
             opts.mocap_dir, "is given with --live, which estimates each frame as it is read; give --mocap or --live"
         )
     info = probe(video)
-    model, _ = _load_model(opts, None)
+    model, _ = load_model(opts, None)
     estimator = LiveEstimator(info.width, info.height, str(video))
     for note in video_notes(info):
         _note(console, note)
