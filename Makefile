@@ -38,6 +38,7 @@ system-libs: ## Install the OpenGL/OSMesa system libraries (root, Debian/Ubuntu)
 lint: $(STAMP) ## ruff: lint and format check (CI runs it)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	@$(PY) scripts/long_modules.py
 
 format: $(STAMP) ## ruff: fix what it can and format the tree
 	$(VENV)/bin/ruff check --fix .
