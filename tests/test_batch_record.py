@@ -9,6 +9,7 @@ from vidforecast.batch import runner as batch
 from vidforecast.batch.record import record_path
 from vidforecast.batch.runner import run_batch
 from vidforecast.forecast.weights import DEFAULT_WEIGHTS
+from vidforecast.run.options import RunOptions
 from vidforecast.run.summary import ClipSummary
 
 
@@ -34,8 +35,8 @@ def test_the_record_catches_a_pickle_rewritten_in_place_other_weights_options_an
     pickle = src / "a" / "mocap" / "00000000_prediction_result.pkl"
     pickle.write_bytes(b"frame 0")
 
-    def statuses(**kw):
-        return [r.status for r in run_batch(src, out, **kw)]
+    def statuses(weights=None, hold_still=True, **kw):
+        return [r.status for r in run_batch(src, out, RunOptions(weights=weights, hold_still=hold_still), **kw)]
 
     assert statuses() == ["done"] and record_path(out / "a_forecast.mp4").is_file()
     assert statuses() == ["skipped"]
@@ -54,7 +55,9 @@ def test_the_record_catches_a_pickle_rewritten_in_place_other_weights_options_an
     (out / "a_forecast.mp4").write_bytes(b"cut")  # an output damaged since
     assert statuses(weights=other, json_out=True) == ["done"]
     assert statuses(weights=other, json_out=True, force=True) == ["done"]
-    assert ran == ["a.mp4"] * 6
+    assert statuses(weights=other, json_out=True, hold_still=False) == ["done"]  # a run option, in the record
+    assert statuses(weights=other, json_out=True, hold_still=False) == ["skipped"]
+    assert ran == ["a.mp4"] * 7
 
 
 def test_a_clip_without_outputs_yet_is_never_up_to_date(tmp_path, monkeypatch):

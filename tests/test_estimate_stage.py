@@ -42,12 +42,6 @@ def test_frankmocap_outputs_win_under_auto():
         estimate.mocap_folder(SAMPLE, "openpose")
 
 
-def test_the_command_lines_estimator_choices_are_the_stages():
-    from vidforecast.cli.app import Estimator
-
-    assert tuple(e.value for e in Estimator) == estimate.SOURCES
-
-
 def test_estimate_out_never_replaces_a_file_or_a_folder_it_did_not_write(tmp_path):
     """Found by trying: `estimate --out FILE` replaced the file by a folder; a user's folder was replaced whole."""
     from typer.testing import CliRunner

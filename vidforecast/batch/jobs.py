@@ -19,7 +19,8 @@ from vidforecast.core.errors import InputError
 from vidforecast.core.files import claim_outputs, lock_path, release_output
 from vidforecast.core.wording import count
 from vidforecast.forecast.still_gate import DEFAULT_GATE
-from vidforecast.run.options import RUN_MODEL_SHAPE, RunOptions, default_output
+from vidforecast.run.inputs import RUN_MODEL_SHAPE
+from vidforecast.run.options import RunOptions, default_output
 from vidforecast.run.pipeline import run_clip
 
 
@@ -43,6 +44,7 @@ class ClipJob(NamedTuple):
     json_out: bool
     weights: str | None
     estimator: str
+    settings: tuple[tuple[str, object], ...] = ()  # the other run options (run.options.clip_settings)
 
 
 def clip_outputs(video: Path, out_dir: Path, json_out: bool) -> list[Path]:
@@ -77,6 +79,7 @@ def run_job(job: ClipJob) -> BatchRow:
     video = Path(job.video)
     outs = clip_outputs(video, Path(job.out_dir), job.json_out)
     opts = RunOptions(
+        **dict(job.settings),
         out_video=outs[0],
         json_out=outs[1] if job.json_out else None,
         weights=Path(job.weights) if job.weights else None,
@@ -84,7 +87,7 @@ def run_job(job: ClipJob) -> BatchRow:
         estimator=job.estimator,
     )
     try:
-        options = record_options(job.json_out, job.estimator)
+        options = record_options(job)
         before = made_from(video, opts.weights, options)  # None: the run estimates them
         s = run_clip(video, opts, Console(stderr=True, quiet=True), model=cached_model(job.weights))
         fingerprint = made_from(video, opts.weights, options)
@@ -137,10 +140,13 @@ def _claim_within(target: Path, wait_s: float) -> bool:
             time.sleep(0.1)
 
 
-def record_options(json_out: bool, estimator: str) -> dict:
+def record_options(job: ClipJob) -> dict:
     """The options that change a clip's outputs, as its record keeps them (with the package's
-    version, which changes when what ``run`` makes of the same inputs does)."""
-    return {"json": bool(json_out), "estimator": estimator, "hold_still": DEFAULT_GATE.as_dict()}
+    version, which changes when what ``run`` makes of the same inputs does): every run option the
+    batch gave, the still gate as its thresholds."""
+    settings = {k: list(v) if isinstance(v, tuple) else v for k, v in job.settings}
+    gate = DEFAULT_GATE.as_dict() if settings.pop("hold_still", True) else None
+    return {"json": bool(job.json_out), "estimator": job.estimator, "hold_still": gate, **settings}
 
 
 class BatchProgress:

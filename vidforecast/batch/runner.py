@@ -15,15 +15,14 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
+from vidforecast.batch import ENGINES
 from vidforecast.batch.jobs import BatchProgress, BatchRow, ClipJob, clip_outputs, record_options, sweep
 from vidforecast.batch.record import made_from, up_to_date
 from vidforecast.core.errors import InputError, display_path
 from vidforecast.core.files import ensure_writable_folder, same_file
 from vidforecast.inputs.mocap_places import VIDEO_SUFFIXES
 from vidforecast.outputs.overlay import require_renderer
-from vidforecast.run.options import default_output
-
-ENGINES = ("local", "ray")
+from vidforecast.run.options import RunOptions, check_options, clip_settings, default_output
 
 
 def _videos(in_dir: Path, out_dir: Path) -> list[Path]:
@@ -67,57 +66,59 @@ def _check_settings(jobs: int | None, engine: str, timeout_s: float | None) -> N
         raise InputError(None, f"--timeout-s must be a finite number of seconds above 0 (got {timeout_s})")
 
 
-def _plan(videos: list[Path], out_dir: Path, json_out: bool, force: bool, weights: Path | None, estimator: str):
+def _plan(videos: list[Path], out_dir: Path, json_out: bool, force: bool, opts: RunOptions):
     """The rows of the clips already up to date, and the jobs of the others."""
     skipped: dict[str, BatchRow] = {}
     todo: list[ClipJob] = []
+    # absolute: a worker (a Ray worker on another machine) has its own working folder
+    weights_at = os.path.abspath(opts.weights) if opts.weights else None
+    settings = tuple((k, v) for k, v in clip_settings(opts).items() if k not in ("weights", "estimator", "quiet"))
     for v in videos:
+        job = ClipJob(os.path.abspath(v), os.path.abspath(out_dir), json_out, weights_at, opts.estimator, settings)
         if not force and up_to_date(
-            clip_outputs(v, out_dir, json_out), made_from(v, weights, record_options(json_out, estimator))
+            clip_outputs(v, out_dir, json_out), made_from(v, opts.weights, record_options(job))
         ):
             reason = "made from the same inputs, weights and options (--force redoes it)"
             skipped[v.name] = BatchRow(v.name, "skipped", reason=reason)
         else:
-            # absolute: a worker (a Ray worker on another machine) has its own working folder
-            weights_at = os.path.abspath(weights) if weights else None
-            todo.append(ClipJob(os.path.abspath(v), os.path.abspath(out_dir), json_out, weights_at, estimator))
+            todo.append(job)
             # an earlier run's worker killed mid-clip may have left temporaries (no estimate folder: those
             # have no lock that would tell a live run's apart)
-            sweep(todo[-1], wait_s=0.0, estimates=False)
+            sweep(job, wait_s=0.0, estimates=False)
     return skipped, todo
 
 
 def run_batch(
     in_dir: Path,
     out_dir: Path,
+    opts: RunOptions | None = None,
     jobs: int | None = None,
     json_out: bool = False,
     force: bool = False,
-    weights: Path | None = None,
-    quiet: bool = False,
     console: Console | None = None,
-    estimator: str = "auto",
     engine: str = "local",
     address: str | None = None,
     timeout_s: float | None = None,
 ) -> list[BatchRow]:
-    """One row per video of ``in_dir``, in name order; clips whose outputs were made from the same
-    inputs, weights and options (:mod:`vidforecast.batch.record`) are skipped unless ``force``, and a
-    failing clip (one that raises, whose process is killed, or that runs over ``timeout_s``) is a row,
-    not the end of the batch. ``jobs``: clips at once (local: default 1; ray: default one per CPU of
-    the cluster, and the CPUs of a local Ray started for the run)."""
-    in_dir, out_dir = Path(in_dir), Path(out_dir)
+    """One row per video of ``in_dir``, in name order, each clip run with ``opts`` (its outputs named
+    after it); clips whose outputs were made from the same inputs, weights and options
+    (:mod:`vidforecast.batch.record`) are skipped unless ``force``, and a failing clip (one that raises,
+    whose process is killed, or that runs over ``timeout_s``) is a row, not the end of the batch.
+    ``jobs``: clips at once (local: default 1; ray: default one per CPU of the cluster, and the CPUs of
+    a local Ray started for the run)."""
+    in_dir, out_dir, opts = Path(in_dir), Path(out_dir), opts or RunOptions()
     _check_settings(jobs, engine, timeout_s)
+    check_options(opts)
     videos = _videos(in_dir, out_dir)
     require_renderer("batch draws every clip's video; `vidforecast run --no-video` forecasts without drawing")
     _check_out_dir(out_dir, default_output(videos[0], out_dir))
-    rows, todo = _plan(videos, out_dir, json_out, force, weights, estimator)
+    rows, todo = _plan(videos, out_dir, json_out, force, opts)
     if todo:
         if engine == "ray":
             from vidforecast.batch.ray_engine import run_ray as run_engine
         else:
             from vidforecast.batch.local_engine import run_local as run_engine
-        progress = BatchProgress(console or Console(stderr=True), quiet, len(todo), len(rows))
+        progress = BatchProgress(console or Console(stderr=True), opts.quiet, len(todo), len(rows))
         try:
             run_engine(todo, progress, jobs=jobs, address=address, timeout_s=timeout_s)
         finally:

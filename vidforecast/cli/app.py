@@ -5,134 +5,54 @@ from __future__ import annotations
 import json
 import signal
 import sys
-from enum import Enum
+from dataclasses import replace
 from pathlib import Path
 
 import typer
 from rich.console import Console
 
+from vidforecast.batch import ENGINES
 from vidforecast.cli.common import (
-    CAMERA_UP_OPTS,
-    FORECAST_OPTS,
-    Backend,
     console,
     fail,
-    parse_up,
     tables_console,
     write_json_atomic,
 )
 from vidforecast.cli.export import register as register_export
 from vidforecast.cli.model import EvalProtocol, TrainModel, TrainTask, register
+from vidforecast.cli.options import choice_type, with_run_options
 from vidforecast.cli.stream import register as register_stream
 from vidforecast.core.errors import InputError
+from vidforecast.run.options import BATCH, RUN, RunOptions, default_output
 
+Engine = choice_type("Engine", ENGINES)
 app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
 
 
-class Estimator(str, Enum):
-    """Where ``run``'s detections come from without --mocap (vidforecast.inputs.estimate.SOURCES)."""
-
-    AUTO = "auto"
-    FRANKMOCAP = "frankmocap"
-    MEDIAPIPE = "mediapipe"
-
-
-class RunModel(str, Enum):
-    """``run --model``: which shipped forecaster (the keys of ``vidforecast.forecast.weights.RUN_WEIGHTS``)."""
-
-    TWO_CHANNEL = "2chtr"
-    SIMLPE = "simlpe"
-
-
-ESTIMATOR_OPT = typer.Option(
-    Estimator.AUTO,
-    help="auto: FrankMocap outputs when found beside the video, else estimate on the CPU (BlazePose); "
-    "frankmocap: only FrankMocap outputs; mediapipe: always the CPU estimator.",
-)
 register(app)
 register_export(app)
 register_stream(app)
 __all__ = ["EvalProtocol", "TrainModel", "TrainTask", "app", "main"]
 
 
-RUN_OPTS = {
-    **FORECAST_OPTS,
-    "every": typer.Option(5, min=1, help="Draw every k-th observed and forecast frame."),
-    "json_every": typer.Option(1, min=1, help="Keep every k-th distinct forecast (25 fps grid time) in the JSON."),
-    "online": typer.Option(
-        False,
-        "--online",
-        help="Forecast causally, frame by frame, as a robot would (the stream engine: each forecast uses only "
-        "the detections up to its frame); the default sees each whole track.",
-    ),
-    "model": typer.Option(
-        RunModel.TWO_CHANNEL,
-        "--model",
-        help="2chtr: the 2CH-TR (default); simlpe: the siMLPe peer's SMPL weights, "
-        "weights/simlpe_smpl_trans.safetensors (trained with the 2CH-TR's first stage's recipe and "
-        "time; docs/results.md). --weights overrides either.",
-    ),
-    "draw_map": typer.Option(
-        True, "--map/--no-map", help="Draw a top-down map of where people go and will go (where the frame has room)."
-    ),
-}
-
-
 @app.command()
+@with_run_options(RUN)
 def run(
     video: Path = typer.Argument(..., help="The video (any format OpenCV reads)."),
     out: Path | None = typer.Option(None, "--out", help="Annotated video to write (H.264 .mp4)."),
-    mocap: Path | None = typer.Option(None, help="FrankMocap output folder (default: searched beside the video)."),
     json_out: Path | None = typer.Option(
         None, "--json", help="Also export the forecasts as JSON (see `vidforecast schema`)."
     ),
-    focal: float | None = RUN_OPTS["focal"],
-    weights: Path | None = typer.Option(None, help="Weights file (default: the shipped weights of --model)."),
     no_video: bool = typer.Option(False, "--no-video", help="Forecast only; write no video."),
-    person: list[int] | None = RUN_OPTS["person"],
-    every: int = RUN_OPTS["every"],
-    json_every: int = RUN_OPTS["json_every"],
-    ids: bool = typer.Option(True, "--ids/--no-ids", help="Write each person's track id above their head."),
-    quiet: bool = typer.Option(False, help="No progress bars."),
-    estimator: Estimator = ESTIMATOR_OPT,
-    pitch: float | None = CAMERA_UP_OPTS["pitch"],
-    roll: float | None = CAMERA_UP_OPTS["roll"],
-    up: str | None = CAMERA_UP_OPTS["up"],
-    level: bool = CAMERA_UP_OPTS["level"],
-    backend: Backend = RUN_OPTS["backend"],
-    online: bool = RUN_OPTS["online"],
-    draw_map: bool = RUN_OPTS["draw_map"],
-    model: RunModel = RUN_OPTS["model"],
-    hold_still: bool = RUN_OPTS["hold_still"],
+    *,
+    opts: RunOptions,
 ) -> None:
     """Forecast the next second of every person in VIDEO (from its FrankMocap outputs, or estimated on the CPU)."""
-    from vidforecast.run.options import RunOptions, default_output
     from vidforecast.run.pipeline import run_clip
 
     if out is None and not no_video:
         out = default_output(video)
-    opts = RunOptions(
-        out_video=None if no_video else out,
-        json_out=json_out,
-        mocap_dir=mocap,
-        focal_px=focal,
-        weights=weights,
-        persons=tuple(person) if person else None,
-        every=every,
-        json_every=json_every,
-        quiet=quiet,
-        show_ids=ids,
-        estimator=estimator.value,
-        up=parse_up(up),
-        pitch_deg=pitch,
-        roll_deg=roll,
-        level=level,
-        backend=backend.value,
-        online=online,
-        draw_map=draw_map,
-        model=model.value,
-        hold_still=hold_still,
-    )
+    opts = replace(opts, out_video=None if no_video else out, json_out=json_out)
     try:
         s = run_clip(video, opts, console)
     except InputError as err:
@@ -193,18 +113,18 @@ def score(
 
 
 @app.command()
+@with_run_options(BATCH)
 def batch(
-    in_dir: Path = typer.Argument(..., help="Folder of videos, each with its FrankMocap outputs beside it."),
+    in_dir: Path = typer.Argument(
+        ..., help="Folder of videos (each with FrankMocap outputs beside it, or estimated on the CPU as by `run`)."
+    ),
     out: Path = typer.Option(..., "--out", help="Output folder."),
     jobs: int | None = typer.Option(
         None, min=1, help="Clips processed in parallel (local: default 1; ray: default one per CPU of the cluster)."
     ),
     json_out: bool = typer.Option(False, "--json", help="Also export each clip's forecasts as JSON."),
     force: bool = typer.Option(False, help="Redo clips already made from the same inputs, weights and options."),
-    weights: Path | None = typer.Option(None, help="Weights file (default: the shipped weights)."),
-    quiet: bool = typer.Option(False, help="No progress bars."),
-    estimator: Estimator = ESTIMATOR_OPT,
-    engine: str = typer.Option(
+    engine: Engine = typer.Option(
         "local",
         help="local: this machine (a pool with --jobs > 1); ray: each clip a Ray task (pip install "
         "vidforecast\\[ray]; inputs and outputs on a filesystem every machine shares).",
@@ -215,22 +135,23 @@ def batch(
     timeout_s: float | None = typer.Option(
         None, help="A clip running longer than this many seconds is stopped and reported (default: no limit)."
     ),
+    *,
+    opts: RunOptions,
 ) -> None:
-    """Run every video in IN_DIR; a failing clip does not stop the others; exit 0 only if all succeeded."""
+    """Run every video in IN_DIR with the options `run` takes; a failing clip does not stop the others;
+    exit 0 only if all succeeded."""
     from vidforecast.batch.runner import print_batch_table, run_batch
 
     try:
         rows = run_batch(
             in_dir,
             out,
+            opts,
             jobs=jobs,
             json_out=json_out,
             force=force,
-            weights=weights,
-            quiet=quiet,
             console=console,
-            estimator=estimator.value,
-            engine=engine,
+            engine=engine.value,
             address=address,
             timeout_s=timeout_s,
         )

@@ -16,6 +16,7 @@ from safetensors.torch import load_file, save_file
 
 from vidforecast.core.errors import InputError, a_or_an
 from vidforecast.core.files import atomic_path, check_regular_file, write_text_atomic
+from vidforecast.forecast import RUN_MODELS
 from vidforecast.forecast.model import (
     ARCHITECTURES,
     ForecastConfig,
@@ -42,10 +43,7 @@ H36M_WEIGHTS = WEIGHTS_DIR / "2chtr_h36m.safetensors"  # the P = 99 exp-map mode
 PEER_WEIGHTS = WEIGHTS_DIR / "simlpe_smpl_trans.safetensors"
 PEER_H36M_WEIGHTS = WEIGHTS_DIR / "simlpe_h36m.safetensors"
 FORMAT = "vidforecast-2chtr-v1"
-RUN_WEIGHTS = {
-    "2chtr": DEFAULT_WEIGHTS,
-    "simlpe": PEER_WEIGHTS,
-}  # `run --model`: the shipped SMPL + translation weights
+RUN_WEIGHTS = dict(zip(RUN_MODELS, (DEFAULT_WEIGHTS, PEER_WEIGHTS)))  # `run --model`: their weights
 
 
 def run_weights(model: str) -> Path:

@@ -11,6 +11,8 @@ from pathlib import Path
 from vidforecast.core.errors import InputError
 from vidforecast.inputs.frankmocap import has_predictions
 
+SOURCES = ("auto", "frankmocap", "mediapipe")  # where run's detections come from (--estimator)
+
 
 def user_mocap_cache(video: Path) -> Path:
     """Where estimated outputs go when the video's own folder is not writable: the user's cache

@@ -9,10 +9,13 @@ from pathlib import Path
 from rich.console import Console
 
 from vidforecast.core.video import VideoInfo, probe
-from vidforecast.forecast.model import ForecastModel
+from vidforecast.forecast.model import ForecastModel, ModelConfig
 from vidforecast.inputs.frankmocap import MocapFrames, load_mocap
-from vidforecast.run.options import RUN_MODEL_SHAPE, RunOptions
+from vidforecast.run.options import RunOptions
 from vidforecast.run.summary import video_notes
+
+# The window the forecasts' JSON schema holds (P = 75: SMPL pose + translation, N = 10, T' = 25).
+RUN_MODEL_SHAPE = ModelConfig()
 
 
 def load_model(opts: RunOptions, model: ForecastModel | None) -> tuple[ForecastModel, Path]:

@@ -3,53 +3,123 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from vidforecast.core.errors import InputError
-from vidforecast.forecast.model import ModelConfig
-from vidforecast.forecast.still_gate import DEFAULT_GATE, StillGate
-from vidforecast.geometry.camera_up import LEVEL_UP, CameraUp, up_from_pitch_roll
-from vidforecast.inputs.mocap_places import OUTPUT_TAIL
+from vidforecast.forecast import RUN_MODELS
+from vidforecast.inputs.mocap_places import OUTPUT_TAIL, SOURCES
 
-# The window the forecasts' JSON schema holds (P = 75: SMPL pose + translation, N = 10, T' = 25).
-RUN_MODEL_SHAPE = ModelConfig()
+# Only light imports here: the command line builds its flags from this module before any command
+# runs (torch and the stages are imported by the command that needs them).
+if TYPE_CHECKING:
+    from vidforecast.forecast.still_gate import StillGate
+    from vidforecast.geometry.camera_up import CameraUp
+
+
+RUN, STREAM, BATCH = "run", "stream", "batch"
+EVERY_COMMAND = (RUN, STREAM, BATCH)
+BACKENDS = ("torch", "onnx", "auto")  # what runs the forecaster (forecast.onnx_model.resolve_backend)
+
+
+def option(
+    default: object,
+    flags: str,
+    help: str,
+    commands: tuple[str, ...] = EVERY_COMMAND,
+    choices: tuple[str, ...] | None = None,
+    **checks: float,
+):
+    """A run option and its command-line flag, declared once: the CLI builds each command's flags
+    from these (``flags``: ``--name`` or ``--on/--off``; ``commands``: where it applies; ``choices``:
+    the strings it takes; ``checks``: typer's ``min``/``max``)."""
+    cli = {"flags": flags, "help": help, "commands": commands, "choices": choices, "checks": checks}
+    return field(default=default, metadata={"cli": cli})
 
 
 @dataclass
 class RunOptions:
-    """What ``run`` makes. ``every``: draw every k-th observed/forecast frame; ``json_every``: keep
-    every k-th distinct forecast in the JSON."""
+    """What ``run`` makes and how; ``run``, ``stream`` and ``batch`` take the options that apply to them
+    (``vidforecast.cli.options`` turns each field's declaration into its flag)."""
 
-    out_video: Path | None = None
-    json_out: Path | None = None
-    mocap_dir: Path | None = None
-    focal_px: float | None = None
-    weights: Path | None = None
-    persons: tuple[int, ...] | None = None
-    every: int = 5
-    json_every: int = 1
-    show_ids: bool = True
-    draw_map: bool = True  # the top-down map inset in the video, where the frame has room
-    quiet: bool = False
-    estimator: str = "auto"  # where detections come from without --mocap: auto | frankmocap | mediapipe
+    out_video: Path | None = None  # run's --out / --no-video; batch names them after the clip
+    json_out: Path | None = None  # run's --json; batch's --json names them after the clip
+    mocap_dir: Path | None = option(
+        None, "--mocap", "FrankMocap output folder (default: searched beside the video).", (RUN, STREAM)
+    )
+    focal_px: float | None = option(
+        None, "--focal", "Focal length in pixels, finite and above 0 (default sqrt(W^2 + H^2))."
+    )
+    weights: Path | None = option(None, "--weights", "Weights file (default: the shipped weights of --model).")
+    model: str = option(
+        "2chtr",
+        "--model",
+        "2chtr: the 2CH-TR (default); simlpe: the siMLPe peer's SMPL weights, "
+        "weights/simlpe_smpl_trans.safetensors (trained with the 2CH-TR's first stage's recipe and time; "
+        "docs/results.md). --weights overrides either.",
+        choices=RUN_MODELS,
+    )
+    persons: tuple[int, ...] | None = option(None, "--person", "Only these track ids (repeatable).", (RUN, STREAM))
+    every: int = option(5, "--every", "Draw every k-th observed and forecast frame.", (RUN, BATCH), min=1)
+    json_every: int = option(
+        1, "--json-every", "Keep every k-th distinct forecast (25 fps grid time) in the JSON.", (RUN, BATCH), min=1
+    )
+    show_ids: bool = option(True, "--ids/--no-ids", "Write each person's track id above their head.", (RUN, BATCH))
+    draw_map: bool = option(
+        True,
+        "--map/--no-map",
+        "Draw a top-down map of where people go and will go (where the frame has room).",
+        (RUN, BATCH),
+    )
+    quiet: bool = option(False, "--quiet", "No progress bars.", (RUN, BATCH))
+    estimator: str = option(
+        "auto",
+        "--estimator",
+        "auto: FrankMocap outputs when found beside the video, else estimate on the CPU (BlazePose); "
+        "frankmocap: only FrankMocap outputs; mediapipe: always the CPU estimator.",
+        choices=SOURCES,
+    )
     # the camera's up direction (``camera_up``): given as a vector in camera axes, or as pitch/roll
     # in degrees, or assumed level; else estimated from the people
-    up: tuple[float, float, float] | None = None
-    pitch_deg: float | None = None
-    roll_deg: float | None = None
-    level: bool = False
-    # what runs the forecaster: torch | onnx | auto (onnx where installed; onnx_model.resolve_backend).
+    up: tuple[float, float, float] | None = option(
+        None, "--up", "World up as X,Y,Z in camera axes (x right, y down, z forward)."
+    )
+    pitch_deg: float | None = option(
+        None, "--pitch", "The camera's pitch in degrees (positive: looking down), instead of estimating it."
+    )
+    roll_deg: float | None = option(None, "--roll", "The camera's roll in degrees (with or without --pitch).")
+    level: bool = option(False, "--level", "Assume a level camera (no pitch, no roll).")
     # Not auto by default yet: a batch interrupted while ONNX Runtime's threads ran once aborted (SIGABRT)
-    backend: str = "torch"
-    online: bool = False  # the causal stream engine (vidforecast.stream.engine) instead of whole tracks at once
-    model: str = "2chtr"  # the shipped forecaster used without --weights: a key of RUN_WEIGHTS
-    hold_still: bool = True  # people who stood still are forecast still (vidforecast.forecast.still_gate)
+    backend: str = option(
+        "torch",
+        "--backend",
+        "torch: PyTorch; onnx: ONNX Runtime on the same weights, exported to ONNX on first use (cached in "
+        "~/.cache/vidforecast/onnx; needs the package's onnx extra, which `make install` installs); "
+        "auto: onnx where it is installed (the faster), else torch.",
+        choices=BACKENDS,
+    )
+    online: bool = option(
+        False,
+        "--online",
+        "Forecast causally, frame by frame, as a robot would (the stream engine: each forecast uses only "
+        "the detections up to its frame); the default sees each whole track.",
+        (RUN, BATCH),
+    )
+    hold_still: bool = option(
+        True,
+        "--hold-still/--no-hold-still",
+        "Forecast people who stood still in their 400 ms of observation as standing still: the last frame "
+        "seen held where neither the pelvis nor the joints around it moved over 2% of the box height, the "
+        "model's forecast over 4%, eased between (docs/results.md); --no-hold-still: the model's forecasts as made.",
+    )
 
     @property
     def still_gate(self) -> StillGate | None:
+        from vidforecast.forecast.still_gate import DEFAULT_GATE
+
         return DEFAULT_GATE if self.hold_still else None
 
 
@@ -82,6 +152,8 @@ def check_options(opts: RunOptions) -> None:
 
 def given_up(opts: RunOptions) -> CameraUp | None:
     """The up direction the user gave (``--up``, ``--pitch``/``--roll``, ``--level``), or None."""
+    from vidforecast.geometry.camera_up import LEVEL_UP, CameraUp, up_from_pitch_roll
+
     if opts.up is not None:
         return CameraUp(np.asarray(opts.up, dtype=np.float64) / np.linalg.norm(opts.up), "--up")
     if opts.pitch_deg is not None or opts.roll_deg is not None:
@@ -89,3 +161,10 @@ def given_up(opts: RunOptions) -> CameraUp | None:
     if opts.level:
         return CameraUp(LEVEL_UP, "level", note="--level")
     return None
+
+
+def clip_settings(opts: RunOptions) -> dict:
+    """The options ``batch`` gives every clip, as plain values (they cross to workers by pickle and
+    into each clip's record of what its outputs were made from)."""
+    batch = {f.name for f in fields(RunOptions) if BATCH in f.metadata.get("cli", {}).get("commands", ())}
+    return {name: getattr(opts, name) for name in sorted(batch)}

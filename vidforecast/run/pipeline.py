@@ -41,8 +41,8 @@ from vidforecast.geometry.camera_up import CameraUp, estimate_up
 from vidforecast.geometry.trajectory import Trajectory, trajectory_of
 from vidforecast.inputs.frankmocap import MocapFrames
 from vidforecast.outputs.export import write_forecasts
-from vidforecast.run.inputs import load_inputs
-from vidforecast.run.options import RUN_MODEL_SHAPE, RunOptions, check_options, given_up
+from vidforecast.run.inputs import RUN_MODEL_SHAPE, load_inputs
+from vidforecast.run.options import RunOptions, check_options, given_up
 from vidforecast.run.summary import ClipSummary, PersonSummary
 from vidforecast.tracking.tracker import Track, track
 
