@@ -101,9 +101,11 @@ def test_evaluate_command_on_a_tiny_subject_writes_valid_json(tiny_subject: Path
     assert r.exit_code == 0, r.output
     doc = json.loads(out.read_text())
     assert {"protocol", "subject", "horizons_ms", "actions", "mean", "missing"} <= set(doc)
-    assert set(doc["mean"]) == {"2CH-TR", "zero-velocity"}
+    assert set(doc["mean"]) == {"2CH-TR", "zero-velocity", "least-squares-line"}
     # an untrained model is zero-velocity: the two rows agree
     assert np.allclose(doc["mean"]["2CH-TR"], doc["mean"]["zero-velocity"], atol=1e-4)
+    assert not np.allclose(doc["mean"]["least-squares-line"], doc["mean"]["zero-velocity"], atol=1e-4)
+    assert "least-squares-line" in r.output
     r = _evaluate("--protocol", "h36m-euler")
     assert r.exit_code == 1 and "--data" in r.output
 

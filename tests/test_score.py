@@ -52,6 +52,8 @@ def _independent(doc: dict, model: str) -> dict[str, list[tuple[float, float]]]:
                 src = f["observed"] if model == "zero-velocity" else f["forecast"]
                 row = -1 if model == "zero-velocity" else round(h * 25) - 1
                 pm, ppx = np.array(src["joints_m"][row]), np.array(src["joints_px"][row])
+                if model == "least-squares-line":
+                    pm, ppx = (_polyfit_line_at(f["observed"][k], 9 + round(h * 25)) for k in ("joints_m", "joints_px"))
                 box_h = tpx[:, 1].max() - tpx[:, 1].min()
                 errs["joints_2d_pct_bbox"][i].append(100 * np.linalg.norm(ppx - tpx, axis=1).mean() / box_h)
                 d = pm[0] - tm[0]
@@ -63,7 +65,13 @@ def _independent(doc: dict, model: str) -> dict[str, list[tuple[float, float]]]:
     return {k: [(np.median(v), np.percentile(v, 90)) for v in per_h] for k, per_h in errs.items()}
 
 
-@pytest.mark.parametrize("model", ["zero-velocity", "2CH-TR"])
+def _polyfit_line_at(observed: list, t: int) -> np.ndarray:
+    """np.polyfit's line through the 10 observed frames (each coordinate), read at frame ``t`` of the window."""
+    obs = np.array(observed)  # (10, 24, d)
+    return np.polyval(np.polyfit(np.arange(len(obs)), obs.reshape(len(obs), -1), 1), t).reshape(obs.shape[1:])
+
+
+@pytest.mark.parametrize("model", ["zero-velocity", "2CH-TR", "least-squares-line"])
 def test_sample_scores_match_an_independent_recomputation(sample_json, sample_score, model):
     doc = json.loads(sample_json.read_text())
     mine = _independent(doc, model)
@@ -158,6 +166,9 @@ def test_a_forecast_that_is_what_was_observed_later_scores_zero(tmp_path):
     res = _score(tmp_path, _still_or_moving(np.array([0.03, 0.0, 0.01]), exact=True))
     _zero(res, "2CH-TR", atol=1e-3)  # the JSON's rounding: 0.1 mm, 0.01 px
     assert res["models"]["zero-velocity"]["pelvis_3d_m"]["median"][-1] > 0.7  # 25 x 3.2 cm
+    # the pelvis walks a straight line: the least-squares line continues it, damped constant velocity falls short
+    assert max(res["models"]["least-squares-line"]["pelvis_3d_m"]["p90"]) < 1e-3
+    assert res["models"]["damped-const-velocity"]["pelvis_3d_m"]["median"][-1] > 0.7
     assert res["compared"] == [46, 41, 36, 31, 26]  # forecasts at steps 9..59, targets up to 59
     jump = res["first_frame_jump"]  # the exact forecast steps on as the observation did
     assert jump["median_mm"] == pytest.approx(jump["observed_step_median_mm"], abs=0.2)

@@ -136,7 +136,7 @@ def test_the_smpl_tables_score_the_peer_beside_the_model():
     torch.manual_seed(1)
     windows = torch.randn(12, 35, 75) * 0.1
     tables = evaluate_split(TwoChannelTransformer(CONFIGS["tiny"]), windows, [_trained_looking(SMALL)])
-    assert list(tables["clean"]) == ["2CH-TR", "siMLPe", "zero-velocity", "damped-const-velocity"]
+    assert list(tables["clean"]) == ["2CH-TR", "siMLPe", "zero-velocity", "damped-const-velocity", "least-squares-line"]
     # the untrained 2CH-TR is zero-velocity; the peer, with a non-zero last layer, is not
     assert tables["clean"]["2CH-TR"].mpjpe_mm == tables["clean"]["zero-velocity"].mpjpe_mm
     assert tables["clean"]["siMLPe"].mpjpe_mm != tables["clean"]["zero-velocity"].mpjpe_mm

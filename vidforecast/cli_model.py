@@ -242,8 +242,8 @@ def evaluate(
     ),
     with_peer: bool = typer.Option(True, "--with-peer/--no-peer", help="Score the peer forecaster too."),
 ) -> None:
-    """Held-out errors of 2CH-TR (and the siMLPe peer) against zero-velocity (and damped constant velocity),
-    clean and occluded; or the Human3.6M benchmark protocols on one subject."""
+    """Held-out errors of 2CH-TR (and the siMLPe peer) against zero-velocity, the least-squares line (and damped
+    constant velocity), clean and occluded; or the Human3.6M benchmark protocols on one subject."""
     from vidforecast.weights import DEFAULT_WEIGHTS, H36M_WEIGHTS, PEER_H36M_WEIGHTS, PEER_WEIGHTS
 
     smpl = protocol is EvalProtocol.SMPL
@@ -266,9 +266,11 @@ def evaluate(
             from vidforecast.evaluation.evaluate import named_models
 
             forecasters = {name: h36m.model_forecaster(m) for name, m in named_models(models).items()}
-            result = h36m.evaluate_protocol(
-                protocol.value, data, {**forecasters, "zero-velocity": h36m.zero_velocity_forecaster}
-            )
+            baselines = {
+                "zero-velocity": h36m.zero_velocity_forecaster,
+                "least-squares-line": h36m.least_squares_line_forecaster,
+            }
+            result = h36m.evaluate_protocol(protocol.value, data, {**forecasters, **baselines})
             h36m.print_table(result, tables_console())
     except InputError as err:
         fail(str(err))

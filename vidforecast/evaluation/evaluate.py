@@ -7,7 +7,9 @@ spread). At 80/160/320/400/560/1000 ms (future frames 2, 4, 8, 10, 14, 25, :mod:
   both relative to their own pelvis (mean-shape skeleton), millimetres;
 - root: distance between predicted and true pelvis translation, millimetres;
 - orient: angle of the rotation between predicted and true global orientation, degrees.
-Peers (``--peer``, e.g. siMLPe) are scored on the same windows beside the model.
+Peers (``--peer``, e.g. siMLPe) are scored on the same windows beside the model, and so are the
+baselines: zero-velocity, damped constant velocity and the least-squares line through the 10
+observed frames, each applied per value of the 75 (the 72 axis-angle values, the 3 of the pelvis).
 Occlusion tables: time-consistent occlusions (fixed seed) of 40% and 80% of the prefix's joint
 values (the translation stays observed), filled by the model's own reconstruction or by linear
 interpolation, then forecast by the model.
@@ -29,6 +31,7 @@ from vidforecast.datasets.convert import default_cache_dir
 from vidforecast.errors import InputError
 from vidforecast.evaluation.baselines import damped_constant_velocity, zero_velocity
 from vidforecast.evaluation.horizons import HORIZON_INDICES, HORIZONS_MS
+from vidforecast.evaluation.line_baseline import least_squares_line
 from vidforecast.forecast import Recovery, predict
 from vidforecast.model import ARCHITECTURE_NAMES, ForecastModel, architecture_of
 from vidforecast.torch_rotations import aa_to_matrix, rotation_angle
@@ -112,6 +115,7 @@ def evaluate_split(
     clean = {name: errors(_batched(lambda o, m=m: predict(m, o)[0], obs), fut) for name, m in forecasters.items()}
     clean["zero-velocity"] = errors(zero_velocity(obs, c.n_future), fut)
     clean["damped-const-velocity"] = errors(damped_constant_velocity(obs, c.n_future), fut)
+    clean["least-squares-line"] = errors(least_squares_line(obs, c.n_future), fut)  # per axis-angle value too
     tables = {"clean": clean}
     rng = np.random.default_rng(OCCLUSION_SEED)
     for ratio in OCCLUSION_RATIOS:

@@ -15,9 +15,9 @@ una-dinosauria/human-motion-prediction; the protocol of the 2CH-TR paper's table
   256 windows per action (the same RNG and the same draws, 128 iterations instead of 4),
   scored by the 32-joint MPJPE of :func:`~.h36m_positions.mpjpe_3d`, millimetres.
 
-This module holds the registry of the two, the forecasters they compare (2CH-TR and
-zero-velocity), the runner and its table. Missing action files (S7, S9 and S11 of this release
-lack some) are reported, never averaged.
+This module holds the registry of the two, the forecasters they compare (2CH-TR, zero-velocity
+and the least-squares line, per exp-map value), the runner and its table. Missing action files
+(S7, S9 and S11 of this release lack some) are reported, never averaged.
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ from vidforecast.evaluation.h36m_angles import euler_error
 from vidforecast.evaluation.h36m_data import ACTIONS, N_FUTURE, N_OBSERVED, load_subject, protocol_windows
 from vidforecast.evaluation.h36m_positions import mpjpe_3d
 from vidforecast.evaluation.horizons import HORIZON_FRAMES, HORIZON_INDICES, HORIZONS_MS
+from vidforecast.evaluation.line_baseline import least_squares_line
 from vidforecast.model import ForecastModel, ModelConfig, pad_observation
 from vidforecast.weights import load_model
 
@@ -82,6 +83,13 @@ def zero_velocity_forecaster(observed: np.ndarray) -> np.ndarray:
     """
     observed_t = torch.as_tensor(np.asarray(observed, dtype=np.float64))
     return zero_velocity(observed_t, N_FUTURE).numpy()
+
+
+def least_squares_line_forecaster(observed: np.ndarray) -> np.ndarray:
+    """(W, 10, 99) -> (W, 25, 99) float64: each exp-map value's least-squares line through the 10 observed
+    frames, continued (:func:`~.line_baseline.least_squares_line`, the SMPL evaluation's and ``score``'s)."""
+    observed_t = torch.as_tensor(np.asarray(observed, dtype=np.float64))
+    return least_squares_line(observed_t, N_FUTURE).numpy()
 
 
 # The window shape of the protocols' models: a weights file of another shape is refused by name.

@@ -14,9 +14,10 @@ Measures, per forecast and horizon:
 - ``root_relative_mm``: mean over the 24 joints of the distance between the joints relative to
   their own pelvis (the pelvis adds 0, as in ``evaluate``'s MPJPE), millimetres.
 
-Beside 2CH-TR, on the same windows and targets: zero-velocity and damped constant velocity
-(:mod:`vidforecast.evaluation.baselines`, the same functions), applied directly to the observed
-joint positions, in metres for the 3D measures and in pixels for the 2D one. Each measure is
+Beside 2CH-TR, on the same windows and targets: zero-velocity, damped constant velocity
+(:mod:`vidforecast.evaluation.baselines`, the same functions) and the least-squares line through
+the 10 observed frames (:mod:`vidforecast.evaluation.line_baseline`), applied directly to the
+observed joint positions, per coordinate, in metres for the 3D measures and in pixels for the 2D one. Each measure is
 summarised by its median and 90th percentile over the forecasts, per person and overall.
 
 First-frame jump: the median over forecasts of the root-relative distance (mean over joints, mm)
@@ -42,9 +43,10 @@ from rich.table import Table
 from vidforecast import still_gate
 from vidforecast.evaluation.baselines import damped_constant_velocity, zero_velocity
 from vidforecast.evaluation.forecast_json import PersonRun, RunForecasts, load_run, matching_person
+from vidforecast.evaluation.line_baseline import least_squares_line
 
 HORIZONS_S = (0.2, 0.4, 0.6, 0.8, 1.0)
-MODELS = ("2CH-TR", "zero-velocity", "damped-const-velocity")
+MODELS = ("2CH-TR", "zero-velocity", "damped-const-velocity", "least-squares-line")
 MEASURES = {  # key: (table label, digits)
     "joints_2d_pct_bbox": ("2D joints, % box height", 1),
     "pelvis_3d_m": ("pelvis 3D, m", 3),
@@ -74,6 +76,10 @@ def _forecasts(p: PersonRun) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         "damped-const-velocity": (
             _baseline(damped_constant_velocity, p.observed_m, n_future),
             _baseline(damped_constant_velocity, p.observed_px, n_future),
+        ),
+        "least-squares-line": (
+            _baseline(least_squares_line, p.observed_m, n_future),
+            _baseline(least_squares_line, p.observed_px, n_future),
         ),
     }
 
@@ -316,18 +322,25 @@ def _print_persons(result: dict, console: Console) -> None:
 def _print_by_motion(result: dict, console: Console) -> None:
     still = result["still_pct_box"]
     table = Table(
-        title=f"still (pelvis moved under {still:g}% of the box height in the 400 ms observed) and moving, "
-        f"medians at 0.4 / 1.0 s ({' / '.join(_name(result, m) for m in MODELS)})"
+        title=f"still (pelvis moved under {still:g}% of the box height in 400 ms) and moving, medians at 0.4 / 1.0 s"
     )
     table.box = box.SIMPLE_HEAD
-    for name in ("people", "forecasts", "2D % box", "pelvis 3D m", "root-rel mm"):
-        table.add_column(name, justify="right")
+    for name in ("people", "forecasts", "model", "2D % box", "pelvis 3D m", "root-rel mm"):
+        table.add_column(name, justify="left" if name == "model" else "right", no_wrap=True)
     i04, i10 = result["horizons_s"].index(0.4), result["horizons_s"].index(1.0)
     for group, g in result["by_motion"].items():
-        cells = []
-        for key in ("joints_2d_pct_bbox", "pelvis_3d_m", "root_relative_mm"):
-            digits = MEASURES[key][1]
-            at = [[g["models"][m][key]["median"][i] for m in MODELS] for i in (i04, i10)]
-            cells.append("  ".join(" / ".join("-" if v is None else f"{v:.{digits}f}" for v in vs) for vs in at))
-        table.add_row(group, str(g["forecasts"]), *cells)
+        for j, model in enumerate(MODELS):  # one row per model: the table keeps its width as models are added
+            cells = []
+            for key in ("joints_2d_pct_bbox", "pelvis_3d_m", "root_relative_mm"):
+                digits = MEASURES[key][1]
+                at = [g["models"][model][key]["median"][i] for i in (i04, i10)]
+                cells.append(" / ".join("-" if v is None else f"{v:.{digits}f}" for v in at))
+            first = j == 0
+            table.add_row(
+                group if first else "",
+                str(g["forecasts"]) if first else "",
+                _name(result, model),
+                *cells,
+                end_section=model == MODELS[-1],
+            )
     console.print(table)
