@@ -24,6 +24,7 @@ from vidforecast.cli_common import (
 from vidforecast.cli_export import register as register_export
 from vidforecast.cli_model import EvalProtocol, TrainModel, TrainTask, register
 from vidforecast.cli_stream import register as register_stream
+from vidforecast.cli_tracks import register as register_tracks
 from vidforecast.errors import InputError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
@@ -52,12 +53,16 @@ ESTIMATOR_OPT = typer.Option(
 register(app)
 register_export(app)
 register_stream(app)
+register_tracks(app)
 __all__ = ["EvalProtocol", "TrainModel", "TrainTask", "app", "main"]
 
 
 RUN_OPTS = {
     **FORECAST_OPTS,
     "every": typer.Option(5, min=1, help="Draw every k-th observed and forecast frame."),
+    "mot": typer.Option(
+        None, "--mot", help="Also write the tracks as a MOTChallenge file (frame,id,left,top,width,height,conf,...)."
+    ),
     "json_every": typer.Option(1, min=1, help="Keep every k-th distinct forecast (25 fps grid time) in the JSON."),
     "online": typer.Option(
         False,
@@ -86,6 +91,7 @@ def run(
     json_out: Path | None = typer.Option(
         None, "--json", help="Also export the forecasts as JSON (see `vidforecast schema`)."
     ),
+    mot: Path | None = RUN_OPTS["mot"],
     focal: float | None = RUN_OPTS["focal"],
     weights: Path | None = typer.Option(None, help="Weights file (default: the shipped weights of --model)."),
     no_video: bool = typer.Option(False, "--no-video", help="Forecast only; write no video."),
@@ -108,11 +114,10 @@ def run(
     """Forecast the next second of every person in VIDEO (from its FrankMocap outputs, or estimated on the CPU)."""
     from vidforecast.pipeline import RunOptions, default_output, run_clip
 
-    if out is None and not no_video:
-        out = default_output(video)
     opts = RunOptions(
-        out_video=None if no_video else out,
+        out_video=None if no_video else out or default_output(video),
         json_out=json_out,
+        mot_out=mot,
         mocap_dir=mocap,
         focal_px=focal,
         weights=weights,
@@ -136,7 +141,7 @@ def run(
         s = run_clip(video, opts, console)
     except InputError as err:
         fail(str(err))
-    for line in s.lines([p for p in (opts.out_video, json_out) if p]):
+    for line in s.lines([p for p in (opts.out_video, json_out, mot) if p]):
         console.print(line, highlight=False, soft_wrap=True)
 
 

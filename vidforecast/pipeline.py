@@ -40,6 +40,7 @@ from vidforecast.io_utils import (
 from vidforecast.model import ARCHITECTURE_NAMES, ForecastModel, ModelConfig, architecture_of
 from vidforecast.motion import FPS
 from vidforecast.outputs.export import write_forecasts
+from vidforecast.outputs.mot import mot_written
 from vidforecast.run_summary import ClipSummary, PersonSummary, video_notes
 from vidforecast.still_gate import DEFAULT_GATE, StillGate
 from vidforecast.track_forecast import forecast_track
@@ -60,6 +61,7 @@ class RunOptions:
 
     out_video: Path | None = None
     json_out: Path | None = None
+    mot_out: Path | None = None  # the tracks as a MOTChallenge file (vidforecast.outputs.mot)
     mocap_dir: Path | None = None
     focal_px: float | None = None
     weights: Path | None = None
@@ -107,6 +109,8 @@ def _check_options(opts: RunOptions) -> None:
             raise InputError(None, f"{flag} must be a number of degrees between -90 and 90 (got {deg})")
     if opts.up is not None and not (np.all(np.isfinite(opts.up)) and np.linalg.norm(opts.up) > 1e-6):
         raise InputError(None, f"--up must be a finite direction, not zero (got {','.join(map(str, opts.up))})")
+    if opts.mot_out is not None and opts.online:
+        raise InputError(None, "--mot writes the offline tracker's tracks; it is not available with --online")
     tilt = opts.pitch_deg is not None or opts.roll_deg is not None
     chosen = [
         name for name, on in (("--up", opts.up is not None), ("--pitch/--roll", tilt), ("--level", opts.level)) if on
@@ -121,7 +125,8 @@ def _check_outputs(opts: RunOptions, video: Path | None = None) -> None:
     wanted the renderer works, and no other run is writing the same outputs (their advisory locks
     are held from here until each is renamed into place)."""
     _check_options(opts)
-    outs = [(Path(o), flag) for o, flag in ((opts.out_video, "--out"), (opts.json_out, "--json")) if o is not None]
+    given = ((opts.out_video, "--out"), (opts.json_out, "--json"), (opts.mot_out, "--mot"))
+    outs = [(Path(o), flag) for o, flag in given if o is not None]
     check_not_overwriting(outs, [(video, "the input video"), (opts.weights, "the weights file")])
     for out, flag in outs:
         check_output_file(out, flag)
@@ -223,7 +228,7 @@ def _forecast(
     intr: Intrinsics,
     opts: RunOptions,
     summary: ClipSummary,
-) -> tuple[list[PersonForecasts], CameraUp]:
+) -> tuple[list[PersonForecasts], CameraUp, list[Track]]:
     """Track and forecast offline (each whole track at once), or online (``--online``: the causal
     stream engine, frame by frame); the people, notes and stage times go on ``summary``."""
     if opts.online:
@@ -235,7 +240,7 @@ def _forecast(
         summary.people = [
             PersonSummary(p.person_id, online.detections[p.person_id], p.n_forecasts) for p in online.persons
         ]
-        return online.persons, online.up
+        return online.persons, online.up, []
     with summary.stage("track"):
         tracks, notes = _tracks(mocap, info, opts.persons)
     summary.notes += notes
@@ -244,7 +249,7 @@ def _forecast(
     summary.notes += notes
     forecasts = {p.person_id: p.n_forecasts for p in persons}
     summary.people = [PersonSummary(t.id, len(t.frames), forecasts.get(t.id, 0)) for t in tracks]
-    return persons, up
+    return persons, up, tracks
 
 
 def _render(
@@ -331,7 +336,7 @@ def run_clip(
     try:
         return _run_checked(video, opts, console, model, start)
     except BaseException:  # the outputs' locks go with the run, not with the process (batch, a caller's loop)
-        for out in (opts.out_video, opts.json_out):
+        for out in (opts.out_video, opts.json_out, opts.mot_out):
             if out is not None:
                 release_output(Path(out))
         raise
@@ -377,13 +382,14 @@ def _run_checked(
     summary.notes += inputs.notes
     info, model, weights, mocap = inputs.info, inputs.model, inputs.weights, inputs.mocap
     intr = Intrinsics.default(info.width, info.height, opts.focal_px)
-    persons, up = _forecast(model, mocap, info, intr, opts, summary)
+    persons, up, tracks = _forecast(model, mocap, info, intr, opts, summary)
     summary.persons = len(persons)
     summary.frames_forecast = int(sum(len(p.frames) for p in persons))
     summary.video_s = info.n_frames / info.fps
-    # The JSON is written first under a temporary name and renamed only after the video is complete
-    # (the video renames itself when its writer closes): a step that fails leaves neither new file.
-    with atomic_path(Path(opts.json_out)) if opts.json_out is not None else contextlib.nullcontext() as json_tmp:
+    # The JSON and the tracks are written first under temporary names and renamed only after the video is
+    # complete (the video renames itself when its writer closes): a step that fails leaves no new file.
+    json_ctx = atomic_path(Path(opts.json_out)) if opts.json_out is not None else contextlib.nullcontext()
+    with mot_written(opts.mot_out, tracks), json_ctx as json_tmp:
         if json_tmp is not None:
             with summary.stage("json"):
                 _write_json(video, replace(opts, json_out=json_tmp), info, intr, (model, weights), persons, up)
