@@ -183,8 +183,8 @@ def score(
         "one: both then face the same targets); people are matched by where they were.",
     ),
 ) -> None:
-    """Score a run's forecasts against what the same run observed later, beside zero-velocity and damped
-    constant velocity (no ground truth needed)."""
+    """Score a run's forecasts against what the same run observed later, beside zero-velocity, damped
+    constant velocity and the least-squares line (no ground truth needed)."""
     from vidforecast.evaluation.score import print_score_tables, score_file
 
     try:
