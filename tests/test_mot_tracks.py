@@ -189,6 +189,9 @@ def test_mot_with_online_or_onto_another_output_is_refused(tmp_path):
     r = CliRunner().invoke(app, ["run", str(SAMPLE), "--no-video", "--json", str(out), "--mot", str(out)])
     assert r.exit_code == 1 and "both --json and --mot" in r.output
     assert not out.exists()
+    before = SAMPLE.stat().st_size
+    r = CliRunner().invoke(app, ["run", str(SAMPLE), "--no-video", "--mot", str(SAMPLE)])
+    assert r.exit_code == 1 and "is the input video" in r.output and SAMPLE.stat().st_size == before
 
 
 def test_a_run_that_fails_after_the_tracks_leaves_no_tracks_file(tmp_path, monkeypatch):
