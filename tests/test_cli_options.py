@@ -35,7 +35,7 @@ def test_each_command_offers_the_run_options_declared_for_it():
     for command in (RUN, STREAM, BATCH):
         assert _declared(command) <= _flags(command), command
     # what applies to a folder: everything run takes but its outputs, its input folder and its ids
-    per_clip = {"--out", "--json", "--no-video", "--mocap", "--person", "--help"}
+    per_clip = {"--out", "--json", "--mot", "--no-video", "--mocap", "--person", "--help"}
     assert _flags(RUN) - per_clip <= _flags(BATCH)
     assert "--quiet" not in _flags(STREAM)  # stream's stdout is its output: always quiet
 

@@ -22,6 +22,7 @@ from vidforecast.cli.export import register as register_export
 from vidforecast.cli.model import EvalProtocol, TrainModel, TrainTask, register
 from vidforecast.cli.options import choice_type, with_run_options
 from vidforecast.cli.stream import register as register_stream
+from vidforecast.cli.tracks import register as register_tracks
 from vidforecast.core.errors import InputError
 from vidforecast.run.options import BATCH, RUN, RunOptions, default_output
 
@@ -32,6 +33,7 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
 register(app)
 register_export(app)
 register_stream(app)
+register_tracks(app)
 __all__ = ["EvalProtocol", "TrainModel", "TrainTask", "app", "main"]
 
 
@@ -44,6 +46,9 @@ def run(
         None, "--json", help="Also export the forecasts as JSON (see `vidforecast schema`)."
     ),
     no_video: bool = typer.Option(False, "--no-video", help="Forecast only; write no video."),
+    mot: Path | None = typer.Option(
+        None, "--mot", help="Also write the tracks as a MOTChallenge file (frame,id,left,top,width,height,conf,...)."
+    ),
     *,
     opts: RunOptions,
 ) -> None:
@@ -52,12 +57,12 @@ def run(
 
     if out is None and not no_video:
         out = default_output(video)
-    opts = replace(opts, out_video=None if no_video else out, json_out=json_out)
+    opts = replace(opts, out_video=None if no_video else out, json_out=json_out, mot_out=mot)
     try:
         s = run_clip(video, opts, console)
     except InputError as err:
         fail(str(err))
-    for line in s.lines([p for p in (opts.out_video, json_out) if p]):
+    for line in s.lines([p for p in (opts.out_video, json_out, mot) if p]):
         console.print(line, highlight=False, soft_wrap=True)
 
 
@@ -99,8 +104,8 @@ def score(
         "one: both then face the same targets); people are matched by where they were.",
     ),
 ) -> None:
-    """Score a run's forecasts against what the same run observed later, beside zero-velocity and damped
-    constant velocity (no ground truth needed)."""
+    """Score a run's forecasts against what the same run observed later, beside zero-velocity, damped
+    constant velocity and the least-squares line (no ground truth needed)."""
     from vidforecast.evaluation.score import print_score_tables, score_file
 
     try:

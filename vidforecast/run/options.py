@@ -47,6 +47,7 @@ class RunOptions:
 
     out_video: Path | None = None  # run's --out / --no-video; batch names them after the clip
     json_out: Path | None = None  # run's --json; batch's --json names them after the clip
+    mot_out: Path | None = None  # run's --mot: the tracks as a MOTChallenge file (vidforecast.outputs.mot)
     mocap_dir: Path | None = option(
         None, "--mocap", "FrankMocap output folder (default: searched beside the video).", (RUN, STREAM)
     )
@@ -142,6 +143,8 @@ def check_options(opts: RunOptions) -> None:
             raise InputError(None, f"{flag} must be a number of degrees between -90 and 90 (got {deg})")
     if opts.up is not None and not (np.all(np.isfinite(opts.up)) and np.linalg.norm(opts.up) > 1e-6):
         raise InputError(None, f"--up must be a finite direction, not zero (got {','.join(map(str, opts.up))})")
+    if opts.mot_out is not None and opts.online:
+        raise InputError(None, "--mot writes the offline tracker's tracks; it is not available with --online")
     tilt = opts.pitch_deg is not None or opts.roll_deg is not None
     chosen = [
         name for name, on in (("--up", opts.up is not None), ("--pitch/--roll", tilt), ("--level", opts.level)) if on
