@@ -195,7 +195,8 @@ def test_a_person_with_too_little_history_is_skipped_and_said(tmp_path):
         tmp_path / "tiny.safetensors",
     )
     assert r.exit_code == 0, r.output
-    assert "0 persons tracked (dropped 1 track under 400 ms (too short to forecast))," in " ".join(r.output.split())
+    said = "0 persons tracked (dropped 1 track shorter than 10 frames at 25 fps (too short to forecast)),"
+    assert said in " ".join(r.output.split())
 
 
 @needs_render

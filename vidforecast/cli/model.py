@@ -6,7 +6,7 @@ and is imported when the command runs.
 
 from __future__ import annotations
 
-from enum import Enum
+from enum import StrEnum
 from pathlib import Path
 
 import typer
@@ -85,7 +85,7 @@ def data_show(
     console.print(f"wrote {out}")
 
 
-class TrainModel(str, Enum):
+class TrainModel(StrEnum):
     """``train --config``: the keys of ``vidforecast.forecast.model.CONFIGS``, listed rather than imported so
     that the command line starts without torch (tests/test_training_run.py checks that they agree)."""
 
@@ -95,7 +95,7 @@ class TrainModel(str, Enum):
     SIMLPE = "simlpe"
 
 
-class TrainTask(str, Enum):
+class TrainTask(StrEnum):
     """``train --task``: the keys of ``vidforecast.training.train.TASK_PARAMS`` (checked by the same test)."""
 
     SMPL = "smpl"
@@ -214,7 +214,7 @@ def _speed_range(text: str) -> tuple[float, float]:
     return lo, hi
 
 
-class EvalProtocol(str, Enum):
+class EvalProtocol(StrEnum):
     """``evaluate --protocol``: "smpl" and the keys of ``vidforecast.evaluation.protocols.PROTOCOLS``, listed
     rather than imported so that the command line starts without loading the evaluation (or numpy and torch);
     tests/test_evaluate.py checks that they agree."""

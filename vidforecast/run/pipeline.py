@@ -72,7 +72,8 @@ def _check_outputs(opts: RunOptions, video: Path | None = None) -> None:
 def _tracks(mocap: MocapFrames, info: VideoInfo, persons: tuple[int, ...] | None) -> tuple[list[Track], list[str]]:
     """The people of the clip with stable ids, only those asked for, and a note on those dropped.
 
-    Tracks too short for one forecast (under 400 ms from first to last detection) are dropped
+    Tracks too short for one forecast (their first and last detections under 0.36 s apart: 10 frames
+    at 25 fps) are dropped
     before the ids are given, so a passing false detection uses up no id.
     """
     min_span_s = (RUN_MODEL_SHAPE.n_observed - 1) / FPS - SPAN_SLACK_S
@@ -80,7 +81,8 @@ def _tracks(mocap: MocapFrames, info: VideoInfo, persons: tuple[int, ...] | None
     kept = [t for t in found if (t.frames[-1] - t.frames[0]) / info.fps >= min_span_s]
     n_short = len(found) - len(kept)
     plural = "s" if n_short > 1 else ""
-    notes = [f"dropped {n_short} track{plural} under 400 ms (too short to forecast)"] if n_short else []
+    short = f"dropped {n_short} track{plural} shorter than 10 frames at 25 fps (too short to forecast)"
+    notes = [short] if n_short else []
     tracks = [replace(t, id=k) for k, t in enumerate(kept)]
     if persons is None:
         return tracks, notes

@@ -34,17 +34,11 @@ from vidforecast.geometry.trajectory import DetectionGeometry, detection_geometr
 EPS_S = 1e-9  # resample_to's slack on sample times
 # How far back the depth is smoothed. The offline smoother's 0.3 s, centred, reads a line at the
 # middle of its samples; read at their end, a line through 0.3 s of noisy body scales swings much
-# more. Measured at 1 s on the sample and the CC BY clip (scored against the offline run's
-# observations): 2D joints 10.2 / 8.1 / 7.6 % of the box on the sample and 2.53 / 2.44 / 2.20 on
-# the clip with 0.3 / 0.8 / 1.6 s, against 7.8 and 2.34 offline.
+# more, so the past-only line looks further back (docs/streaming.md compares 0.3, 0.8 and 1.6 s).
 DEPTH_WINDOW_S = 1.6
 # The depth line's slope is shrunk by max(0, 1 - (2 / t)^2) for its t statistic (camera.smooth_scale's
-# slope_t): 2, the usual two standard errors, not a value fitted to a clip. Measured at 1.0 s with
-# `run --online` scored against the offline run's observations (pelvis 3D m, 2D % of the box), the
-# plain line (0) against 1 / 2 / 3: the CC BY clip's pelvis 0.0599 against 0.0574 / 0.0528 / 0.0520
-# (offline 0.0537), its 2D 1.69 throughout; the sample's pelvis 0.215 against 0.201 / 0.185 / 0.190,
-# its 2D 7.65 against 7.57 / 7.45 / 7.41. The step-to-step wobble of the last observed depth on the
-# clip was 11 mm (median), offline's 7 mm.
+# slope_t): 2, the usual two standard errors, not a value fitted to a clip; a still person's depth
+# then no longer wobbles with each new sample, a walker's slope stays.
 DEPTH_SLOPE_T = 2.0
 
 
