@@ -3,13 +3,18 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import stat
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
 import vidforecast.inputs.estimate as estimate
 from vidforecast.errors import InputError
+from vidforecast.inputs.blazepose import estimator_problem
 from vidforecast.inputs.mocap_places import SharedMocapError, user_mocap_cache
 
 SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
@@ -232,3 +237,40 @@ def test_a_symlink_loop_gets_a_cache_folder_not_a_traceback(tmp_path):
     os.symlink(tmp_path / "l2.mp4", tmp_path / "l1.mp4")
     os.symlink(tmp_path / "l1.mp4", tmp_path / "l2.mp4")
     assert user_mocap_cache(tmp_path / "l1.mp4").name == "mocap"
+
+
+@pytest.mark.skipif(estimator_problem() is not None, reason=f"no CPU estimator: {estimator_problem()}")
+def test_an_estimate_removes_what_a_killed_estimate_left_and_makes_its_folder_with_the_umasks_mode(tmp_path):
+    """A killed estimate leaves its half-built folder (kill -9 cannot be caught): the next estimate into
+    the same place removes it, unless its builder is alive (it holds the folder's lock)."""
+    import numpy as np
+
+    from vidforecast.io_utils import lock_path
+    from vidforecast.video import VideoWriter
+
+    video, out = tmp_path / "clip.mp4", tmp_path / "est"
+    with VideoWriter(video, fps=10, width=64, height=48) as w:
+        for i in range(4):
+            w.write(np.full((48, 64, 3), 40 * i, np.uint8))
+    stale, alive = tmp_path / ".est.partial-0a1b2c3d", tmp_path / ".est.partial-live0001"
+    for folder in (stale, alive):
+        folder.mkdir()
+        (folder / "0_prediction_result.pkl").write_bytes(b"half written")
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import fcntl, sys; f = open(sys.argv[1], 'w'); fcntl.flock(f, fcntl.LOCK_EX); "
+         "print('locked', flush=True); sys.stdin.read()", str(lock_path(alive))],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        old_umask = os.umask(0o022)
+        try:
+            estimate.estimate_video(video, out)
+        finally:
+            os.umask(old_umask)
+    finally:
+        holder.communicate("")
+    assert not stale.exists() and alive.is_dir()
+    assert stat.S_IMODE(out.stat().st_mode) == 0o755
+    live = [alive.name, lock_path(alive).name]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([*live, "clip.mp4", "est"])

@@ -239,8 +239,8 @@ def _plan(videos: list[Path], out_dir: Path, json_out: bool, force: bool, weight
             # absolute: a worker (a Ray worker on another machine) has its own working folder
             weights_at = os.path.abspath(weights) if weights else None
             todo.append(ClipJob(os.path.abspath(v), os.path.abspath(out_dir), json_out, weights_at, estimator))
-            # an earlier run's worker killed mid-clip may have left temporaries (no estimate folder: those
-            # have no lock that would tell a live run's apart)
+            # an earlier run's worker killed mid-clip may have left temporaries (a half-built estimate folder
+            # is removed by the next estimate of that video, which can tell a live builder's apart)
             sweep(todo[-1], wait_s=0.0, estimates=False)
     return skipped, todo
 

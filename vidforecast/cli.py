@@ -257,13 +257,16 @@ def info() -> None:
 
 
 def _terminated(signum: int, _frame) -> None:
-    """SIGTERM (a job scheduler, ``kill``, a container stopping) ends a run the way Ctrl-C does: the
-    exception unwinds every open output, whose temporary file is removed, and the exit code is 128 + 15."""
+    """SIGTERM (a job scheduler, ``kill``, a container stopping) and SIGHUP (the terminal closed) end a run
+    the way Ctrl-C does: the exception unwinds every open output, whose temporary file is removed, and the
+    exit code is 128 + the signal's number."""
     raise SystemExit(128 + signum)
 
 
 def main() -> None:
     signal.signal(signal.SIGTERM, _terminated)
+    if hasattr(signal, "SIGHUP") and signal.getsignal(signal.SIGHUP) is not signal.SIG_IGN:  # nohup ignores it
+        signal.signal(signal.SIGHUP, _terminated)
     try:
         app()
     except KeyboardInterrupt:

@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import atexit
+import contextlib
 import hashlib
 import os
+import re
+import secrets
+import shutil
 import stat
 import tempfile
 from collections.abc import Iterator
@@ -160,10 +164,79 @@ def claim_outputs(targets: list[Path]) -> None:
             if fd is not None:
                 _HELD[lock] = (fd, os.getpid())
                 taken.append(Path(target))
+                sweep_stale_temporaries(Path(target))
     except BaseException:
         for target in taken:
             release_output(target)
         raise
+
+
+def _temporary_name(target: Path) -> re.Pattern:
+    """What :func:`atomic_path` names the temporary files of ``target``: its hidden prefix (either form),
+    mkstemp's 8 random characters, a suffix or none."""
+    name = Path(target).name
+    long = f".{name[:40]}-{hashlib.sha1(os.fsencode(name)).hexdigest()[:12]}."
+    prefixes = "|".join(re.escape(p) for p in (f".{name}.", long))
+    return re.compile(rf"(?:{prefixes})[a-z0-9_]{{8}}(?:\.[^./]*)?")
+
+
+def sweep_stale_temporaries(target: Path) -> None:
+    """Remove the temporary files beside ``target`` that a killed run left (kill -9, a crash): called with
+    ``target``'s lock just taken, so no live writer is making any of them."""
+    real = Path(os.path.realpath(target))
+    pattern = _temporary_name(real)
+    try:
+        entries = list(os.scandir(real.parent))
+    except OSError:
+        return
+    for entry in entries:
+        if pattern.fullmatch(entry.name) and entry.is_file(follow_symlinks=False):
+            with contextlib.suppress(OSError):
+                os.unlink(entry.path)
+
+
+@contextmanager
+def building_folder(target: Path, kind: str = "partial") -> Iterator[Path]:
+    """A new empty folder ``.<name>.<kind>-<random>`` beside ``target`` to build into, locked while it
+    exists (its lock is taken before the folder is made), and removed at the end of the block unless it
+    was moved away. Folders of the same kind whose builder is gone (killed) are removed first. It is made
+    with the umask's mode, as ``target`` would be (mkdtemp makes 0700)."""
+    target = Path(target)
+    parent = target.parent
+    prefix = f".{target.name}.{kind}-"
+    with contextlib.suppress(OSError):
+        for entry in list(os.scandir(parent)):
+            if entry.name.startswith(prefix) and entry.is_dir(follow_symlinks=False):
+                stale = Path(entry.path)
+                try:
+                    claim_outputs([stale])
+                except InputError:  # its builder is alive
+                    continue
+                if lock_path(stale) not in _HELD:  # no locks here: a live builder's cannot be told apart
+                    continue
+                try:
+                    shutil.rmtree(stale, ignore_errors=True)
+                finally:
+                    release_output(stale)
+    while True:
+        building = parent / f"{prefix}{secrets.token_hex(4)}"
+        claim_outputs([building])
+        try:
+            building.mkdir(mode=0o777)
+            break
+        except FileExistsError:
+            release_output(building)
+        except BaseException:
+            release_output(building)
+            raise
+    try:
+        yield building
+    finally:
+        try:
+            if building.exists():
+                shutil.rmtree(building, ignore_errors=True)
+        finally:
+            release_output(building)
 
 
 def release_output(target: Path) -> None:
