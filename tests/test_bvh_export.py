@@ -272,3 +272,17 @@ def test_a_write_that_fails_part_way_leaves_every_file_as_it_was(tmp_path, monke
     assert len(written) == 3
     assert [p.name for p in out.iterdir()] == ["person_0_observed.bvh"]
     assert (out / "person_0_observed.bvh").read_text() == "old"
+
+
+def test_a_symlink_planted_in_the_output_folder_is_not_written_through(tmp_path):
+    _write_json(tmp_path / "f.json")
+    out, outside = tmp_path / "out", tmp_path / "outside"
+    out.mkdir()
+    outside.mkdir()
+    (outside / "victim.txt").write_text("not yours")
+    (out / "person_0_observed.bvh").symlink_to("../outside/victim.txt")
+    r = _export(tmp_path / "f.json", "--bvh", out, "--at", "1")
+    assert r.exit_code == 1 and "person_0_observed.bvh: is a symlink" in _sentence(r), r.output
+    assert "does not write through links" in _sentence(r) and "Traceback" not in r.output
+    assert (outside / "victim.txt").read_text() == "not yours" and [p.name for p in outside.iterdir()] == ["victim.txt"]
+    assert [p.name for p in out.iterdir()] == ["person_0_observed.bvh"] and (out / "person_0_observed.bvh").is_symlink()

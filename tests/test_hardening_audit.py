@@ -587,3 +587,16 @@ def test_batch_with_a_name_that_is_not_utf8_and_two_jobs_finishes_with_its_summa
     assert done.stdout.count(b" done ") == 2, done.stdout.decode(errors="replace")
     made = sorted(os.listdir(os.fsencode(tmp_path / "out")))
     assert b"caf\xe9_forecast.json" in made and b"caf\xe9_forecast.mp4" in made and b"b_forecast.mp4" in made
+
+
+def test_a_read_only_output_is_refused_by_its_mode_even_for_root(tmp_path):
+    """os.access grants root everything: the mode bits say the file is read-only."""
+    js = tmp_path / "f.json"
+    js.write_text("the previous run's JSON")
+    js.chmod(0o444)
+    try:
+        with pytest.raises(InputError, match="f.json: is read-only or immutable"):
+            write_text_atomic(js, "new")
+        assert js.read_text() == "the previous run's JSON" and [p.name for p in tmp_path.iterdir()] == ["f.json"]
+    finally:
+        js.chmod(0o644)

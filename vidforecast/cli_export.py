@@ -12,6 +12,7 @@ output folder as it was.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -216,6 +217,12 @@ def write_all(planned: list[Planned], out_dir: Path, source: Path) -> None:
     ensure_writable_folder(Path(out_dir) / "person.bvh")
     targets = [p.path for p in planned]
     for target in targets:
+        if Path(target).is_symlink():  # a name the export chose, not the user: a link there was planted
+            raise InputError(
+                target,
+                f"is a symlink (to {os.path.realpath(target)}); --bvh does not write through links in its folder, "
+                "so nothing was written; remove the link or pass another folder",
+            )
         check_output_file(target, "--bvh")
     check_not_overwriting([(t, "--bvh") for t in targets], [(Path(source), "the forecasts file")])
     claim_outputs(targets)

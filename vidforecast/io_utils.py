@@ -82,7 +82,8 @@ def check_output_file(target: Path, option: str = "an output") -> None:
     for test, kind in _KINDS:
         if test(st.st_mode):
             raise InputError(target, f"{link} {kind}, not a regular file, so {option} cannot be written there")
-    if not os.access(target, os.W_OK):  # the rename would replace it anyway; even root cannot replace an immutable one
+    # the rename would replace it anyway; os.access grants root everything, so the mode bits are read too
+    if not st.st_mode & 0o222 or not os.access(target, os.W_OK):
         raise InputError(target, f"{link} read-only or immutable, so {option} does not replace it; name another file")
 
 
