@@ -34,3 +34,10 @@ def test_the_table_shows_both_engines_their_runs_and_the_ratio():
     skipped = Console(width=200, record=True)
     skipped.print(batch_engines_table({"skipped": "Ray is not installed"}))
     assert "Ray is not installed" in skipped.export_text()
+
+
+def test_hidden_files_and_runs_outputs_beside_their_videos_are_no_clips(tmp_path):
+    for name in ["a.mp4", "._a.mp4", ".b.mp4.k2j3x9q1.mp4", "a_forecast.mp4", "c_forecast.mp4"]:
+        (tmp_path / name).write_bytes(b"")
+    # c_forecast.mp4 has no c video beside it: it is someone's clip
+    assert [p.name for p in _videos(tmp_path, tmp_path / "out")] == ["a.mp4", "c_forecast.mp4"]

@@ -155,16 +155,22 @@ def _options(json_out: bool, estimator: str) -> dict:
 
 
 def _videos(in_dir: Path, out_dir: Path) -> list[Path]:
-    """The videos of ``in_dir`` in name order. When ``out_dir`` is ``in_dir``, files named like
-    outputs (``*_forecast.mp4``) are an earlier batch's outputs, not inputs, and are left out."""
+    """The videos of ``in_dir`` in name order, hidden files left out. When ``out_dir`` is ``in_dir``, files
+    named like outputs (``*_forecast.mp4``) are an earlier batch's outputs, not inputs, and are left out;
+    so is ``<stem>_forecast.mp4`` beside ``<stem>``'s video, which ``run`` wrote there."""
     if not in_dir.is_dir():
         raise InputError(in_dir, "is not a folder")
     outputs_here = same_file(in_dir, out_dir)
     tail = default_output(Path("x")).name.removeprefix("x")  # "_forecast.mp4"
+    # hidden files are no clips: macOS's "._a.mp4" resource forks, a killed run's temporary files
+    found = [p for p in in_dir.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES and not p.name.startswith(".")]
+    stems = {p.stem for p in found}
     videos = sorted(
         p
-        for p in in_dir.iterdir()
-        if p.suffix.lower() in VIDEO_SUFFIXES and p.is_file() and not (outputs_here and p.name.endswith(tail))
+        for p in found
+        if p.is_file()
+        # run's output beside its video (a_forecast.mp4 beside a.mp4) is no clip either
+        and not (p.name.endswith(tail) and (outputs_here or p.name.removesuffix(tail) in stems))
     )
     if not videos:
         raise InputError(in_dir, f"holds no videos ({', '.join(VIDEO_SUFFIXES)})")
