@@ -286,3 +286,17 @@ def test_a_symlink_planted_in_the_output_folder_is_not_written_through(tmp_path)
     assert "does not write through links" in _sentence(r) and "Traceback" not in r.output
     assert (outside / "victim.txt").read_text() == "not yours" and [p.name for p in outside.iterdir()] == ["victim.txt"]
     assert [p.name for p in out.iterdir()] == ["person_0_observed.bvh"] and (out / "person_0_observed.bvh").is_symlink()
+
+
+def test_a_track_spanning_more_than_an_hour_of_grid_steps_is_refused(tmp_path):
+    """The observed track is built on every grid step from the first forecast to the last: two forecasts
+    a day apart once made arrays of millions of steps."""
+    _write_json(tmp_path / "f.json")
+    doc = json.loads((tmp_path / "f.json").read_text())
+    doc["video"]["frames"] = 25 * 5000
+    last = doc["persons"][0]["forecasts"][-1]
+    last["id"], last["time_s"] = 100_000, 4000.0
+    (tmp_path / "f.json").write_text(json.dumps(doc))
+    r = _export(tmp_path / "f.json", "--bvh", tmp_path / "out")
+    assert r.exit_code == 1 and "f.json: holds forecasts of person 0 from grid step 9 to 100000" in _sentence(r)
+    assert "more than the 90,000 steps (1 hour at 25 fps)" in _sentence(r) and not (tmp_path / "out").exists()

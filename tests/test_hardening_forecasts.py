@@ -131,3 +131,75 @@ def test_the_document_still_refuses_non_finite_values(value):
     arrays["joints_px"][0, 0, 0, 0] = value
     with pytest.raises(ValueError, match="NaN or inf"):
         document(**META, persons=[_person(3, bad=arrays)])
+
+
+# --- forecast JSON that follows the schema but holds values that made score and export hang or fill memory ---
+
+READ_CLI = (
+    "import resource, sys; resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30)); "
+    "from vidforecast.cli import main; sys.argv[0] = 'vidforecast'; main()"
+)
+
+
+def _read_with_limits(*args: str | Path, timeout: float = 60.0) -> tuple[int, str]:
+    """A command in its own interpreter under 3 GB of address space and ``timeout`` s: its exit and stderr."""
+    import subprocess
+    import sys
+
+    try:
+        r = subprocess.run(
+            [sys.executable, "-c", READ_CLI, *map(str, args)], capture_output=True, text=True, timeout=timeout
+        )
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"{args[0]} ran past {timeout:g} s")
+    return r.returncode, " ".join(r.stderr.split())
+
+
+def _later(doc: dict) -> dict:
+    """A later forecast of the first person: the schema check reads only each person's first."""
+    return doc["persons"][0]["forecasts"][-1]
+
+
+def _times_1e300(doc: dict) -> None:
+    for e in doc["persons"][0]["forecasts"][1:]:
+        for block in ("observed", "forecast"):
+            e[block]["translation_m"] = (np.asarray(e[block]["translation_m"]) * 1e300).tolist()
+
+
+HOSTILE = {
+    "video.fps 1e-300": (lambda d: d["video"].update(fps=1e-300), "video.fps is 1e-300; it must be between 1 and 240"),
+    "video.frames 1e12": (lambda d: d["video"].update(frames=10**12), "video.frames is 1000000000000"),
+    "a later id 10**9": (lambda d: _later(d).update(id=10**9), "forecast 1000000000: id is 1000000000"),
+    "a later frame 10**12": (lambda d: _later(d).update(frames=[10**12]), "frames is 1000000000000"),
+    "translations x 1e300": (_times_1e300, "translation_m is -9.52e+299; it must be between -10000 and 10000 m"),
+    "forecast_fps 1e300": (lambda d: d.update(forecast_fps=1e300), "forecast_fps is 1e+300"),
+    "up_camera 1e308": (
+        lambda d: d["camera"].update(up_camera=[1e308, 1e308, 0.0]),
+        "camera.up_camera[0] is 1e+308; it must be between -1000 and 1000",
+    ),
+}
+
+
+@pytest.mark.parametrize("mutate, said", HOSTILE.values(), ids=HOSTILE.keys())
+def test_values_no_run_writes_are_one_sentence_for_score_and_export_in_bounded_time(tmp_path, mutate, said):
+    from test_bvh_export import _write_json
+
+    src = tmp_path / "f.json"
+    _write_json(src)
+    doc = json.loads(src.read_text())
+    mutate(doc)
+    src.write_text(json.dumps(doc))
+    for args in (["score", src], ["export", src, "--bvh", tmp_path / "bvh", "--map", tmp_path / "m.png"]):
+        code, err = _read_with_limits(*args)
+        assert code == 1 and "Traceback" not in err, err
+        assert "f.json: holds a value no run writes (" in err and said in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.json"]
+
+
+def test_json_nested_past_the_parsers_depth_is_one_sentence(tmp_path):
+    src = tmp_path / "deep.json"
+    src.write_text('{"schema_version": "2.0", "video": ' + "[" * 100_000 + "]" * 100_000 + "}")
+    for args in (["score", src], ["export", src, "--bvh", tmp_path / "bvh"]):
+        code, err = _read_with_limits(*args)
+        assert code == 1 and "Traceback" not in err, err
+        assert "deep.json: is not a forecast JSON: its arrays or objects are nested too deep to read." in err, err

@@ -258,3 +258,49 @@ def test_the_runs_own_forecaster_is_named_in_the_tables(sample_json, sample_scor
     doc["model"]["hold_still"] = None  # run --no-hold-still
     peer.write_text(json.dumps(doc))
     assert score_file(peer)["forecaster"] == "siMLPe"
+
+
+MEMORY_CLI = """
+import os, resource, sys
+import cv2, jsonschema, scipy.spatial.transform  # noqa: F401 -- what the commands import, before the limit
+import vidforecast.cli_export, vidforecast.evaluation.score, vidforecast.outputs.bvh, vidforecast.outputs.topdown_map
+from vidforecast.cli import main
+with open("/proc/self/status") as f:
+    vm = next(int(line.split()[1]) for line in f if line.startswith("VmSize")) * 1024
+extra = int(float(sys.argv[1]) * os.path.getsize(sys.argv[2]))
+resource.setrlimit(resource.RLIMIT_AS, (vm + extra, vm + extra))
+sys.argv = ["vidforecast", *sys.argv[3:]]
+main()
+"""
+
+
+def test_score_and_export_read_a_long_clips_json_in_a_few_times_its_size(sample_json, tmp_path):
+    """As Python lists and floats a forecast JSON took 9-11 times its size; read into arrays, it takes about
+    its size (the text) and as much again (the arrays). Run under what is mapped after the imports plus 5x."""
+    import subprocess
+    import sys
+
+    doc = json.loads(sample_json.read_text())
+    doc["persons"] = [{**p, "id": i} for i, p in enumerate(doc["persons"] * 3)]  # about 50 MB
+    big = tmp_path / "long.json"
+    big.write_text(json.dumps(doc, separators=(",", ":")))
+    del doc
+    for args in (["score", big], ["export", big, "--bvh", tmp_path / "bvh", "--map", tmp_path / "m.png"]):
+        r = subprocess.run(
+            [sys.executable, "-c", MEMORY_CLI, "5", str(big), *map(str, args)], capture_output=True, text=True
+        )
+        assert r.returncode == 0, r.stderr[-2000:]
+
+
+def test_a_json_file_over_the_size_cap_is_refused_unread(tmp_path):
+    from vidforecast.outputs.export import MAX_JSON_BYTES
+
+    huge = tmp_path / "huge.json"
+    with open(huge, "wb") as f:  # sparse: no disk is used
+        f.truncate(MAX_JSON_BYTES + 1)
+    for args in (["score", huge], ["export", huge, "--bvh", tmp_path / "bvh"]):
+        r = CliRunner().invoke(app, [str(a) for a in args])
+        said = " ".join(r.output.split())
+        assert r.exit_code == 1 and "huge.json: is 2,147,483,649 bytes, more than a" in said, r.output
+        assert "can be (2,147,483,648), so it is not read" in said
+    assert [p.name for p in tmp_path.iterdir()] == ["huge.json"]

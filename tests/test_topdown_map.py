@@ -291,3 +291,16 @@ def test_the_benchmark_times_the_map_s_own_calls_and_puts_them_back(tmp_path):
     table = map_table(result)
     assert [c.header for c in table.columns] == ["mode", "real-time factor", "runs", "render ms/frame"]
     assert table.row_count == 2 and "1.1% of the run" in str(table.title)
+
+
+def test_a_map_of_absurd_extent_draws_no_grid_instead_of_one_line_per_100_m(tmp_path):
+    """Translations of 1e300 m followed the schema: the grid ranged over some 1e300 lines and never ended."""
+    import subprocess
+    import sys
+
+    code = (
+        "from vidforecast.outputs.topdown_map import MapView, map_background; "
+        "img = map_background(MapView(640, 480, 640 / 1e300, (320.0, 450.0)), None); print(img.shape)"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.strip() == "(480, 640, 3)", r.stderr

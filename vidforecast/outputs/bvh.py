@@ -51,6 +51,9 @@ ROTATION_ORDER = "ZXY"  # CHANNELS Zrotation Xrotation Yrotation; scipy's upper 
 ROTATION_CHANNELS = " ".join(f"{axis}rotation" for axis in ROTATION_ORDER)
 ROOT_CHANNELS = f"Xposition Yposition Zposition {ROTATION_CHANNELS}"
 N_OBSERVED, N_FUTURE = 10, 25  # the forecast JSON's windows
+# a person's observed track is built on every grid step between their first forecast and their last (the gaps
+# interpolated): at about 4 KB a step while it is written, longer tracks are refused
+MAX_TRACK_STEPS = 90_000
 # Display-only End Sites (metres, in the leaf's rest frame): the head's top lies about 0.12 m above
 # SMPL's head joint (a mean-shape stature of about 1.7 m); toes about 6 cm before the foot joint
 # (the ball of the foot); finger tips about 8 cm beyond the hand joint (the knuckles), along the arm.
@@ -235,6 +238,12 @@ def read_forecasts(path: Path) -> ForecastRun:
         windows = sorted((_window(path, pid, e) for e in p["forecasts"]), key=lambda w: w.step)
         if len({w.step for w in windows}) != len(windows):
             raise InputError(path, f"holds two forecasts of person {pid} with the same id")
+        if windows and windows[-1].step - windows[0].step + N_OBSERVED > MAX_TRACK_STEPS:
+            raise InputError(
+                path,
+                f"holds forecasts of person {pid} from grid step {windows[0].step} to {windows[-1].step}, more than "
+                f"the {MAX_TRACK_STEPS:,} steps (1 hour at 25 fps) of one observed track that export writes",
+            )
         persons[pid] = windows
     video = doc["video"]
     return ForecastRun(

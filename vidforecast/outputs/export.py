@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import json
+import math
 from dataclasses import replace
 from importlib import resources
 from pathlib import Path
@@ -30,6 +31,18 @@ if TYPE_CHECKING:  # the forecaster's output; imported for types only, so `vidfo
     from vidforecast.forecast import PersonForecasts
 
 SCHEMA_VERSION = "2.0"
+# What score and export read: a forecast JSON of at most MAX_JSON_BYTES (run writes about 1 MB per person
+# and second of video: 2 GiB is over half an hour of one person, a longer clip can be thinned with --json-every),
+# holding values within these bounds (check_values), so that nothing derived from them grows without bound.
+MAX_JSON_BYTES = 2 * 1024**3
+FPS_RANGE = (1.0, 240.0)  # video.fps (the rates run reads) and forecast_fps
+MAX_VIDEO_S = 24 * 3600.0  # video.frames / video.fps
+MAX_IMAGE_PX = 100_000  # video.width and video.height
+MAX_PERSON_ID = 10**9
+TIME_SLACK_S = 60.0  # times may lie this far outside the clip
+MAX_METRES = 1e4  # translations and joints (no camera shows a person 10 km away)
+MAX_PIXELS = 1e7  # projected joints, the focal lengths and the principal point
+MAX_RADIANS = 1e4  # axis-angle components
 MIN_DEPTH_M = 0.05  # a pelvis this near the camera, or behind it, is no person the video shows
 MAX_FRAMES_OFF = 10.0  # joints beyond 10x the image's width or height (in pixels) are no projection of one
 
@@ -52,7 +65,7 @@ def read_json(path: Path, what: str) -> dict:
     from vidforecast.io_utils import check_regular_file
 
     if Path(path).exists():  # a FIFO would block the read forever, a link to /dev/zero fill memory
-        check_regular_file(path, f"a {what} file")
+        check_regular_file(path, f"a {what} file", MAX_JSON_BYTES)
     try:
         text = Path(path).read_text(encoding="utf-8")
     except FileNotFoundError as err:
@@ -60,17 +73,50 @@ def read_json(path: Path, what: str) -> dict:
     except (OSError, UnicodeDecodeError) as err:
         raise InputError(path, f"cannot be read as text ({err})") from err
     try:
-        doc = json.loads(text)
+        doc = json.loads(text, object_hook=_arrays_hook)
     except json.JSONDecodeError as err:
         raise InputError(path, f"is not JSON ({err.msg} at line {err.lineno}, column {err.colno})") from err
+    except RecursionError:
+        raise InputError(path, "is not a forecast JSON: its arrays or objects are nested too deep to read") from None
+    del text
     if not isinstance(doc, dict) or "schema_version" not in doc:
         raise InputError(path, f"is not a vidforecast {what} (it has no schema_version)")
     return doc
 
 
+# an observed or forecast block's arrays: read as numpy arrays (_arrays_hook)
+_ARRAY_KEYS = frozenset(("time_s", "translation_m", "pose_aa", "filled", "joints_m", "joints_px"))
+
+
+def _arrays_hook(obj: dict) -> dict:
+    """json's object_hook: an observed or forecast block's lists become numpy arrays as soon as the block is
+    parsed, so a long clip's file takes about its own size in memory, not ten times that as Python floats.
+    A list that makes no numeric array (ragged, holding text) stays a list, for the readers to refuse."""
+    if "joints_m" in obj or "pose_aa" in obj:
+        for key, value in obj.items():
+            if key in _ARRAY_KEYS and isinstance(value, list):
+                try:
+                    a = np.asarray(value)
+                except (ValueError, OverflowError, TypeError):
+                    continue
+                if a.dtype.kind in "biuf":
+                    obj[key] = a
+    return obj
+
+
+def _plain(value):
+    """``value`` with its numpy arrays as lists again (for jsonschema)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    return value.tolist() if isinstance(value, np.ndarray) else value
+
+
 def validate_sampled(path: Path, doc: dict) -> None:
     """The schema check on the document with each person's first forecast only (all entries take about
-    a minute for 8 s of video; readers check the arrays they use one by one); one sentence if it fails."""
+    a minute for 8 s of video; readers check the arrays they use one by one), then the bounds of every
+    entry's values (:func:`check_values`); one sentence if either fails."""
     import jsonschema
 
     from vidforecast.errors import InputError
@@ -78,7 +124,7 @@ def validate_sampled(path: Path, doc: dict) -> None:
     sample = doc
     persons = doc.get("persons")
     if isinstance(persons, list) and all(isinstance(p, dict) and isinstance(p.get("forecasts"), list) for p in persons):
-        sample = {**doc, "persons": [{**p, "forecasts": p["forecasts"][:1]} for p in persons]}
+        sample = {**doc, "persons": [{**p, "forecasts": _plain(p["forecasts"][:1])} for p in persons]}
     try:
         jsonschema.validate(sample, schema())
     except jsonschema.ValidationError as err:
@@ -87,6 +133,78 @@ def validate_sampled(path: Path, doc: dict) -> None:
         raise InputError(
             path, f"does not follow the forecast schema {SCHEMA_VERSION} (at {where}: {message})"
         ) from None
+    check_values(path, doc)
+
+
+def _refuse(path: Path, where: str, value, lo: float, hi: float, unit: str = "") -> None:
+    from vidforecast.errors import InputError
+
+    shown = f"{value:g}" if isinstance(value, float) else str(value)
+    raise InputError(
+        path, f"holds a value no run writes ({where} is {shown}; it must be between {lo:g} and {hi:g}{unit})"
+    )
+
+
+def _within(path: Path, where: str, value, lo: float, hi: float, unit: str = "") -> None:
+    if not (isinstance(value, (int, float)) and not isinstance(value, bool) and lo <= value <= hi):
+        _refuse(path, where, value, lo, hi, unit)
+
+
+def _array_within(path: Path, where: str, a, bound: float, unit: str) -> None:
+    """A numeric array's values are finite and within +-``bound`` (anything else is the readers' to refuse)."""
+    if isinstance(a, np.ndarray) and a.size and a.dtype.kind in "iuf":
+        worst = float(np.max(np.abs(a)))
+        if not worst <= bound:  # also NaN
+            bad = a.flat[int(np.argmax(~np.isfinite(a) | (np.abs(a) > bound)))]
+            _refuse(path, where, float(bad), -bound, bound, unit)
+
+
+def check_values(path: Path, doc: dict) -> None:
+    """Every entry's numbers within bounds no run's output leaves (cheap: a few numpy calls per entry), so
+    what score and export derive from them (a clip's default times, a track's grid, a map's extent) stays
+    bounded. Called on a document that follows the schema at its top and in each person's first entry."""
+    video, camera, grid_fps = doc["video"], doc["camera"], doc["forecast_fps"]
+    _within(path, "video.fps", video["fps"], *FPS_RANGE, " frames per second")
+    _within(path, "forecast_fps", grid_fps, *FPS_RANGE, " frames per second")
+    for key in ("width", "height"):
+        _within(path, f"video.{key}", video[key], 1, MAX_IMAGE_PX, " pixels")
+    max_frames = int(MAX_VIDEO_S * video["fps"])
+    _within(path, "video.frames", video["frames"], 0, max_frames, f" ({MAX_VIDEO_S / 3600:g} hours at its fps)")
+    for key in ("fx", "fy", "cx", "cy"):
+        _within(path, f"camera.{key}", camera[key], -MAX_PIXELS, MAX_PIXELS, " pixels")
+    for k, v in enumerate(camera.get("up_camera", [])):
+        _within(path, f"camera.up_camera[{k}]", v, -1e3, 1e3)
+    duration = video["frames"] / video["fps"]
+    t_lo, t_hi = -TIME_SLACK_S, duration + TIME_SLACK_S
+    max_step = int(math.ceil((duration + 1.0) * grid_fps))
+    bounds = {"translation_m": (MAX_METRES, " m"), "joints_m": (MAX_METRES, " m"), "joints_px": (MAX_PIXELS, " px")}
+    bounds |= {"pose_aa": (MAX_RADIANS, " rad"), "time_s": (max(abs(t_lo), t_hi), " s")}
+    for p in doc["persons"]:
+        _within(path, "a person's id", p["id"], 0, MAX_PERSON_ID)
+        for n, e in enumerate(p["forecasts"]):
+            if not isinstance(e, dict):
+                from vidforecast.errors import InputError
+
+                raise InputError(
+                    path,
+                    f"does not follow the forecast schema (person {p['id']}: entry {n} of its forecasts is no object)",
+                )
+            where = f"person {p['id']}, forecast {e.get('id', n)}"
+            _within(path, f"{where}: id", e.get("id"), 0, max_step, " (the clip's grid steps)")
+            if "time_s" in e:
+                _within(path, f"{where}: time_s", e["time_s"], t_lo, t_hi, " s (the clip's times)")
+            frames = e.get("frames")
+            if isinstance(frames, list) and frames:
+                if not all(isinstance(f, int) and not isinstance(f, bool) for f in frames):
+                    _refuse(path, f"{where}: frames", frames[:3], 0, video["frames"] - 1, " (its video frames)")
+                lo, hi = min(frames), max(frames)
+                if lo < 0 or hi >= max(video["frames"], 1):
+                    _refuse(path, f"{where}: frames", lo if lo < 0 else hi, 0, video["frames"] - 1, " (its frames)")
+            for block in ("observed", "forecast"):
+                arrays = e.get(block)
+                if isinstance(arrays, dict):
+                    for key, (bound, unit) in bounds.items():
+                        _array_within(path, f"{where}: {block}.{key}", arrays.get(key), bound, unit)
 
 
 def _r(a: np.ndarray, decimals: int) -> list:

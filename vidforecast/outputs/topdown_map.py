@@ -125,6 +125,8 @@ def _text(img: np.ndarray, text: str, org: tuple[int, int], scale: float, colour
 def _grid(img: np.ndarray, view: MapView, step_m: float) -> None:
     """Lines every ``step_m`` metres, through the camera."""
     s, (cu, cv) = step_m * view.px_per_m, view.camera_px
+    if not s >= 2.0:  # lines closer than 2 px would fill the map (and a map of absurd extent would never end)
+        return
     for k in range(-int(cu / s) - 1, int((view.width_px - cu) / s) + 2):
         u = int(round(cu + k * s))
         cv2.line(img, (u, 0), (u, view.height_px), GRID_BGR, 1)
