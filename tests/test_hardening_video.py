@@ -166,3 +166,13 @@ def test_opencv_and_ffmpeg_print_nothing_before_the_sentence(tmp_path):
     assert out.stderr == ""
     assert out.stdout.splitlines()[0].startswith("cut.mp4 claims 251 frames but only")
     assert out.stdout.splitlines()[1].startswith("junk.mp4: cannot be opened as a video")
+
+
+@pytest.mark.parametrize("size", ["4098x64", "64x4098"])
+def test_frames_over_4096_pixels_on_a_side_are_refused_when_probed(tmp_path, size):
+    """An 8000 x 8000 clip of 3 frames took 1.5-2.2 GB and exited 0; the limit is said before any frame decodes."""
+    clip = tmp_path / "big.mp4"
+    _ffmpeg("-f", "lavfi", "-i", f"color=c=gray:s={size}:r=25", "-frames:v", "3", "-pix_fmt", "yuv420p", clip)
+    w, h = size.split("x")
+    with pytest.raises(InputError, match=f"big.mp4: has {w} x {h} pixel frames; frames of at most 4096 pixels on a"):
+        video.probe(clip)

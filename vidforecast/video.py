@@ -33,6 +33,9 @@ log = logging.getLogger(__name__)
 ENCODER_X264 = "libx264 (imageio-ffmpeg)"
 ENCODER_MP4V = "mp4v (OpenCV)"
 MIN_FPS, MAX_FPS = 1.0, 240.0
+# Frames larger than DCI 4K on either side are refused when probed: each stage holds a few frames (decoded,
+# drawn, composited, encoded) and an 8000 x 8000 one is 192 MB, so a 3-frame clip took 1.5-2.2 GB.
+MAX_SIDE_PX = 4096
 MAX_CLAIMED_FRAMES = 100_000_000  # a container's count above this (or <= 0) is no count: see _frame_times
 # FFmpeg's demuxers for streams without a container: no timestamps, so FFmpeg makes up 25 fps.
 RAW_STREAM_FORMATS = frozenset(
@@ -124,6 +127,13 @@ def probe(path: str | Path) -> VideoInfo:
         width = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH))
         height = int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
         claimed = float(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+        if max(width, height) > MAX_SIDE_PX:  # before a frame is decoded
+            raise InputError(
+                path,
+                f"has {width} x {height} pixel frames; frames of at most {MAX_SIDE_PX} pixels on a side are read "
+                f"(scale it down, e.g. `ffmpeg -i IN -vf scale={MAX_SIDE_PX}:{MAX_SIDE_PX}:"
+                "force_original_aspect_ratio=decrease:force_divisible_by=2 OUT.mp4`)",
+            )
         ok, frame = cap.read()
     if not ok or frame is None or width <= 0 or height <= 0:
         raise InputError(path, "has no decodable video frames")
