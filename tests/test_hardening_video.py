@@ -176,3 +176,22 @@ def test_frames_over_4096_pixels_on_a_side_are_refused_when_probed(tmp_path, siz
     w, h = size.split("x")
     with pytest.raises(InputError, match=f"big.mp4: has {w} x {h} pixel frames; frames of at most 4096 pixels on a"):
         video.probe(clip)
+
+
+def test_a_run_renders_exactly_the_frames_it_probed(tmp_path, monkeypatch):
+    """A video still being written has more frames when it is rendered than when it was probed: the JSON
+    said 130, the video had 251, the last 121 without forecasts."""
+    from dataclasses import replace
+
+    import vidforecast.pipeline as pipeline
+    from vidforecast.outputs.render import renderer_available
+
+    if not renderer_available()[0]:
+        pytest.skip(f"offscreen OpenGL is not available: {renderer_available()[1]}")
+    real_probe = pipeline.probe
+    monkeypatch.setattr(pipeline, "probe", lambda path: replace(real_probe(path), n_frames=130))
+    out, js = tmp_path / "a.mp4", tmp_path / "a.json"
+    pipeline.run_clip(SAMPLE, pipeline.RunOptions(out_video=out, json_out=js, quiet=True))
+    monkeypatch.undo()
+    assert json.loads(js.read_text())["video"]["frames"] == 130
+    assert video.probe(out).n_frames == 130

@@ -11,6 +11,7 @@ an interrupted run leaves nothing a later ``run`` would mistake for outputs.
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import os
 import re
@@ -164,7 +165,8 @@ def estimate_video(
         estimator = BlazePoseEstimator(config or EstimatorConfig())
         start = time.perf_counter()
         rows: list[tuple[int, PoseLandmarks]] = []
-        for frame, image in enumerate(read_frames(video)):
+        # the frames probed: a file still being written has more by now
+        for frame, image in enumerate(itertools.islice(read_frames(video), info.n_frames)):
             people = estimator(image, info.fps)
             summary.frames = frame + 1
             rows += [(frame, p) for p in people]

@@ -12,6 +12,7 @@ ground in a corner (:mod:`vidforecast.outputs.topdown_map`) shows each person's 
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -183,7 +184,8 @@ def render_video(
         VideoWriter(out, info.fps, info.width, info.height) as writer,
         WriteBehind(writer.write) as write,
     ):
-        for f, frame in enumerate(read_ahead(read_frames(video))):
+        # exactly the frames probed: a file still being written has more by now, which the forecasts do not cover
+        for f, frame in enumerate(read_ahead(itertools.islice(read_frames(video), info.n_frames))):
             write.put(drawer.draw(f, frame, renderer))
             if task is not None:
                 progress.advance(task)
