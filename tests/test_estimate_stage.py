@@ -274,3 +274,21 @@ def test_an_estimate_removes_what_a_killed_estimate_left_and_makes_its_folder_wi
     assert stat.S_IMODE(out.stat().st_mode) == 0o755
     live = [alive.name, lock_path(alive).name]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([*live, "clip.mp4", "est"])
+
+
+def test_an_estimate_folder_that_cannot_be_listed_is_refused_not_written_over(tmp_path, monkeypatch):
+    """Mode 000 (root reads anyway: the listing's refusal is simulated): it was "writing failed" when
+    the folder could not be moved aside, the sentence naming neither the folder's problem nor a way out."""
+    target = tmp_path / "mocap"
+    target.mkdir()
+    (target / estimate.SUMMARY_FILE).write_text("{}")
+    real_listdir = os.listdir
+
+    def denied(path="."):
+        if os.fspath(path) == os.fspath(target):
+            raise PermissionError(13, "Permission denied", os.fspath(path))
+        return real_listdir(path)
+
+    monkeypatch.setattr(os, "listdir", denied)
+    with pytest.raises(InputError, match="mocap: is a folder that cannot be read \\(Permission denied\\), so it is not"):
+        estimate._check_replaceable(target)

@@ -40,3 +40,21 @@ def test_a_skipped_frame_file_is_named_with_its_folder(tmp_path):
     r = CliRunner().invoke(app, [*args, "--quiet"])
     assert r.exit_code == 0, r.output
     assert f"skipped {bad}: is truncated or not a pickle" in " ".join(r.output.split())
+
+
+def test_one_person_seen_in_one_frame_is_said_so_not_that_nobody_was_found(tmp_path):
+    import shutil
+    from pathlib import Path
+
+    from typer.testing import CliRunner
+
+    from vidforecast.cli import app
+
+    sample = Path(__file__).resolve().parents[1] / "samples"
+    mocap = tmp_path / "mocap"
+    mocap.mkdir()
+    shutil.copy(sample / "walk_turn" / "mocap" / "00000_prediction_result.pkl", mocap)  # one person
+    r = CliRunner().invoke(app, ["run", str(sample / "walk_turn.mp4"), "--mocap", str(mocap), "--no-video", "--quiet"])
+    said = " ".join(r.output.split())
+    assert r.exit_code == 0 and "0 persons tracked (1 person seen, too briefly to forecast (under 400 ms))" in said
+    assert "nobody was found" not in said

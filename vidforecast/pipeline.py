@@ -46,7 +46,7 @@ from vidforecast.track_forecast import forecast_track
 from vidforecast.tracking import Track, track
 from vidforecast.trajectory import Trajectory, trajectory_of
 from vidforecast.video import VideoInfo, probe
-from vidforecast.wording import unknown_persons
+from vidforecast.wording import count, unknown_persons
 
 # The window the forecasts' JSON schema holds (P = 75: SMPL pose + translation, N = 10, T' = 25).
 RUN_MODEL_SHAPE = ModelConfig()
@@ -173,6 +173,9 @@ def _tracks(mocap: MocapFrames, info: VideoInfo, persons: tuple[int, ...] | None
     n_short = len(found) - len(kept)
     plural = "s" if n_short > 1 else ""
     notes = [f"dropped {n_short} track{plural} under 400 ms (too short to forecast)"] if n_short else []
+    if not kept and mocap.frames:  # people were seen (the tracker drops one-frame tracks without a word)
+        seen = max(len(found), max(len(people) for people in mocap.frames.values()))
+        notes = [f"{count(seen, 'person')} seen, too briefly to forecast (under 400 ms)"]
     tracks = [replace(t, id=k) for k, t in enumerate(kept)]
     if persons is None:
         return tracks, notes

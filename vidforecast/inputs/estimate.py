@@ -128,6 +128,12 @@ def _check_replaceable(target: Path) -> None:
         return
     if not target.is_dir():
         raise InputError(target, "is a file, not a folder; --out names the folder the estimates go into")
+    try:
+        os.listdir(target)
+    except OSError as err:  # what it holds cannot be told, so it is not replaced (nor can it be moved)
+        raise InputError(
+            target, f"is a folder that cannot be read ({err.strerror or err}), so it is not replaced; pass --out DIR"
+        ) from None
     others = _foreign_names(target)
     if others:
         shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
