@@ -290,5 +290,5 @@ def test_an_estimate_folder_that_cannot_be_listed_is_refused_not_written_over(tm
         return real_listdir(path)
 
     monkeypatch.setattr(os, "listdir", denied)
-    with pytest.raises(InputError, match="mocap: is a folder that cannot be read \\(Permission denied\\), so it is not"):
+    with pytest.raises(InputError, match=r"mocap: is a folder that cannot be read \(Permission denied\), so it"):
         estimate._check_replaceable(target)

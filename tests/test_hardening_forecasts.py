@@ -172,6 +172,10 @@ HOSTILE = {
     "a later id 10**9": (lambda d: _later(d).update(id=10**9), "forecast 1000000000: id is 1000000000"),
     "a later frame 10**12": (lambda d: _later(d).update(frames=[10**12]), "frames is 1000000000000"),
     "translations x 1e300": (_times_1e300, "translation_m is -9.52e+299; it must be between -10000 and 10000 m"),
+    "joints_px 1e200 (numpy warned)": (
+        lambda d: _later(d)["forecast"].update(joints_px=[[[1e200, 1e200]] * 24] * 25),
+        "forecast.joints_px is 1e+200",
+    ),
     "forecast_fps 1e300": (lambda d: d.update(forecast_fps=1e300), "forecast_fps is 1e+300"),
     "up_camera 1e308": (
         lambda d: d["camera"].update(up_camera=[1e308, 1e308, 0.0]),
@@ -191,7 +195,7 @@ def test_values_no_run_writes_are_one_sentence_for_score_and_export_in_bounded_t
     src.write_text(json.dumps(doc))
     for args in (["score", src], ["export", src, "--bvh", tmp_path / "bvh", "--map", tmp_path / "m.png"]):
         code, err = _read_with_limits(*args)
-        assert code == 1 and "Traceback" not in err, err
+        assert code == 1 and "Traceback" not in err and "RuntimeWarning" not in err, err
         assert "f.json: holds a value no run writes (" in err and said in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.json"]
 

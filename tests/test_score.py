@@ -304,3 +304,21 @@ def test_a_json_file_over_the_size_cap_is_refused_unread(tmp_path):
         assert r.exit_code == 1 and "huge.json: is 2,147,483,649 bytes, more than a" in said, r.output
         assert "can be (2,147,483,648), so it is not read" in said
     assert [p.name for p in tmp_path.iterdir()] == ["huge.json"]
+
+
+def test_a_person_without_forecasts_is_left_out_and_a_numeric_schema_version_is_named(tmp_path):
+    from test_bvh_export import _write_json
+
+    src = tmp_path / "f.json"
+    _write_json(src)
+    doc = json.loads(src.read_text())
+    doc["persons"].append({"id": 1, "forecasts": []})  # a valid file: every forecast of person 1 dropped
+    src.write_text(json.dumps(doc))
+    r = CliRunner().invoke(app, ["score", str(src)])
+    assert r.exit_code == 0 and "is missing" not in r.output, r.output
+    doc["schema_version"] = 2.0
+    src.write_text(json.dumps(doc))
+    for args in (["score", src], ["export", src, "--bvh", tmp_path / "bvh"]):
+        r = CliRunner().invoke(app, [str(a) for a in args])
+        said = " ".join(r.output.split())
+        assert r.exit_code == 1 and 'f.json: has schema_version 2.0, a float; it must be the string "2.0".' in said

@@ -54,6 +54,9 @@ def _check_version_and_schema(path: Path, doc: dict) -> None:
         raise InputError(
             path, "is a schema 1.0 forecast JSON, which score cannot read; re-run `vidforecast run VIDEO --json FILE`"
         )
+    if not isinstance(version, str):  # 2.0 written as a number reads back as the same text
+        kind = type(version).__name__
+        raise InputError(path, f'has schema_version {version!r}, a {kind}; it must be the string "{SCHEMA_VERSION}"')
     if version != SCHEMA_VERSION:
         raise InputError(path, f"has schema_version {version!r}, not the {SCHEMA_VERSION} that score reads")
     validate_sampled(path, doc)
@@ -97,7 +100,8 @@ def load_run(path: Path) -> RunForecasts:
     """The forecasts of ``path``; :class:`InputError` if it is not a schema 2.0 forecast JSON."""
     doc = read_json(path, "forecast JSON")
     _check_version_and_schema(path, doc)
-    persons = [_person(path, p) for p in doc["persons"]]
+    # a person without forecasts (all dropped, or thinned away) has nothing to score
+    persons = [_person(path, p) for p in doc["persons"] if p["forecasts"]]
     name = str(doc["model"].get("name", "2CH-TR"))
     if doc["model"].get("hold_still"):  # the forecasts of people who stood still are held, not the model's
         name += " + still gate"

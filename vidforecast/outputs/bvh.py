@@ -177,7 +177,11 @@ class ForecastRun:
 
 def _load_json(path: Path) -> dict:
     doc = read_json(path, "forecast export")
-    if doc["schema_version"] != SCHEMA_VERSION:
+    version = doc["schema_version"]
+    if not isinstance(version, str):  # 2.0 written as a number reads back as the same text
+        kind = type(version).__name__
+        raise InputError(path, f'has schema_version {version!r}, a {kind}; it must be the string "{SCHEMA_VERSION}"')
+    if version != SCHEMA_VERSION:
         raise InputError(
             path,
             f"has schema_version {doc['schema_version']!r}, not the {SCHEMA_VERSION} that export reads; "
