@@ -95,3 +95,25 @@ def test_a_write_that_runs_out_of_room_is_one_sentence_and_leaves_nothing(tmp_pa
     assert "writing failed (File too large)" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["forecasts.json"]
     assert js.read_text() == "the previous run's JSON"
+
+
+@pytest.mark.skipif(not GL_OK, reason=f"offscreen OpenGL (OSMesa) is not available: {GL_REASON}")
+def test_running_out_of_memory_is_one_sentence_and_leaves_nothing(tmp_path):
+    """Under ``ulimit -v 2000000`` a run with video ended in a 312-line traceback."""
+    out = tmp_path / "annotated.mp4"
+    out.write_bytes(b"the previous run's video")
+    code = (
+        "import resource, sys; resource.setrlimit(resource.RLIMIT_AS, (2_048_000_000, 2_048_000_000)); "
+        "from vidforecast.cli import main; sys.argv[0] = 'vidforecast'; main()"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code, "run", str(SAMPLE), "--out", str(out), "--json", str(tmp_path / "f.json")]
+        + ["--quiet"],
+        capture_output=True,
+        timeout=300,
+    )
+    err = " ".join(r.stderr.decode().split())
+    assert r.returncode == 1 and "Traceback" not in err, err
+    assert err.startswith("error: the run ran out of memory and stopped; nothing was written"), err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["annotated.mp4"]
+    assert out.read_bytes() == b"the previous run's video"

@@ -263,6 +263,19 @@ def _terminated(signum: int, _frame) -> None:
     raise SystemExit(128 + signum)
 
 
+# what a failed allocation says outside MemoryError: torch's CPU allocator, a library's mapping, OSMesa
+_OUT_OF_MEMORY = ("out of memory", "can't allocate memory", "cannot allocate memory", "failed to map segment")
+
+
+def _out_of_memory(err: BaseException) -> bool:
+    """Whether ``err`` is a failed allocation: MemoryError, torch's OutOfMemoryError or a RuntimeError,
+    ImportError or OSError saying so (a loader mapping a library, an allocator)."""
+    if isinstance(err, MemoryError) or type(err).__name__ == "OutOfMemoryError":
+        return True
+    text = str(err).lower()
+    return isinstance(err, (RuntimeError, ImportError, OSError)) and any(s in text for s in _OUT_OF_MEMORY)
+
+
 def main() -> None:
     signal.signal(signal.SIGTERM, _terminated)
     if hasattr(signal, "SIGHUP") and signal.getsignal(signal.SIGHUP) is not signal.SIG_IGN:  # nohup ignores it
@@ -271,7 +284,18 @@ def main() -> None:
         app()
     except KeyboardInterrupt:
         sys.exit(130)
-    except OSError as err:  # a full disk, a quota, a file grown past its limit, met mid-write
+    except Exception as err:
+        if _out_of_memory(err):  # the unwinding has removed the temporary files and freed what they held
+            console.print(
+                "[red]error:[/red] the run ran out of memory and stopped; nothing was written (temporary files "
+                "are removed, files that were there are untouched); free memory, or try a shorter or smaller video",
+                highlight=False,
+                soft_wrap=True,
+            )
+            sys.exit(1)
+        if not isinstance(err, OSError):
+            raise
+        # a full disk, a quota, a file grown past its limit, met mid-write
         where = f"{err.filename}: " if err.filename else ""
         console.print(
             f"[red]error:[/red] {where}writing failed ({err.strerror or err}); the outputs were not written "
