@@ -191,3 +191,44 @@ def test_a_local_ray_listens_on_the_loopback_only():
         opened = _listening_beyond_loopback() - before
     assert not opened, f"Ray listens beyond the loopback: {sorted(opened)}"
     assert os.environ.get(batch_ray._RAY_CLUSTER_SWITCH) is None  # the environment as it was
+
+
+@needs_render
+def test_an_address_where_something_else_answers_is_one_sentence_in_seconds(tmp_path):
+    """An open port that is no Ray (here Python's http.server) had Ray retry for minutes, printing its log."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    server = subprocess.Popen(
+        [sys.executable, "-m", "http.server", str(port), "--bind", "127.0.0.1"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                break
+            except OSError:
+                assert time.monotonic() < deadline, "http.server did not come up"
+                time.sleep(0.1)
+        (tmp_path / "in").mkdir()
+        (tmp_path / "in" / "a.mp4").write_bytes(b"never read")
+        start = time.monotonic()
+        proc = start_batch(tmp_path / "in", tmp_path / "out", "--engine", "ray", "--address", f"127.0.0.1:{port}")
+        try:
+            _, stderr = proc.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+            pytest.fail("batch --engine ray at a port that is no Ray ran past 60 s")
+        err = " ".join(stderr.decode().split())
+        assert proc.returncode == 1 and time.monotonic() - start < 30, err
+        assert err == (
+            f"error: --address 127.0.0.1:{port}: something answers there, but not a Ray cluster (no gRPC within "
+            "5 s); give the address `ray start --head` printed."
+        ), err
+    finally:
+        server.terminate()
+        server.wait(timeout=30)

@@ -67,11 +67,40 @@ def _check_reachable(address: str) -> None:
     if not host or not port.isdigit():
         raise InputError(None, f"--address {address} is not a Ray address (HOST:PORT, as `ray start --head` prints)")
     try:
-        socket.create_connection((host.strip("[]"), int(port)), timeout=5).close()
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=5) as conn:
+            speaks_grpc = _answers_http2(conn)
     except OSError as err:
         raise InputError(
             None, f"--address {address}: no Ray cluster answers there ({err.strerror or err}); is `ray start` running?"
         ) from None
+    if not speaks_grpc:  # Ray would retry for minutes, printing its raw log lines
+        raise InputError(
+            None,
+            f"--address {address}: something answers there, but not a Ray cluster (no gRPC within "
+            f"{_ANSWER_S:g} s); give the address `ray start --head` printed",
+        )
+
+
+_ANSWER_S = 5.0  # how long a port is given to answer as Ray's GCS (gRPC over HTTP/2) does
+# HTTP/2's client preface and an empty SETTINGS frame: a gRPC server answers with its own SETTINGS frame
+_HTTP2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + b"\x00\x00\x00\x04\x00\x00\x00\x00\x00"
+
+
+def _answers_http2(conn: socket.socket) -> bool:
+    """Whether the server on ``conn`` speaks HTTP/2 (as gRPC, Ray's GCS, does): its first frame, within
+    ``_ANSWER_S`` seconds, is a SETTINGS frame (type 4). An HTTP/1 server answers with text or closes."""
+    conn.settimeout(_ANSWER_S)
+    try:
+        conn.sendall(_HTTP2_PREFACE)
+        head = b""
+        while len(head) < 9:
+            chunk = conn.recv(9 - len(head))
+            if not chunk:
+                return False
+            head += chunk
+    except OSError:  # a timeout too: nothing answered
+        return False
+    return head[3] == 4
 
 
 @contextmanager
