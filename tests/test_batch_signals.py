@@ -117,7 +117,7 @@ def rerun_finishes(in_dir: Path, out: Path, names: list[str], *args: str) -> Non
 
 
 def table_rows(stdout: bytes) -> dict[str, tuple[str, ...]]:
-    """The batch table's rows by clip: (persons, frames, status, reason), a wrapped reason joined."""
+    """The batch table's rows by clip: (people, frames forecast, status, reason), a wrapped reason joined."""
     rows: dict[str, list[str]] = {}
     last = None
     for line in stdout.decode().splitlines():

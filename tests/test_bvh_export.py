@@ -272,3 +272,31 @@ def test_a_write_that_fails_part_way_leaves_every_file_as_it_was(tmp_path, monke
     assert len(written) == 3
     assert [p.name for p in out.iterdir()] == ["person_0_observed.bvh"]
     assert (out / "person_0_observed.bvh").read_text() == "old"
+
+
+def test_a_symlink_planted_in_the_output_folder_is_not_written_through(tmp_path):
+    _write_json(tmp_path / "f.json")
+    out, outside = tmp_path / "out", tmp_path / "outside"
+    out.mkdir()
+    outside.mkdir()
+    (outside / "victim.txt").write_text("not yours")
+    (out / "person_0_observed.bvh").symlink_to("../outside/victim.txt")
+    r = _export(tmp_path / "f.json", "--bvh", out, "--at", "1")
+    assert r.exit_code == 1 and "person_0_observed.bvh: is a symlink" in _sentence(r), r.output
+    assert "does not write through links" in _sentence(r) and "Traceback" not in r.output
+    assert (outside / "victim.txt").read_text() == "not yours" and [p.name for p in outside.iterdir()] == ["victim.txt"]
+    assert [p.name for p in out.iterdir()] == ["person_0_observed.bvh"] and (out / "person_0_observed.bvh").is_symlink()
+
+
+def test_a_track_spanning_more_than_an_hour_of_grid_steps_is_refused(tmp_path):
+    """The observed track is built on every grid step from the first forecast to the last: two forecasts
+    a day apart once made arrays of millions of steps."""
+    _write_json(tmp_path / "f.json")
+    doc = json.loads((tmp_path / "f.json").read_text())
+    doc["video"]["frames"] = 25 * 5000
+    last = doc["persons"][0]["forecasts"][-1]
+    last["id"], last["time_s"] = 100_000, 4000.0
+    (tmp_path / "f.json").write_text(json.dumps(doc))
+    r = _export(tmp_path / "f.json", "--bvh", tmp_path / "out")
+    assert r.exit_code == 1 and "f.json: holds forecasts of person 0 from grid step 9 to 100000" in _sentence(r)
+    assert "more than the 90,000 steps (1 hour at 25 fps)" in _sentence(r) and not (tmp_path / "out").exists()

@@ -554,7 +554,7 @@ def test_hostile_inputs_print_their_sentence_or_notes_and_nothing_else(short, tm
         if rc:
             assert words.startswith("error:") and words.endswith(".") and words.count("error:") == 1, (name, lines)
         else:
-            said = ("note ", "person ", "0 persons", "2 persons")
+            said = ("note ", "person ", "0 people", "2 people")
             assert lines and all(line.startswith(said) for line in lines), (name, lines)
         for noise in ("Traceback", "Warning", "[h264", "[mov", "[ERROR", "moov atom", "Invalid NAL"):
             assert noise not in words, (name, words)
@@ -589,3 +589,16 @@ def test_batch_with_a_name_that_is_not_utf8_and_two_jobs_finishes_with_its_summa
     assert done.stdout.count(b" done ") == 2, done.stdout.decode(errors="replace")
     made = sorted(os.listdir(os.fsencode(tmp_path / "out")))
     assert b"caf\xe9_forecast.json" in made and b"caf\xe9_forecast.mp4" in made and b"b_forecast.mp4" in made
+
+
+def test_a_read_only_output_is_refused_by_its_mode_even_for_root(tmp_path):
+    """os.access grants root everything: the mode bits say the file is read-only."""
+    js = tmp_path / "f.json"
+    js.write_text("the previous run's JSON")
+    js.chmod(0o444)
+    try:
+        with pytest.raises(InputError, match="f.json: is read-only or immutable"):
+            write_text_atomic(js, "new")
+        assert js.read_text() == "the previous run's JSON" and [p.name for p in tmp_path.iterdir()] == ["f.json"]
+    finally:
+        js.chmod(0o644)

@@ -26,16 +26,22 @@ from vidforecast.run.options import RunOptions, check_options, clip_settings, de
 
 
 def _videos(in_dir: Path, out_dir: Path) -> list[Path]:
-    """The videos of ``in_dir`` in name order. When ``out_dir`` is ``in_dir``, files named like
-    outputs (``*_forecast.mp4``) are an earlier batch's outputs, not inputs, and are left out."""
+    """The videos of ``in_dir`` in name order, hidden files left out. When ``out_dir`` is ``in_dir``, files
+    named like outputs (``*_forecast.mp4``) are an earlier batch's outputs, not inputs, and are left out;
+    so is ``<stem>_forecast.mp4`` beside ``<stem>``'s video, which ``run`` wrote there."""
     if not in_dir.is_dir():
         raise InputError(in_dir, "is not a folder")
     outputs_here = same_file(in_dir, out_dir)
     tail = default_output(Path("x")).name.removeprefix("x")  # "_forecast.mp4"
+    # hidden files are no clips: macOS's "._a.mp4" resource forks, a killed run's temporary files
+    found = [p for p in in_dir.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES and not p.name.startswith(".")]
+    stems = {p.stem for p in found}
     videos = sorted(
         p
-        for p in in_dir.iterdir()
-        if p.suffix.lower() in VIDEO_SUFFIXES and p.is_file() and not (outputs_here and p.name.endswith(tail))
+        for p in found
+        if p.is_file()
+        # run's output beside its video (a_forecast.mp4 beside a.mp4) is no clip either
+        and not (p.name.endswith(tail) and (outputs_here or p.name.removesuffix(tail) in stems))
     )
     if not videos:
         raise InputError(in_dir, f"holds no videos ({', '.join(VIDEO_SUFFIXES)})")
@@ -82,8 +88,8 @@ def _plan(videos: list[Path], out_dir: Path, json_out: bool, force: bool, opts: 
             skipped[v.name] = BatchRow(v.name, "skipped", reason=reason)
         else:
             todo.append(job)
-            # an earlier run's worker killed mid-clip may have left temporaries (no estimate folder: those
-            # have no lock that would tell a live run's apart)
+            # an earlier run's worker killed mid-clip may have left temporaries (a half-built estimate folder
+            # is removed by the next estimate of that video, which can tell a live builder's apart)
             sweep(job, wait_s=0.0, estimates=False)
     return skipped, todo
 
@@ -130,15 +136,16 @@ def run_batch(
 def print_batch_table(rows: list[BatchRow], console: Console) -> None:
     """The rows as one table, the status coloured so failures stand out."""
     table = Table(title="batch")
-    for col in ("clip", "persons", "frames", "seconds", "status", "reason"):
-        table.add_column(col, justify="right" if col in ("persons", "frames", "seconds") else "left")
+    for col in ("clip", "people", "frames forecast", "seconds", "status", "reason"):
+        table.add_column(col, justify="right" if col in ("people", "frames forecast", "seconds") else "left")
     for r in rows:
         colour = {"done": "green", "skipped": "cyan", "failed": "red"}[r.status]
+        ran = r.status == "done"  # a skipped or failed clip has no counts of this batch's to show
         table.add_row(
             display_path(r.clip),
-            str(r.persons),
-            str(r.frames),
-            f"{r.seconds:.1f}",
+            str(r.persons) if ran else "-",
+            str(r.frames) if ran else "-",
+            f"{r.seconds:.1f}" if ran else "-",
             f"[{colour}]{r.status}[/{colour}]",
             r.reason,
         )

@@ -3,7 +3,7 @@ and the notes more than one stage words alike."""
 
 from __future__ import annotations
 
-IRREGULAR = {"person": "persons", "person-frame": "person-frames"}
+IRREGULAR = {"person": "people", "person-frame": "person-frames"}
 
 
 def count(n: int, noun: str) -> str:

@@ -10,11 +10,11 @@ an interrupted run leaves nothing a later ``run`` would mistake for outputs.
 
 from __future__ import annotations
 
+import contextlib
+import itertools
 import json
 import os
 import re
-import shutil
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -24,6 +24,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from vidforecast.core.errors import InputError
+from vidforecast.core.files import building_folder
 from vidforecast.core.video import probe, read_frames
 from vidforecast.geometry.camera import Intrinsics
 from vidforecast.inputs.blazepose import BlazePoseEstimator, EstimatorConfig, PoseLandmarks, estimator_problem
@@ -91,13 +92,12 @@ def _write_chunk(
 
 def _replace_folder(built: Path, target: Path) -> None:
     """Put the finished folder ``built`` at ``target``, an older one there moved aside first."""
-    old = None
-    if target.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=target.parent))
+    if not target.exists():
+        os.replace(built, target)
+        return
+    with building_folder(target, "old") as old:
         os.replace(target, old / target.name)
-    os.replace(built, target)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+        os.replace(built, target)
 
 
 def _written_names(folder: Path) -> set[str] | None:
@@ -133,6 +133,12 @@ def _check_replaceable(target: Path) -> None:
         return
     if not target.is_dir():
         raise InputError(target, "is a file, not a folder; --out names the folder the estimates go into")
+    try:
+        os.listdir(target)
+    except OSError as err:  # what it holds cannot be told, so it is not replaced (nor can it be moved)
+        raise InputError(
+            target, f"is a folder that cannot be read ({err.strerror or err}), so it is not replaced; pass --out DIR"
+        ) from None
     others = _foreign_names(target)
     if others:
         shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
@@ -157,18 +163,21 @@ def estimate_video(
     info = probe(video)
     target = Path(out_dir) if out_dir is not None else default_estimate_dir(video)
     _check_replaceable(target)
+    built = contextlib.ExitStack()
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        building = Path(tempfile.mkdtemp(prefix=f".{target.name}.partial-", dir=target.parent))
+        # removes the folders of earlier estimates that were killed first
+        building = built.enter_context(building_folder(target))
     except OSError as err:
         raise InputError(target, f"cannot be written ({err.strerror or err}); pass a writable --out DIR") from None
-    summary = EstimateSummary(mocap_dir=target)
-    intr = Intrinsics.default(info.width, info.height)
-    estimator = BlazePoseEstimator(config or EstimatorConfig())
-    start = time.perf_counter()
-    try:
+    with built:
+        summary = EstimateSummary(mocap_dir=target)
+        intr = Intrinsics.default(info.width, info.height)
+        estimator = BlazePoseEstimator(config or EstimatorConfig())
+        start = time.perf_counter()
         rows: list[tuple[int, PoseLandmarks]] = []
-        for frame, image in enumerate(read_frames(video)):
+        # the frames probed: a file still being written has more by now
+        for frame, image in enumerate(itertools.islice(read_frames(video), info.n_frames)):
             people = estimator(image, info.fps)
             summary.frames = frame + 1
             rows += [(frame, p) for p in people]
@@ -181,8 +190,6 @@ def estimate_video(
         summary.wall_s = time.perf_counter() - start
         _write_summary(building / SUMMARY_FILE, video, summary)
         _replace_folder(building, target)
-    finally:
-        shutil.rmtree(building, ignore_errors=True)
     return summary
 
 

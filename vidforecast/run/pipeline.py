@@ -32,7 +32,7 @@ from vidforecast.core.files import (
 )
 from vidforecast.core.motion import FPS
 from vidforecast.core.video import VideoInfo
-from vidforecast.core.wording import unknown_persons
+from vidforecast.core.wording import count, unknown_persons
 from vidforecast.forecast.model import ARCHITECTURE_NAMES, ForecastModel, architecture_of
 from vidforecast.forecast.predict import PersonForecasts
 from vidforecast.forecast.track_forecast import forecast_track
@@ -83,6 +83,9 @@ def _tracks(mocap: MocapFrames, info: VideoInfo, persons: tuple[int, ...] | None
     plural = "s" if n_short > 1 else ""
     short = f"dropped {n_short} track{plural} shorter than 10 frames at 25 fps (too short to forecast)"
     notes = [short] if n_short else []
+    if not kept and mocap.frames:  # people were seen (the tracker drops one-frame tracks without a word)
+        seen = max(len(found), max(len(people) for people in mocap.frames.values()))
+        notes = [f"{count(seen, 'person')} seen, too briefly to forecast (under 10 frames at 25 fps)"]
     tracks = [replace(t, id=k) for k, t in enumerate(kept)]
     if persons is None:
         return tracks, notes

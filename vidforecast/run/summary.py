@@ -58,11 +58,14 @@ class ClipSummary:
             for p in self.people
         ]
         written = ", ".join(display_path(p) for p in wrote)
-        why = "" if self.persons else f" ({self.notes[-1] if self.notes else 'nobody was found'})"
+        tracked = max(len(self.people), self.persons)
+        why = "" if tracked else f" ({self.notes[-1] if self.notes else 'nobody was found'})"
+        forecast = f", {self.persons} with forecasts" if tracked and self.persons != tracked else ""
+        speed = self.realtime_factor
+        pace = f"{speed:.1f}x faster than real time" if speed >= 1 else f"{1 / speed:.1f}x slower than real time"
         out.append(
-            f"{count(self.persons, 'person')} tracked{why}, {count(self.frames_forecast, 'frame')} forecast, "
-            f"{self.wall_s:.1f} s wall for "
-            f"{self.video_s:.1f} s of video (real-time factor {self.realtime_factor:.2f})"
+            f"{count(tracked, 'person')} tracked{why}{forecast}, {count(self.frames_forecast, 'video frame')} "
+            f"showing a forecast; {self.wall_s:.1f} s for {self.video_s:.1f} s of video ({pace})"
             + (f"; wrote {written}" if written else "")
         )
         return out
