@@ -44,6 +44,13 @@ class RunModel(str, Enum):
     SIMLPE = "simlpe"
 
 
+MAX_PEOPLE_OPT = typer.Option(
+    16,
+    "--max-people",
+    min=1,
+    help="The CPU estimator tracks at most this many people at once (each costs about 24 ms a frame on "
+    "2 cores); more people in view are left out until one of them leaves.",
+)
 ESTIMATOR_OPT = typer.Option(
     Estimator.AUTO,
     help="auto: FrankMocap outputs when found beside the video, else estimate on the CPU (BlazePose); "
@@ -104,6 +111,7 @@ def run(
     draw_map: bool = RUN_OPTS["draw_map"],
     model: RunModel = RUN_OPTS["model"],
     hold_still: bool = RUN_OPTS["hold_still"],
+    max_people: int = MAX_PEOPLE_OPT,
 ) -> None:
     """Forecast the next second of every person in VIDEO (from its FrankMocap outputs, or estimated on the CPU)."""
     from vidforecast.run.options import RunOptions, default_output
@@ -132,6 +140,7 @@ def run(
         draw_map=draw_map,
         model=model.value,
         hold_still=hold_still,
+        max_people=max_people,
     )
     try:
         s = run_clip(video, opts, console)
@@ -148,17 +157,19 @@ def estimate(
         None, "--out", help="Folder for the outputs (default: <video dir>/<stem>/mocap/, where `run` looks first)."
     ),
     quiet: bool = typer.Option(False, help="No progress bar."),
+    max_people: int = MAX_PEOPLE_OPT,
 ) -> None:
     """Estimate every person's pose on the CPU (BlazePose) and write FrankMocap-format outputs for `run`."""
     from vidforecast.core.wording import count
-    from vidforecast.inputs.blazepose import estimator_problem
+    from vidforecast.inputs.blazepose import EstimatorConfig, estimator_problem
     from vidforecast.inputs.estimate import default_estimate_dir, estimate_with_progress
 
     problem = estimator_problem()
     if problem is not None:
         fail(problem)
     try:
-        s = estimate_with_progress(video, out or default_estimate_dir(video), console, quiet)
+        config = EstimatorConfig(max_people=max_people)
+        s = estimate_with_progress(video, out or default_estimate_dir(video), console, quiet, config)
     except InputError as err:
         fail(str(err))
     console.print(

@@ -210,7 +210,13 @@ def _estimated_and_current(folder: Path, video: Path) -> bool:
     return current and is_estimated(folder)
 
 
-def mocap_folder(video: Path, source: str = "auto", console: Console | None = None, quiet: bool = False) -> Path:
+def mocap_folder(
+    video: Path,
+    source: str = "auto",
+    console: Console | None = None,
+    quiet: bool = False,
+    config: EstimatorConfig | None = None,
+) -> Path:
     """The FrankMocap-format outputs ``run`` reads for ``video``, estimated first when needed.
 
     source: ``frankmocap`` (outputs beside the video, else an error), ``mediapipe`` (the CPU
@@ -245,15 +251,19 @@ def mocap_folder(video: Path, source: str = "auto", console: Console | None = No
         highlight=False,
         soft_wrap=True,
     )
-    estimate_with_progress(video, target, console, quiet)
+    estimate_with_progress(video, target, console, quiet, config)
     return target
 
 
-def estimate_with_progress(video: Path, out_dir: Path, console: Console, quiet: bool = False) -> EstimateSummary:
+def estimate_with_progress(
+    video: Path, out_dir: Path, console: Console, quiet: bool = False, config: EstimatorConfig | None = None
+) -> EstimateSummary:
     """:func:`estimate_video` with a progress bar over the frames (unless ``quiet``)."""
     columns = (TextColumn("estimate"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
     with Progress(*columns, console=console, transient=True, disable=quiet) as progress:
         bar = progress.add_task("estimate", total=None)
-        return estimate_video(
-            video, out_dir, on_frame=lambda done, total: progress.update(bar, completed=done, total=total or None)
-        )
+
+        def on_frame(done: int, total: int) -> None:
+            progress.update(bar, completed=done, total=total or None)
+
+        return estimate_video(video, out_dir, config, on_frame)

@@ -32,9 +32,10 @@ def load_model(opts: RunOptions, model: ForecastModel | None) -> tuple[ForecastM
 
 def _find_or_estimate(video: Path, opts: RunOptions, console: Console) -> Path:
     """FrankMocap's outputs beside the video, or the CPU estimator's (made now if needed)."""
+    from vidforecast.inputs.blazepose import EstimatorConfig
     from vidforecast.inputs.estimate import mocap_folder
 
-    return mocap_folder(video, opts.estimator, console, opts.quiet)
+    return mocap_folder(video, opts.estimator, console, opts.quiet, EstimatorConfig(max_people=opts.max_people))
 
 
 def _is_estimated(folder: Path) -> bool:

@@ -47,6 +47,7 @@ class RunOptions:
     online: bool = False  # the causal stream engine (vidforecast.stream.engine) instead of whole tracks at once
     model: str = "2chtr"  # the shipped forecaster used without --weights: a key of RUN_WEIGHTS
     hold_still: bool = True  # people who stood still are forecast still (vidforecast.forecast.still_gate)
+    max_people: int = 16  # the CPU estimator's limit on people tracked at once (EstimatorConfig.max_people)
 
     @property
     def still_gate(self) -> StillGate | None:

@@ -23,6 +23,7 @@ HEAD_RADIUS_M = 0.10
 NECK, HEAD = 12, 15  # the SMPL joints whose line points the head up
 # spheres this large get a finer mesh (the head; the limbs' joints look round enough coarser)
 FINE_SPHERE_RADIUS_M = 0.08
+OPAQUE_ALPHA = 127  # an overlay pixel above this alpha shows the mannequin (it draws opaque, 0 or 255)
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,23 @@ DEFAULT_COLOURS = (
     MannequinColours(shirt=(0.80, 0.75, 0.60), trousers=(0.45, 0.42, 0.38), skin=(0.72, 0.56, 0.46)),
     MannequinColours(shirt=(0.50, 0.65, 0.62), trousers=(0.30, 0.30, 0.30), skin=(0.80, 0.65, 0.52)),
 )
+
+
+@dataclass(frozen=True)
+class Painted:
+    """A painted frame and its people: ``labels`` (H, W) int16, the person each pixel shows (-1:
+    none); ``areas`` (P,) each person's drawn pixels before nearer people cover them; ``boxes``
+    each person's silhouette box (x0, y0, x1, y1), exclusive ends, occluded parts included; None
+    where nothing of them is in the image."""
+
+    image: np.ndarray
+    labels: np.ndarray
+    areas: np.ndarray
+    boxes: list[tuple[int, int, int, int] | None]
+
+    def visibility(self, person: int) -> float:
+        """The fraction of the person's drawn pixels that no nearer person covers (0 if none drawn)."""
+        return float((self.labels == person).sum() / self.areas[person]) if self.areas[person] else 0.0
 
 
 @dataclass(frozen=True)
@@ -105,19 +123,37 @@ class MannequinPainter:
 
     def paint(self, frame_bgr: np.ndarray, people: list[tuple[np.ndarray, MannequinColours]]) -> np.ndarray:
         """people: (joints_cam (25, 3) as :class:`~.detections.PersonTruth` holds them, colours)."""
+        return self.paint_people(frame_bgr, people).image
+
+    def paint_people(self, frame_bgr: np.ndarray, people: list[tuple[np.ndarray, MannequinColours]]) -> Painted:
+        """As :meth:`paint`, and which person each pixel shows (for ground-truth boxes and visibility)."""
         from vidforecast.outputs.composite import composite
 
         out = frame_bgr
-        for joints, colours in sorted(people, key=lambda p: -float(p[0][0, 2])):
+        h, w = frame_bgr.shape[:2]
+        labels = np.full((h, w), -1, np.int16)
+        areas = np.zeros(len(people), np.int64)
+        boxes: list[tuple[int, int, int, int] | None] = [None] * len(people)
+        for p in sorted(range(len(people)), key=lambda k: -float(people[k][0][0, 2])):
+            joints, colours = people[p]
             ext = np.concatenate([joints[:25], (joints[HEAD] + HEAD_CENTRE_ABOVE_M * head_up(joints))[None]])
             parts = []
             for part in _PARTS:
                 pts = ext[list(part.joints)]
                 rgb = getattr(colours, part.colour)
                 parts.append((float(pts[:, 2].mean()), pts, self._renderers[part.style_key], rgb))
-            for _, pts, renderer, rgb in sorted(parts, key=lambda p: -p[0]):
-                out = composite(out, renderer.render([(pts, (*rgb, 1.0))]))
-        return out
+            mine = np.zeros((h, w), bool)
+            for _, pts, renderer, rgb in sorted(parts, key=lambda q: -q[0]):
+                crop = renderer.render_crop([(pts, (*rgb, 1.0))])
+                out = composite(out, crop)
+                ch, cw = crop.rgba.shape[:2]
+                mine[crop.y0 : crop.y0 + ch, crop.x0 : crop.x0 + cw] |= crop.rgba[..., 3] > OPAQUE_ALPHA
+            areas[p] = int(mine.sum())
+            if areas[p]:
+                labels[mine] = p  # nearer people are drawn later and overwrite
+                rows, cols = np.nonzero(mine.any(1))[0], np.nonzero(mine.any(0))[0]
+                boxes[p] = (int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1)
+        return Painted(out, labels, areas, boxes)
 
     def close(self) -> None:
         for r in self._renderers.values():

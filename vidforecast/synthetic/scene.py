@@ -1,11 +1,13 @@
 """The synthetic scene: the camera that films it, the sky and floor, shadows, the label.
 
 Camera (:class:`SceneCamera`)
-    A level pinhole at ``position_m`` (world, y up) looking along world -z. Its axes are
+    A pinhole at ``position_m`` (world, y up) looking along world -z, level unless pitched down
+    by ``pitch_deg`` (about its x axis; a high camera over a crowd). Its axes are
     OpenCV's (x right, y down, z forward): ``R_CW = diag(1, -1, -1)``
     (:data:`vidforecast.geometry.trajectory.R_CW`, the pipeline's own camera-to-world turn) holds the
     camera axes as columns in world coordinates, so a world point p is ``R_CW.T @ (p - position_m)``
-    in the camera frame, and a world rotation R (a body's global orientation) is ``R_CW.T @ R`` there.
+    in the camera frame, and a world rotation R (a body's global orientation) is ``R_CW.T @ R`` there
+    (pitched: :attr:`SceneCamera.r_cw` in place of ``R_CW``).
     Focal length f = sqrt(W^2 + H^2) by default (the project's default guess, so the pipeline's
     default intrinsics are the true ones), principal point (W/2, H/2), square pixels, pixel
     centres at integers (as :mod:`vidforecast.geometry.camera` and the renderer use them).
@@ -39,7 +41,8 @@ SHADOW_DARKNESS = 0.35  # the shadow's centre keeps 1 - this of the floor's brig
 
 @dataclass(frozen=True)
 class SceneCamera:
-    """A level pinhole camera at ``position_m`` (world, y up, metres) looking along world -z.
+    """A pinhole camera at ``position_m`` (world, y up, metres) looking along world -z, pitched down
+    by ``pitch_deg`` (0: level).
 
     Camera axes are OpenCV's; see the module docstring. ``focal_px`` None: sqrt(W^2 + H^2).
     """
@@ -48,6 +51,19 @@ class SceneCamera:
     height: int
     position_m: tuple[float, float, float] = (0.0, 1.0, 0.0)
     focal_px: float | None = None
+    pitch_deg: float = 0.0
+
+    @property
+    def r_cw(self) -> np.ndarray:
+        """(3, 3) the camera axes as columns in world coordinates: ``R_CW`` turned down by the pitch."""
+        t = np.radians(self.pitch_deg)
+        down = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(t), np.sin(t)], [0.0, -np.sin(t), np.cos(t)]])
+        return down @ R_CW
+
+    @property
+    def horizon_row(self) -> float:
+        """The image row of the horizon (above the image, negative, for a camera pitched well down)."""
+        return self.intrinsics.cy - self.f * float(np.tan(np.radians(self.pitch_deg)))
 
     @property
     def intrinsics(self) -> Intrinsics:
@@ -58,12 +74,12 @@ class SceneCamera:
         return self.intrinsics.fx
 
     def world_to_camera(self, points: np.ndarray) -> np.ndarray:
-        """(..., 3) world points -> camera frame: ``R_CW.T @ (p - position)``."""
-        return (np.asarray(points, dtype=np.float64) - np.asarray(self.position_m)) @ R_CW  # row form of R^T p
+        """(..., 3) world points -> camera frame: ``r_cw.T @ (p - position)``."""
+        return (np.asarray(points, dtype=np.float64) - np.asarray(self.position_m)) @ self.r_cw  # row form of R^T p
 
     def rotation_to_camera(self, rot_world: np.ndarray) -> np.ndarray:
-        """(..., 3, 3) world-frame rotations (e.g. SMPL global orientations) -> ``R_CW.T @ R``."""
-        return R_CW.T @ np.asarray(rot_world, dtype=np.float64)
+        """(..., 3, 3) world-frame rotations (e.g. SMPL global orientations) -> ``r_cw.T @ R``."""
+        return self.r_cw.T @ np.asarray(rot_world, dtype=np.float64)
 
     def project(self, points_cam: np.ndarray) -> np.ndarray:
         """(..., 3) camera-frame points -> (..., 2) pixels (:func:`vidforecast.geometry.camera.project`)."""
@@ -72,7 +88,7 @@ class SceneCamera:
 
 def _backdrop(cam: SceneCamera) -> np.ndarray:
     """BGR uint8: the sky gradient above the horizon, the floor gradient below, no grid yet."""
-    horizon = cam.intrinsics.cy  # a level camera: the horizon is the principal point's row
+    horizon = cam.horizon_row
     v = np.arange(cam.height, dtype=np.float64)[:, None]
     a = np.clip(v / max(horizon, 1.0), 0, 1)[..., None]
     sky = (1 - a) * SKY_TOP_BGR + a * SKY_LOW_BGR
