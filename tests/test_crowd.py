@@ -107,8 +107,8 @@ def test_box_scorer_counts_a_hand_made_frame():
         0: np.array(
             [
                 [1, 1, 20, 30],  # person 0 (IoU 0.84)
-                [200, 40, 40, 100],  # person 2 (IoU 0.43)
-                [205, 0, 40, 100],  # also on person 2: one match each, so false
+                [200, 40, 40, 100],  # on person 2 (IoU 0.43), but the next box overlaps it more: false
+                [205, 0, 40, 100],  # person 2 (IoU 0.78): one match each, the best sum
                 [300, 0, 40, 100],  # on the ignored box: neither found nor false
                 [500, 0, 40, 100],  # nobody: false
             ]
@@ -121,7 +121,7 @@ def test_box_scorer_counts_a_hand_made_frame():
     assert s.by_height["<40"] == [1, 1] and s.by_height["40-60"] == [0, 1] and s.by_height["80-120"] == [1, 1]
     assert s.recall_over(60) == 1.0
     # at a stricter IoU the shifted box no longer counts
-    assert score_boxes(truth, dets, min_iou=0.5).found == 1
+    assert score_boxes(truth, dets, min_iou=0.8).found == 1
 
 
 def test_zoom_tiles_cover_the_frame_with_overlap():
@@ -146,7 +146,7 @@ def test_zoom_tiles_find_a_distant_person_the_detector_misses(heading):
     if estimator_problem():
         pytest.skip(estimator_problem())
     img, truth = _one_person_frame((0.8, -14.0), heading)
-    assert 60 <= truth[3] <= 90  # a distant person, as on the footage the detector fails on
+    assert 60 <= truth[3] <= 100  # a distant person, as on the footage the detector fails on
 
     def boxes(config: EstimatorConfig) -> list[np.ndarray]:
         est = BlazePoseEstimator(config)

@@ -117,10 +117,8 @@ def run(
     from vidforecast.run.options import RunOptions, default_output
     from vidforecast.run.pipeline import run_clip
 
-    if out is None and not no_video:
-        out = default_output(video)
     opts = RunOptions(
-        out_video=None if no_video else out,
+        out_video=None if no_video else out or default_output(video),
         json_out=json_out,
         mocap_dir=mocap,
         focal_px=focal,
