@@ -24,7 +24,7 @@ from vidforecast.cli.options import choice_type, with_run_options
 from vidforecast.cli.stream import register as register_stream
 from vidforecast.cli.tracks import register as register_tracks
 from vidforecast.core.errors import InputError
-from vidforecast.run.options import BATCH, RUN, RunOptions, default_output
+from vidforecast.run.options import BATCH, ESTIMATE, RUN, RunOptions, default_output
 
 Engine = choice_type("Engine", ENGINES)
 app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
@@ -67,23 +67,27 @@ def run(
 
 
 @app.command()
+@with_run_options(ESTIMATE)
 def estimate(
     video: Path = typer.Argument(..., help="The video (any format OpenCV reads)."),
     out: Path | None = typer.Option(
         None, "--out", help="Folder for the outputs (default: <video dir>/<stem>/mocap/, where `run` looks first)."
     ),
     quiet: bool = typer.Option(False, help="No progress bar."),
+    *,
+    opts: RunOptions,
 ) -> None:
     """Estimate every person's pose on the CPU (BlazePose) and write FrankMocap-format outputs for `run`."""
     from vidforecast.core.wording import count
-    from vidforecast.inputs.blazepose import estimator_problem
+    from vidforecast.inputs.blazepose import EstimatorConfig, estimator_problem
     from vidforecast.inputs.estimate import default_estimate_dir, estimate_with_progress
 
     problem = estimator_problem()
     if problem is not None:
         fail(problem)
     try:
-        s = estimate_with_progress(video, out or default_estimate_dir(video), console, quiet)
+        config = EstimatorConfig(max_people=opts.max_people)
+        s = estimate_with_progress(video, out or default_estimate_dir(video), console, quiet, config)
     except InputError as err:
         fail(str(err))
     console.print(

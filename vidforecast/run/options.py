@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from vidforecast.geometry.camera_up import CameraUp
 
 
-RUN, STREAM, BATCH = "run", "stream", "batch"
+RUN, STREAM, BATCH, ESTIMATE = "run", "stream", "batch", "estimate"
 EVERY_COMMAND = (RUN, STREAM, BATCH)
 BACKENDS = ("torch", "onnx", "auto")  # what runs the forecaster (forecast.onnx_model.resolve_backend)
 
@@ -82,6 +82,14 @@ class RunOptions:
         "auto: FrankMocap outputs when found beside the video, else estimate on the CPU (BlazePose); "
         "frankmocap: only FrankMocap outputs; mediapipe: always the CPU estimator.",
         choices=SOURCES,
+    )
+    max_people: int = option(
+        16,
+        "--max-people",
+        "The CPU estimator tracks at most this many people at once (each costs about 20 ms a frame on 2 cores); "
+        "more people in view are left out until one of them leaves.",
+        (RUN, STREAM, BATCH, ESTIMATE),
+        min=1,
     )
     # the camera's up direction (``camera_up``): given as a vector in camera axes, or as pitch/roll
     # in degrees, or assumed level; else estimated from the people
