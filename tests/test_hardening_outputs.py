@@ -183,8 +183,10 @@ def test_batch_into_its_input_folder_leaves_its_outputs_out(tmp_path, monkeypatc
         (tmp_path / name).write_bytes(b"")
     rows = run_batch(tmp_path, tmp_path / ".", force=True)
     assert [r.clip for r in rows] == ran == ["a.mp4", "b.mov"]
-    rows = run_batch(tmp_path, tmp_path / "elsewhere", force=True)  # elsewhere, it is a video like any other
-    assert [r.clip for r in rows] == ["a.mp4", "a_forecast.mp4", "b.mov"]
+    (tmp_path / "c_forecast.mp4").write_bytes(b"")  # named like an output, but no c's video beside it
+    rows = run_batch(tmp_path, tmp_path / "elsewhere", force=True)
+    # elsewhere, a_forecast.mp4 beside a.mp4 is still run's output of a.mp4; c_forecast.mp4 is a video
+    assert [r.clip for r in rows] == ["a.mp4", "b.mov", "c_forecast.mp4"]
 
 
 # 5. two runs, one output

@@ -195,7 +195,7 @@ def test_a_person_with_too_little_history_is_skipped_and_said(tmp_path):
         tmp_path / "tiny.safetensors",
     )
     assert r.exit_code == 0, r.output
-    said = "0 people tracked (dropped 1 track shorter than 10 frames at 25 fps (too short to forecast)),"
+    said = "0 people tracked (1 person seen, too briefly to forecast (under 10 frames at 25 fps)),"
     assert said in " ".join(r.output.split())
 
 
