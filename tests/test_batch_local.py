@@ -34,6 +34,7 @@ def test_a_killed_pool_worker_fails_its_clip_only_and_the_rerun_finishes_it(tmp_
     assert hidden(out) == []
 
 
+@pytest.mark.slow
 @needs_render
 @pytest.mark.parametrize("jobs", ["1", "2"])
 def test_a_clip_over_the_time_limit_is_stopped_and_the_others_go_on(tmp_path, jobs):

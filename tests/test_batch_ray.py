@@ -180,6 +180,7 @@ def _listening_beyond_loopback() -> set[tuple[str, str]]:
     return found
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="reads the listening sockets from Linux's /proc")
 def test_a_local_ray_listens_on_the_loopback_only():
     """Ray has no authentication: the Ray a batch starts for itself must not be reachable from outside."""
@@ -193,6 +194,7 @@ def test_a_local_ray_listens_on_the_loopback_only():
     assert os.environ.get(batch_ray._RAY_CLUSTER_SWITCH) is None  # the environment as it was
 
 
+@pytest.mark.slow
 @needs_render
 def test_an_address_where_something_else_answers_is_one_sentence_in_seconds(tmp_path):
     """An open port that is no Ray (here Python's http.server) had Ray retry for minutes, printing its log."""

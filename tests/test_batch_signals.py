@@ -180,6 +180,7 @@ def test_a_signal_at_any_moment_ends_the_batch_cleanly_and_the_rerun_finishes(tm
     rerun_finishes(in_dir, out, names, "--jobs", jobs)
 
 
+@pytest.mark.slow
 @needs_render
 def test_ctrl_c_as_the_first_clips_start_exits_130_and_leaves_nothing(tmp_path):
     """The quick one of the cases above (no rerun): Ctrl-C once two workers hold a clip each."""

@@ -71,6 +71,7 @@ def test_too_few_detections_or_a_wild_estimate_fall_back_to_level_with_a_note():
     assert "up_note" in lying.as_dict() and lying.as_dict()["up_source"] == "level"
 
 
+@pytest.mark.slow
 def test_run_records_the_up_direction_it_was_given_and_refuses_two_at_once(tmp_path):
     import json
     from pathlib import Path

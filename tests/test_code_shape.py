@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 PACKAGE = Path(__file__).resolve().parents[1] / "vidforecast"
 MAX_FUNCTION_LINES = 60
 ROOT_MODULES = {"__init__", "__main__"}  # everything else lives in a stage's folder
@@ -146,6 +148,7 @@ def _modules_loaded_by_run(tmp_path: Path, sample_video: Path, args: list[str]) 
     return result["modules"]
 
 
+@pytest.mark.slow
 def test_run_imports_no_training_evaluation_or_synthetic(tmp_path):
     sample = PACKAGE.parent / "samples" / "walk_turn.mp4"
     args = ["run", str(sample), "--no-video", "--json", str(tmp_path / "f.json"), "--quiet"]

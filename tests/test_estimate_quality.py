@@ -59,6 +59,7 @@ def _matches(mocap_dir: Path) -> tuple[dict, list[float], list[float]]:
     return hits, rel, depth
 
 
+@pytest.mark.slow
 def test_both_people_of_the_sample_are_estimated_with_stable_ids(sample_estimate):
     mocap_dir, summary = sample_estimate
     gt = np.load(ROOT / "samples" / "walk_turn" / "ground_truth.npz")

@@ -102,6 +102,7 @@ def test_keep_forecasts_renumbers_the_rows_the_frames_refer_to():
     assert same is p and notes == []
 
 
+@pytest.mark.slow
 def test_the_sample_with_a_gap_bridged_by_the_tracker_exports_no_made_up_forecast(tmp_path):
     """The issue's reproduction: frames 150-173 of the sample lose their FrankMocap files."""
     shutil.copy(SAMPLES / "walk_turn.mp4", tmp_path / "walk_turn.mp4")
@@ -185,6 +186,7 @@ HOSTILE = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mutate, said", HOSTILE.values(), ids=HOSTILE.keys())
 def test_values_no_run_writes_are_one_sentence_for_score_and_export_in_bounded_time(tmp_path, mutate, said):
     from test_bvh_export import _write_json
@@ -201,6 +203,7 @@ def test_values_no_run_writes_are_one_sentence_for_score_and_export_in_bounded_t
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.json"]
 
 
+@pytest.mark.slow
 def test_json_nested_past_the_parsers_depth_is_one_sentence(tmp_path):
     src = tmp_path / "deep.json"
     src.write_text('{"schema_version": "2.0", "video": ' + "[" * 100_000 + "]" * 100_000 + "}")

@@ -172,6 +172,7 @@ def test_the_metadata_holds_the_cards_essentials(shipped):
     assert inp.name == "observed" and inp.shape == ["batch", 10, 75] and inp.type == "tensor(float)"
 
 
+@pytest.mark.slow
 @needs_ort
 def test_run_with_the_onnx_backend_matches_the_torch_run(tmp_path, monkeypatch, sample_run):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))

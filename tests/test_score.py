@@ -238,6 +238,7 @@ def test_forecasts_are_split_into_people_standing_still_and_moving(tmp_path):
     assert still["by_motion"]["still"]["forecasts"] == 51 and still["by_motion"]["moving"]["forecasts"] == 0
 
 
+@pytest.mark.slow
 def test_a_run_scored_against_itself_as_truth_scores_the_same_and_people_are_matched(
     sample_json, sample_score, tmp_path
 ):
@@ -255,6 +256,7 @@ def test_a_run_scored_against_itself_as_truth_scores_the_same_and_people_are_mat
     assert score_file(sample_json, truth=other)["unmatched_persons"] == [0]
 
 
+@pytest.mark.slow
 def test_the_runs_own_forecaster_is_named_in_the_tables(sample_json, sample_score, tmp_path):
     """A `run --model simlpe` JSON is scored as siMLPe's (the result's entries keep the "2CH-TR" key),
     and a run that held still people still says so (its still group's forecasts are not the model's)."""
@@ -285,6 +287,7 @@ main()
 """
 
 
+@pytest.mark.slow
 def test_score_and_export_read_a_long_clips_json_in_a_few_times_its_size(sample_json, tmp_path):
     """As Python lists and floats a forecast JSON took 9-11 times its size; read into arrays, it takes about
     its size (the text) and as much again (the arrays). Run under what is mapped after the imports plus 5x."""

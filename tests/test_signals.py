@@ -38,6 +38,7 @@ def _start_render(tmp_path: Path, *extra: str) -> subprocess.Popen:
     return proc
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not GL_OK, reason=f"offscreen OpenGL (OSMesa) is not available: {GL_REASON}")
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
 def test_a_signal_mid_render_removes_the_temporary_file_and_keeps_the_old_output(tmp_path, sig):
@@ -53,6 +54,7 @@ def test_a_signal_mid_render_removes_the_temporary_file_and_keeps_the_old_output
     assert out.read_bytes() == b"the previous run's video"
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not GL_OK, reason=f"offscreen OpenGL (OSMesa) is not available: {GL_REASON}")
 def test_a_rerun_removes_what_a_killed_run_left_and_nothing_of_anyone_elses(tmp_path):
     """kill -9 cannot be caught: its temporary files and lock files stay until the next run of the same
@@ -76,6 +78,7 @@ def test_a_rerun_removes_what_a_killed_run_left_and_nothing_of_anyone_elses(tmp_
     assert sorted(p.name for p in tmp_path.iterdir()) == [".annotated.mp4.notes", "annotated.mp4", "forecasts.json"]
 
 
+@pytest.mark.slow
 def test_a_write_that_runs_out_of_room_is_one_sentence_and_leaves_nothing(tmp_path):
     """A full disk, as a file-size limit: the JSON cannot be written past 1 MB (EFBIG)."""
     js = tmp_path / "forecasts.json"
@@ -97,6 +100,7 @@ def test_a_write_that_runs_out_of_room_is_one_sentence_and_leaves_nothing(tmp_pa
     assert js.read_text() == "the previous run's JSON"
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not GL_OK, reason=f"offscreen OpenGL (OSMesa) is not available: {GL_REASON}")
 def test_running_out_of_memory_is_one_sentence_and_leaves_nothing(tmp_path):
     """Under ``ulimit -v 2000000`` a run with video ended in a 312-line traceback."""

@@ -167,6 +167,7 @@ def test_evaluate_h36m_protocol_with_a_peer(tiny_subject: Path, tmp_path: Path):
     assert r.exit_code == 1 and "P=75" in r.output, r.output
 
 
+@pytest.mark.slow
 def test_run_model_simlpe_uses_the_peer_and_names_it_in_the_json(tmp_path: Path, monkeypatch):
     """`run --model simlpe` forecasts with the peer's weights and the JSON says which model made them."""
     from vidforecast.forecast import weights as weights_module

@@ -144,6 +144,7 @@ def test_everyone_moving_is_returned_as_it_is_and_a_bad_gate_is_refused():
         StillGate(3.0, 2.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("online", [False, True], ids=["offline", "online"])
 def test_run_holds_only_the_still_forecasts_and_the_json_says_how(tmp_path, online):
     """The sample, its people standing still for 2 s in the middle (frame 60's detections repeated),

@@ -116,6 +116,7 @@ def test_run_online_writes_the_schema_and_scores_near_offline(tmp_path):
         assert online[key]["median"][-1] < 1.25 * offline[key]["median"][-1], key
 
 
+@pytest.mark.slow
 def test_stream_prints_one_json_line_per_forecast():
     out = subprocess.run(
         [sys.executable, "-m", "vidforecast.cli.app", "stream", str(SAMPLE), "--person", "1"],
@@ -137,6 +138,7 @@ def _stream_lines(*args: str) -> list[str]:
     return subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT).stdout.splitlines()
 
 
+@pytest.mark.slow
 def test_stream_takes_the_camera_up_as_run_does():
     """--up 0,-1,0 (world up is the camera's -y) is a level camera, as --level is; ignored, the up
     would be learnt from the people, whose bodies are not exactly upright."""
@@ -144,6 +146,7 @@ def test_stream_takes_the_camera_up_as_run_does():
     assert _stream_lines("--up", "0,-1,0") == level and _stream_lines() != level
 
 
+@pytest.mark.slow
 def test_stream_notes_a_person_it_never_saw_as_run_does():
     cmd = [sys.executable, "-m", "vidforecast.cli.app", "stream", str(SAMPLE), "--person", "99", "--no-hold-still"]
     done = subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT)
@@ -157,6 +160,7 @@ def _no_estimator() -> str | None:
     return estimator_problem()
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(_no_estimator() is not None, reason=f"the CPU estimator cannot run: {_no_estimator()}")
 def test_stream_live_estimates_each_frame_and_forecasts_what_the_estimates_folder_gives(tmp_path):
     """--live: each frame estimated as it is read, nothing written; the same lines as `stream` over
@@ -182,6 +186,7 @@ def test_stream_live_estimates_each_frame_and_forecasts_what_the_estimates_folde
     assert "estimates each frame as it is read; give --mocap or --live." in " ".join(done.stderr.split())
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(_no_estimator() is not None, reason=f"the CPU estimator cannot run: {_no_estimator()}")
 def test_stream_live_pushes_the_frames_that_do_not_decode_and_says_when_nobody_was_found(tmp_path, monkeypatch):
     """A review's findings: frames probed but not decoded are pushed empty, as a folder's missing
@@ -215,6 +220,7 @@ def test_stream_live_pushes_the_frames_that_do_not_decode_and_says_when_nobody_w
     assert lines == [] and f"nobody was found in {blank}" in " ".join(err.split())
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(_no_estimator() is not None, reason=f"the CPU estimator cannot run: {_no_estimator()}")
 def test_bench_times_stream_live_frame_by_frame():
     from rich.console import Console

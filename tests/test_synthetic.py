@@ -254,6 +254,7 @@ def test_bbox_covers_the_projected_joints(tmp_path):
 # the video
 
 
+@pytest.mark.slow
 @needs_gl
 def test_short_generated_clip(tmp_path):
     from vidforecast.core.video import probe, read_frames

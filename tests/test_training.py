@@ -20,6 +20,7 @@ def generated_windows(n_frames=3000, seed=0) -> WindowSet:
     return WindowSet(motion.astype(np.float32), np.arange(n_frames - 35), 35, ["generated"])
 
 
+@pytest.mark.slow
 def test_a_few_training_steps_lower_the_loss(one_thread, tmp_path):
     cfg = TrainConfig(
         model="tiny", steps=60, batch=32, warmup=5, lr=3e-3, checkpoint_every=30, threads=1, occlusion_share=0.0
@@ -64,6 +65,7 @@ def test_mirroring_twice_is_the_identity():
     assert np.array_equal(twice, x)
 
 
+@pytest.mark.slow
 def test_h36m_expmap_task_trains_on_raw_99_values(one_thread):
     from vidforecast.training.data import windows_from_clips
 
@@ -121,6 +123,7 @@ def test_model_recovery_keeps_seen_values_and_fills_missing_ones():
     assert torch.isfinite(out).all() and not torch.equal(out[missing], obs[missing])
 
 
+@pytest.mark.slow
 def test_training_with_recovered_occlusions_runs_and_learns(one_thread):
     cfg = TrainConfig(
         model="tiny", steps=40, batch=32, warmup=5, lr=3e-3, threads=1, occlusion_share=1.0, recovered_share=0.5

@@ -107,14 +107,23 @@ def score(
         help="Score against another run's observations of the same clip (e.g. an offline run's, for an --online "
         "one: both then face the same targets); people are matched by where they were.",
     ),
+    gt: Path | None = typer.Option(
+        None,
+        "--gt",
+        help="Score each forecast pelvis against MOTChallenge ground-truth boxes (gt.txt) instead: where each "
+        "person really was.",
+    ),
 ) -> None:
     """Score a run's forecasts against what the same run observed later, beside zero-velocity, damped
-    constant velocity and the least-squares line (no ground truth needed)."""
+    constant velocity and the least-squares line (no ground truth needed), or against ground truth."""
+    from vidforecast.evaluation.ground_truth import print_truth_tables, score_against_boxes
     from vidforecast.evaluation.score import print_score_tables, score_file
 
     try:
-        result = score_file(forecasts, truth)
-        print_score_tables(result, tables_console())
+        if gt is not None and truth is not None:
+            raise InputError(None, "give --truth (another run) or --gt (ground-truth boxes), not both")
+        result = score_against_boxes(forecasts, gt) if gt is not None else score_file(forecasts, truth)
+        (print_truth_tables if gt is not None else print_score_tables)(result, tables_console())
         if json_out:
             write_json_atomic(json_out, result)
     except InputError as err:

@@ -46,6 +46,7 @@ class RunForecasts:
     persons: list[PersonRun]
     # the JSON's model name (siMLPe for `run --model simlpe`), "+ still gate" where still people were held
     forecaster: str = "2CH-TR"
+    video_fps: float | None = None  # the video's frame rate (frames are video frames, grid steps 25 fps)
 
 
 def _check_version_and_schema(path: Path, doc: dict) -> None:
@@ -105,7 +106,8 @@ def load_run(path: Path) -> RunForecasts:
     name = str(doc["model"].get("name", "2CH-TR"))
     if doc["model"].get("hold_still"):  # the forecasts of people who stood still are held, not the model's
         name += " + still gate"
-    return RunForecasts(str(path), float(doc["forecast_fps"]), persons, name)
+    video_fps = float(doc["video"]["fps"]) if isinstance(doc.get("video"), dict) and "fps" in doc["video"] else None
+    return RunForecasts(str(path), float(doc["forecast_fps"]), persons, name, video_fps)
 
 
 MATCH_MIN_STEPS = 10  # grid steps two runs must share to call two of their people one

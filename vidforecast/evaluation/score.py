@@ -67,7 +67,7 @@ def _baseline(fn: Callable[[torch.Tensor, int], torch.Tensor], observed: np.ndar
     return out.numpy().reshape(k, n_future, j, d)
 
 
-def _forecasts(p: PersonRun) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def model_forecasts(p: PersonRun) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Each model's (K, 25, 24, 3) metres and (K, 25, 24, 2) pixels forecasts of the person's windows."""
     n_future = p.forecast_m.shape[1]
     return {
@@ -130,7 +130,7 @@ def person_samples(
     """model -> measure -> per horizon, the errors of every forecast (of those ``keep`` selects)
     with a seen target there; the targets are ``truth``'s observations when given."""
     rows, obs_m, obs_px, obs_filled = _targets(truth or p)
-    models = _forecasts(p)
+    models = model_forecasts(p)
     out: dict[str, dict[str, list[np.ndarray]]] = {m: {k: [] for k in MEASURES} for m in models}
     for h in HORIZONS_S:
         ahead = int(round(h * fps))
