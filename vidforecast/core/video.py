@@ -211,6 +211,19 @@ def read_frames(path: str | Path) -> Iterator[np.ndarray]:
             yield frame
 
 
+def sample_frames(path: str | Path, n: int, n_frames: int) -> list[np.ndarray]:
+    """Up to ``n`` frames spread evenly over the first ``n_frames`` of a video (first and last
+    included), each BGR uint8; a frame that cannot be sought to is left out."""
+    out: list[np.ndarray] = []
+    with _capture(Path(path)) as cap:
+        for f in np.unique(np.linspace(0, max(0, n_frames - 1), max(1, n)).round().astype(int)).tolist():
+            cap.set(cv2.CAP_PROP_POS_FRAMES, f)
+            ok, frame = cap.read()
+            if ok:
+                out.append(cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR) if frame.ndim == 2 else frame)
+    return out
+
+
 @functools.lru_cache(maxsize=1)
 def _ffmpeg_exe() -> str | None:
     """Path of imageio-ffmpeg's ffmpeg binary, else None (the reason goes to the log)."""

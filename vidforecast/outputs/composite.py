@@ -91,18 +91,38 @@ def composite(frame_bgr: np.ndarray, overlay: np.ndarray | OverlayCrop) -> np.nd
     return out
 
 
+LABEL_BOX_BGR: BGR = (20, 20, 20)
+LABEL_BOX_ALPHA = 0.8  # the box under an id label: dark enough for every track colour, the video still seen through
+
+
+def label_box(
+    frame_shape: tuple[int, ...], text: str, centre_px: tuple[float, float]
+) -> tuple[tuple[int, int], tuple[int, int, int, int], float, int]:
+    """Where :func:`draw_label` writes ``text`` in a frame of ``frame_shape``: the text's origin (its
+    baseline's left end), its backing box (x0, y0, x1, y1, inclusive), cv2's font scale and thickness."""
+    h, w = frame_shape[:2]
+    font, scale = cv2.FONT_HERSHEY_SIMPLEX, max(0.45, h / 900)
+    thick = max(2, int(round(scale * 2)))  # 1-px strokes lose their colour to the video's chroma subsampling
+    (tw, th), base = cv2.getTextSize(text, font, scale, thick)
+    pad = max(2, int(round(th * 0.35)))
+    x = int(np.clip(centre_px[0] - tw / 2, pad + 1, max(pad + 1, w - tw - pad - 2)))
+    y = int(np.clip(centre_px[1] + th / 2, th + pad + 1, h - base - pad - 2))
+    box = (x - pad, y - th - pad, x + tw + pad, y + base + pad // 2)
+    return (x, y), box, scale, thick
+
+
 def draw_label(
     frame_bgr: np.ndarray, text: str, centre_px: tuple[float, float], colour_bgr: BGR = (255, 255, 255)
 ) -> None:
-    """Write ``text`` in ``colour_bgr`` (a track's, :func:`track_colour_bgr`) with a dark outline, centred
-    on a pixel, in place; kept inside the frame, skipped if the pixel is not finite."""
+    """Write ``text`` in ``colour_bgr`` (a track's, :func:`track_colour_bgr`) on a dark box, centred on a
+    pixel, in place; kept inside the frame, skipped if the pixel is not finite.
+
+    Why a box and not an outline alone: a 1-px dark outline round thin text is lost on what is dark
+    already (hair, a dark coat), where magenta or blue text then reads as a smudge; on the box every
+    track colour has the same dark ground, whatever is behind it."""
     if not np.all(np.isfinite(centre_px)):
         return
-    h, w = frame_bgr.shape[:2]
-    font, scale = cv2.FONT_HERSHEY_SIMPLEX, max(0.45, h / 900)
-    thick = max(1, int(round(scale * 2)))
-    (tw, th), _ = cv2.getTextSize(text, font, scale, thick)
-    x = int(np.clip(centre_px[0] - tw / 2, 2, max(2, w - tw - 2)))
-    y = int(np.clip(centre_px[1] + th / 2, th + 2, h - 3))
-    cv2.putText(frame_bgr, text, (x, y), font, scale, (20, 20, 20), thick + 2, cv2.LINE_AA)
-    cv2.putText(frame_bgr, text, (x, y), font, scale, colour_bgr, thick, cv2.LINE_AA)
+    (x, y), (x0, y0, x1, y1), scale, thick = label_box(frame_bgr.shape, text, centre_px)
+    roi = frame_bgr[max(0, y0) : y1 + 1, max(0, x0) : x1 + 1]
+    roi[:] = cv2.addWeighted(roi, 1.0 - LABEL_BOX_ALPHA, np.full_like(roi, LABEL_BOX_BGR), LABEL_BOX_ALPHA, 0.0)
+    cv2.putText(frame_bgr, text, (x, y), cv2.FONT_HERSHEY_SIMPLEX, scale, colour_bgr, thick, cv2.LINE_AA)

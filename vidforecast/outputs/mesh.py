@@ -60,32 +60,37 @@ def _unit_cylinder(sections: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _joint_spheres(
-    joints: np.ndarray, n_joints: int, style: SkeletonStyle
+    joints: np.ndarray, n_joints: int, style: SkeletonStyle, scale: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Positions, normals, faces and owners of the spheres at the finite joints of (S, J, 3) skeletons."""
+    """Positions, normals, faces and owners of the spheres at the finite joints of (S, J, 3) skeletons,
+    skeleton s's radius ``scale[s]`` times the style's."""
     sv, sf = _unit_sphere(style.sphere_subdivisions)
     centres = joints.reshape(-1, 3)
     ok = np.isfinite(centres).all(axis=1)
     centres = centres[ok]
-    owner = np.repeat(np.repeat(np.arange(joints.shape[0]), n_joints)[ok], len(sv))
-    pos = (centres[:, None, :] + style.joint_radius_m * sv[None]).reshape(-1, 3)
+    skel = np.repeat(np.arange(joints.shape[0]), n_joints)[ok]
+    owner = np.repeat(skel, len(sv))
+    radius = (style.joint_radius_m * scale[skel])[:, None, None]
+    pos = (centres[:, None, :] + radius * sv[None]).reshape(-1, 3)
     nrm = np.broadcast_to(sv[None], (len(centres),) + sv.shape).reshape(-1, 3)
     faces = (sf[None] + (np.arange(len(centres)) * len(sv))[:, None, None]).reshape(-1, 3)
     return pos, nrm, faces, owner
 
 
 def _bone_tubes(
-    joints: np.ndarray, parents: np.ndarray, style: SkeletonStyle, first_vertex: int
+    joints: np.ndarray, parents: np.ndarray, style: SkeletonStyle, first_vertex: int, scale: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Positions, normals, faces (numbered from ``first_vertex``) and owners of the cylinders along
-    the bones of (S, J, 3) skeletons whose two ends are finite and apart."""
+    the bones of (S, J, 3) skeletons whose two ends are finite and apart, skeleton s's radius
+    ``scale[s]`` times the style's."""
     cv, cn, cf = _unit_cylinder(style.cylinder_sections)
     child = np.flatnonzero(parents >= 0)
     a = joints[:, parents[child]].reshape(-1, 3)
     d = joints[:, child].reshape(-1, 3) - a
     length = np.linalg.norm(d, axis=1)
     keep = np.isfinite(d).all(axis=1) & (length > 1e-9)
-    owner = np.repeat(np.repeat(np.arange(joints.shape[0]), len(child))[keep], len(cv))
+    skel = np.repeat(np.arange(joints.shape[0]), len(child))[keep]
+    owner = np.repeat(skel, len(cv))
     a, d, length = a[keep], d[keep], length[keep]
     u = d / length[:, None]
     # any vector not parallel to the bone, then an orthonormal frame (e1, e2, u)
@@ -94,19 +99,20 @@ def _bone_tubes(
     e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
     e2 = np.cross(u, e1)
     rot = np.stack([e1, e2, u], axis=2)  # (B, 3, 3): columns are the tube's x, y, z axes
-    r = style.bone_radius_m
-    scale = np.stack([np.full_like(length, r), np.full_like(length, r), length], axis=1)
+    r = style.bone_radius_m * scale[skel]
+    size = np.stack([r, r, length], axis=1)
     rot_t = rot.transpose(0, 2, 1)  # row vectors: v @ R^T (matmul is ~5x faster than einsum here)
-    pos = (a[:, None, :] + (cv[None] * scale[:, None, :]) @ rot_t).reshape(-1, 3)
+    pos = (a[:, None, :] + (cv[None] * size[:, None, :]) @ rot_t).reshape(-1, 3)
     nrm = (cn[None] @ rot_t).reshape(-1, 3)
     faces = (cf[None] + (first_vertex + np.arange(len(a)) * len(cv))[:, None, None]).reshape(-1, 3)
     return pos, nrm, faces, owner
 
 
 def skeleton_geometry(
-    joints: np.ndarray, parents: np.ndarray, style: SkeletonStyle
+    joints: np.ndarray, parents: np.ndarray, style: SkeletonStyle, scale: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Spheres at joints and cylinders along bones for (S, J, 3) skeletons, as one mesh.
+    """Spheres at joints and cylinders along bones for (S, J, 3) skeletons, as one mesh; ``scale``
+    (S,): each skeleton's radii as a multiple of the style's (default 1).
 
     Returns positions (V, 3) and unit normals (V, 3) float32 in the input's frame, faces
     (F, 3) uint32, and owner (V,) int64: the skeleton each vertex belongs to. Joints that are
@@ -114,8 +120,9 @@ def skeleton_geometry(
     """
     parents = np.asarray(parents)
     joints = np.asarray(joints, dtype=np.float64).reshape(-1, len(parents), 3)
-    sph_pos, sph_nrm, sph_faces, sph_owner = _joint_spheres(joints, len(parents), style)
-    cyl_pos, cyl_nrm, cyl_faces, bone_owner = _bone_tubes(joints, parents, style, len(sph_pos))
+    scale = np.ones(len(joints)) if scale is None else np.asarray(scale, dtype=np.float64).reshape(len(joints))
+    sph_pos, sph_nrm, sph_faces, sph_owner = _joint_spheres(joints, len(parents), style, scale)
+    cyl_pos, cyl_nrm, cyl_faces, bone_owner = _bone_tubes(joints, parents, style, len(sph_pos), scale)
     positions = np.concatenate([sph_pos, cyl_pos]).astype(np.float32)
     normals = np.concatenate([sph_nrm, cyl_nrm]).astype(np.float32)
     faces = np.concatenate([sph_faces, cyl_faces]).astype(np.uint32)

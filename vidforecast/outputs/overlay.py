@@ -23,7 +23,7 @@ from vidforecast.core import skeleton as smpl
 from vidforecast.core.errors import InputError
 from vidforecast.geometry.camera import Intrinsics, project
 from vidforecast.outputs.composite import composite, draw_label, track_colour_bgr
-from vidforecast.outputs.render import RGBA, SkeletonRenderer, renderer_available
+from vidforecast.outputs.render import RGBA, Skeleton, SkeletonRenderer, renderer_available
 
 if TYPE_CHECKING:  # types only: this module draws, it loads no model
     from rich.progress import Progress
@@ -37,6 +37,13 @@ OBSERVED_RGBA: RGBA = (0.90, 0.08, 0.08, 1.0)
 # forecast skeletons: light green at the first shown future step -> dark green at the last (1 s)
 FORECAST_LIGHT_RGBA: RGBA = (0.55, 1.00, 0.45, 1.0)
 FORECAST_DARK_RGBA: RGBA = (0.00, 0.42, 0.05, 1.0)
+# Where a forecast lies on the observed skeleton (a person standing still: the forecast is the last
+# frame seen, held), the green would be hidden inside the red. So the forecast is drawn in front: each
+# forecast skeleton is moved this much toward the camera along its joints' rays (the same pixels,
+# nearer), and thinner than the observed, which shows round it as a red rim: a still person reads
+# as a green skeleton edged in red, "seen here, will stay here".
+FORECAST_NEARER_M = 0.15
+OBSERVED_RADIUS_SCALE, FORECAST_RADIUS_SCALE = 1.0, 0.75
 HEAD_JOINT = smpl.JOINT_NAMES.index("head")
 LABEL_ABOVE_HEAD_M = np.array([0.0, -0.25, 0.0])  # camera y is down: 25 cm above the head joint
 N_OBSERVED, N_FUTURE = 10, 25  # the forecasts' window (the schema's); observed falls back to it with no person
@@ -80,6 +87,15 @@ class DrawnSteps:
         return cls(observed, future, forecast_colours(len(future)))
 
 
+def nearer(joints_m: np.ndarray, by_m: float) -> np.ndarray:
+    """(..., 3) camera-frame points moved ``by_m`` toward the camera along their rays (at most halfway
+    there): they project to the same pixels and are drawn in front of what was at their depth."""
+    p = np.asarray(joints_m, dtype=np.float64)
+    dist = np.linalg.norm(p, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return p * np.clip(1.0 - by_m / dist, 0.5, 1.0)
+
+
 def _observed_joints(p: PersonForecasts, rows: list[int]) -> np.ndarray:
     """(forecasts, len(rows), 24, 3) camera-frame joints of the observed frames drawn, all at once."""
     n = len(p.observed_pose_aa)
@@ -110,12 +126,14 @@ class FrameDrawer:
         ]
         self.observed = [_observed_joints(p, self.steps.observed) for p in self.persons]
 
-    def _skeletons(self, shown: list[tuple[int, int]]) -> list[tuple[np.ndarray, RGBA]]:
-        """Each shown (person, forecast row)'s observed skeletons in red, then its forecast in greens."""
-        skeletons: list[tuple[np.ndarray, RGBA]] = []
+    def _skeletons(self, shown: list[tuple[int, int]]) -> list[Skeleton]:
+        """Each shown (person, forecast row)'s observed skeletons in red, then its forecast in greens,
+        thinner and in front (:data:`FORECAST_NEARER_M`)."""
+        skeletons: list[Skeleton] = []
         for i, k in shown:
-            skeletons += [(j, OBSERVED_RGBA) for j in self.observed[i][k]]
-            skeletons += [(self.persons[i].joints_m[k, r], c) for r, c in zip(self.steps.future, self.steps.colours)]
+            skeletons += [(j, OBSERVED_RGBA, OBSERVED_RADIUS_SCALE) for j in self.observed[i][k]]
+            future = nearer(self.persons[i].joints_m[k, self.steps.future], FORECAST_NEARER_M)
+            skeletons += [(j, c, FORECAST_RADIUS_SCALE) for j, c in zip(future, self.steps.colours)]
         return skeletons
 
     def draw(self, f: int, frame: np.ndarray, renderer: SkeletonRenderer) -> np.ndarray:
@@ -140,22 +158,36 @@ class FrameDrawer:
 
 
 def map_inset(
-    persons: list[PersonForecasts], info: VideoInfo, intr: Intrinsics, up_camera: np.ndarray | None
+    persons: list[PersonForecasts],
+    info: VideoInfo,
+    intr: Intrinsics,
+    up_camera: np.ndarray | None,
+    frames: list[np.ndarray] | None = None,
 ) -> MapInset | None:
     """The top-down map for ``persons`` (the renderer's layout), None where the frame has no room or
-    there is nobody to show.
+    there is nobody to show; in the corner with the least going on (the people, and the image detail of
+    ``frames`` sampled from the video: :mod:`vidforecast.outputs.inset_place`).
 
     Its ground is the world of ``up_camera`` (world up in camera axes: the one the forecasts were made
     in); without one, the up direction the people's own observed poses give, as ``run`` estimates it.
     """
     from vidforecast.geometry.camera_up import estimate_up, rotation_from_up
+    from vidforecast.outputs.inset_place import image_detail
     from vidforecast.outputs.topdown_map import build_inset
 
     if not persons:
         return None
     if up_camera is None:
         up_camera = estimate_up([np.asarray(p.observed_pose_aa)[:, -1] for p in persons]).up_camera
-    return build_inset(persons, info.width, info.height, intr.fx, intr.cx, rotation_from_up(up_camera))
+    detail = image_detail(frames or [])
+    return build_inset(persons, info.width, info.height, intr.fx, intr.cx, rotation_from_up(up_camera), detail)
+
+
+def map_note(persons: list[PersonForecasts], info: VideoInfo) -> str | None:
+    """What ``run`` says when it draws no map though asked to: the frame is too small for one."""
+    from vidforecast.outputs.inset_place import no_room_note
+
+    return no_room_note(info.width, info.height) if persons else None
 
 
 def render_video(
@@ -172,11 +204,14 @@ def render_video(
 ) -> None:
     """Write ``out``: every frame of ``video`` with the forecasts shown at it drawn over it, and the
     top-down map where ``draw_map`` and the frame has room (:func:`map_inset`)."""
-    from vidforecast.core.video import VideoWriter, read_frames
+    from vidforecast.core.video import VideoWriter, read_frames, sample_frames
+    from vidforecast.outputs.inset_place import DETAIL_FRAMES
     from vidforecast.outputs.overlap import WriteBehind, read_ahead
 
     n_observed = persons[0].observed_pose_aa.shape[1] if persons else N_OBSERVED
-    inset = map_inset(persons, info, intr, up_camera) if draw_map else None
+    inset = None
+    if draw_map and persons and map_note(persons, info) is None:
+        inset = map_inset(persons, info, intr, up_camera, sample_frames(video, DETAIL_FRAMES, info.n_frames))
     drawer = FrameDrawer(persons, DrawnSteps.every(every, n_observed), intr, show_ids, inset)
     task = progress.add_task("render", total=info.n_frames) if progress else None
     with (

@@ -36,6 +36,9 @@ from vidforecast.outputs.mesh import SkeletonStyle, shade, skeleton_geometry
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 
 RGBA = tuple[float, float, float, float]
+# a skeleton to draw: (J, 3) joints and its colour, optionally its radii as a multiple of the style's
+Skeleton = tuple[np.ndarray, RGBA] | tuple[np.ndarray, RGBA, float]
+MAX_RADIUS_SCALE = 10.0
 
 # OpenCV camera axes -> OpenGL camera axes (a rotation: triangle winding is kept)
 CV_TO_GL = np.array([1.0, -1.0, -1.0])
@@ -141,15 +144,16 @@ class SkeletonRenderer:
         self._material = pyrender.MetallicRoughnessMaterial(baseColorFactor=(1.0, 1.0, 1.0, 1.0), alphaMode="OPAQUE")
         self._mesh_node = None
 
-    def render(self, skeletons: list[tuple[np.ndarray, RGBA]]) -> np.ndarray:
-        """Draw skeletons, each ``(joints (J, 3) camera frame OpenCV axes metres, RGBA in 0..1)``.
+    def render(self, skeletons: list[Skeleton]) -> np.ndarray:
+        """Draw skeletons, each ``(joints (J, 3) camera frame OpenCV axes metres, RGBA in 0..1)``, or
+        with a third item: the skeleton's joint and bone radii as a multiple of the style's.
 
         Returns RGBA uint8 (H, W, 4), alpha 0 where nothing was drawn. Nearer skeletons hide
         farther ones (a colour's alpha is its opacity in the overlay, not blending between skeletons).
         """
         return self.render_crop(skeletons).full(int(self.camera.width), int(self.camera.height))
 
-    def render_crop(self, skeletons: list[tuple[np.ndarray, RGBA]]) -> OverlayCrop:
+    def render_crop(self, skeletons: list[Skeleton]) -> OverlayCrop:
         """As :meth:`render`, but only the rectangle the skeletons can cover is cleared, drawn
         and read back (a scissor box from their projected joints): at 720p two people fill a
         fraction of the frame, and clearing and reading back the rest cost as much as drawing."""
@@ -163,8 +167,13 @@ class SkeletonRenderer:
             return empty
         joints = np.empty((len(skeletons), len(self.parents), 3))
         colours = np.empty((len(skeletons), 4))
-        for i, (j, rgba) in enumerate(skeletons):
+        scale = np.ones(len(skeletons))
+        for i, (j, rgba, *size) in enumerate(skeletons):
             j = np.asarray(j, dtype=np.float64)
+            if size:
+                scale[i] = float(size[0])
+                if not 0.0 < scale[i] <= MAX_RADIUS_SCALE:
+                    raise ValueError(f"a radius scale must be above 0 and at most {MAX_RADIUS_SCALE}, got {size[0]}")
             if j.shape != (len(self.parents), 3):
                 raise ValueError(f"joints must be ({len(self.parents)}, 3), got {j.shape}")
             c = np.asarray(rgba, dtype=np.float64)
@@ -173,8 +182,8 @@ class SkeletonRenderer:
             joints[i], colours[i] = j, c
         # nothing behind or too close to the camera: it would be clipped or blow up
         joints[joints[..., 2] < Z_NEAR_M] = np.nan
-        pos, nrm, faces, owner = skeleton_geometry(joints, self.parents, self.style)
-        box = self._pixel_box(joints)
+        pos, nrm, faces, owner = skeleton_geometry(joints, self.parents, self.style, scale)
+        box = self._pixel_box(joints, float(scale.max()))
         if len(faces) == 0 or box is None:
             return empty
         vcol = np.empty((len(pos), 4), np.float32)
@@ -186,10 +195,10 @@ class SkeletonRenderer:
         self._mesh_node = self._scene.add(self._pyrender.Mesh([prim]))
         return self._draw(*box)
 
-    def _pixel_box(self, joints: np.ndarray) -> tuple[int, int, int, int] | None:
+    def _pixel_box(self, joints: np.ndarray, scale: float = 1.0) -> tuple[int, int, int, int] | None:
         """(x0, y0, x1, y1), exclusive ends, of the pixels that (S, J, 3) camera-frame joints'
-        spheres can touch, clipped to the image; None if none is in view. Bones lie between
-        joints, so the joints' spheres bound them too."""
+        spheres (radii at most ``scale`` times the style's) can touch, clipped to the image; None if
+        none is in view. Bones lie between joints, so the joints' spheres bound them too."""
         c = self.camera
         p = joints.reshape(-1, 3)
         p = p[np.isfinite(p).all(axis=1)]
@@ -197,7 +206,7 @@ class SkeletonRenderer:
             return None
         z = p[:, 2]
         u, v = c.fx * p[:, 0] / z + c.cx, c.fy * p[:, 1] / z + c.cy
-        margin = max(c.fx, c.fy) * max(self.style.joint_radius_m, self.style.bone_radius_m) / z + 2.0
+        margin = max(c.fx, c.fy) * scale * max(self.style.joint_radius_m, self.style.bone_radius_m) / z + 2.0
         x0, x1 = int(np.floor(max(0.0, (u - margin).min()))), int(np.ceil(min(c.width, (u + margin).max())))
         y0, y1 = int(np.floor(max(0.0, (v - margin).min()))), int(np.ceil(min(c.height, (v + margin).max())))
         return (x0, y0, x1, y1) if x1 > x0 and y1 > y0 else None

@@ -27,6 +27,7 @@ import numpy as np
 
 from vidforecast.core import skeleton as smpl
 from vidforecast.outputs.composite import BGR, track_colour_bgr
+from vidforecast.outputs.inset_place import inset_rect
 
 if TYPE_CHECKING:
     from vidforecast.forecast.predict import PersonForecasts
@@ -35,11 +36,8 @@ FPS = 25.0  # the forecasts' grid
 PAST_STEPS = int(round(2.0 * FPS))  # the inset's path behind each person: 2 s
 HEAD_JOINT = smpl.JOINT_NAMES.index("head")
 DOT_EVERY = 5  # forecast points drawn every 5 grid steps: 0.2 s
-INSET_HEIGHT_OF_FRAME = 0.3
 INSET_ASPECTS = (0.8, 1.5)  # width / height: the ground's own shape, within these
-INSET_MAX_WIDTH_OF_FRAME = 0.4
 LABEL_ROOM_OF_HEIGHT = 0.08  # the id label above a head (overlay.LABEL_ABOVE_HEAD_M), in frame heights
-MIN_INSET_PX = 96  # smaller than this the map says nothing readable: it is left out
 INSET_ALPHA = 0.78  # the background's opacity over the video
 MARGIN_OF_HEIGHT = 0.06  # space kept free round the map's edges, in map heights
 ROOM = 1.12  # the ground shown beyond the people's farthest: their forecasts and labels
@@ -232,27 +230,6 @@ def draw_forecast(
 # --- the inset of `run` ------------------------------------------------------------------------
 
 
-def inset_rect(width: int, height: int, people_px: np.ndarray, aspect: float) -> tuple[int, int, int, int] | None:
-    """(x0, y0, w, h) of the inset in a ``width`` x ``height`` frame, None where there is no room: 30% of
-    the frame's height, ``aspect`` times as wide (at most 40% of the frame's width), in the corner (top
-    right, top left, bottom right, bottom left) that the people's pixels ``people_px`` (N, 2) fall in least."""
-    h = INSET_HEIGHT_OF_FRAME * height
-    w = min(aspect * h, INSET_MAX_WIDTH_OF_FRAME * width)
-    h = min(h, w / aspect)
-    w, h = int(round(w)), int(round(h))
-    if h < MIN_INSET_PX:
-        return None
-    m = max(4, int(round(0.02 * height)))
-    corners = [(width - w - m, m), (m, m), (width - w - m, height - h - m), (m, height - h - m)]
-    p = np.asarray(people_px, dtype=np.float64).reshape(-1, 2)
-
-    def covered(c: tuple[int, int]) -> int:
-        return int(np.sum((p[:, 0] >= c[0]) & (p[:, 0] < c[0] + w) & (p[:, 1] >= c[1]) & (p[:, 1] < c[1] + h)))
-
-    x0, y0 = min(corners, key=covered)  # min keeps the first of equals: top right
-    return x0, y0, w, h
-
-
 def observed_path(
     observed_time_s: np.ndarray, observed_translation_m: np.ndarray, r_cw: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -310,11 +287,33 @@ class MapInset:
             _position(roi, t.path_pts[b - 1], t.colour, t.label, thick + 1, scale)
 
 
+def people_boxes(persons: list[PersonForecasts], height: int) -> tuple[np.ndarray, int]:
+    """(N, 4) pixel boxes (x0, y0, x1, y1) round each forecast's person as drawn: the newest observed
+    frame's joints and the id label above the head; and the number of distinct grid times they are at."""
+    label = np.array([0.0, -LABEL_ROOM_OF_HEIGHT * height])
+    boxes, times = [np.empty((0, 4))], set()
+    for p in persons:
+        j = np.asarray(p.observed_joints_px, dtype=np.float64)[:, -1]  # (K, 24, 2)
+        pts = np.concatenate([j, j[:, HEAD_JOINT : HEAD_JOINT + 1] + label], axis=1)
+        half = np.array([LABEL_ROOM_OF_HEIGHT * height, 0.0])  # the label is wider than the head
+        boxes.append(np.concatenate([pts.min(axis=1) - half, pts.max(axis=1) + half], axis=1))
+        times.update(np.rint(np.asarray(p.time_s, dtype=np.float64) * FPS).astype(np.int64).tolist())
+    return np.concatenate(boxes), len(times)
+
+
 def build_inset(
-    persons: list[PersonForecasts], width: int, height: int, fx_px: float, cx_px: float, r_cw: np.ndarray
+    persons: list[PersonForecasts],
+    width: int,
+    height: int,
+    fx_px: float,
+    cx_px: float,
+    r_cw: np.ndarray,
+    detail: np.ndarray | None = None,
 ) -> MapInset | None:
     """The :class:`MapInset` for ``persons`` (``PersonForecasts``, in the frame order the overlay uses)
-    in a ``width`` x ``height`` video, or None where the frame has no room for one."""
+    in a ``width`` x ``height`` video, in the corner with the least going on (the people's boxes and
+    the video's image ``detail``: :mod:`vidforecast.outputs.inset_place`), or None where the frame has
+    no room for one."""
     paths = []
     for p in persons:
         steps, xz = observed_path(p.observed_time_s, p.observed_translation_m, r_cw)
@@ -322,13 +321,8 @@ def build_inset(
         paths.append((steps[ok], xz[ok]))
     all_xz = np.concatenate([xz for _, xz in paths]) if paths else np.empty((0, 2))
     depth, half = ground_extent_m(all_xz)
-    # the corner is chosen by where the people are drawn: their joints, and their id labels above the head
-    joints = [np.asarray(p.observed_joints_px)[:, -1] for p in persons]
-    label = np.array([0.0, -LABEL_ROOM_OF_HEIGHT * height])
-    people_px = np.concatenate(
-        [np.concatenate([j.reshape(-1, 2), j[:, HEAD_JOINT] + label]) for j in joints] or [np.empty((0, 2))]
-    )
-    rect = inset_rect(width, height, people_px, float(np.clip(2 * half / depth, *INSET_ASPECTS)))
+    boxes, n_times = people_boxes(persons, height)
+    rect = inset_rect(width, height, float(np.clip(2 * half / depth, *INSET_ASPECTS)), boxes, n_times, detail)
     if rect is None:
         return None
     x0, y0, w, h = rect

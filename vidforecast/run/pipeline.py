@@ -157,9 +157,10 @@ def _render(
     persons: list[PersonForecasts],
     up: CameraUp,
     console: Console,
-) -> None:
-    """The annotated video, with a progress bar unless ``quiet``; its map's ground is the run's ``up``."""
-    from vidforecast.outputs.overlay import render_video
+) -> list[str]:
+    """The annotated video, with a progress bar unless ``quiet``; its map's ground is the run's ``up``.
+    Returns the notes on it (no map where the frame is too small for one)."""
+    from vidforecast.outputs.overlay import map_note, render_video
 
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
     with Progress(*columns, console=console, transient=True, disable=opts.quiet) as progress:
@@ -175,6 +176,8 @@ def _render(
             opts.draw_map,
             up.up_camera,
         )
+    note = map_note(persons, info) if opts.draw_map else None
+    return [note] if note else []
 
 
 def _write_json(
@@ -261,6 +264,6 @@ def _run_checked(
                 _write_json(video, replace(opts, json_out=json_tmp), info, intr, (model, weights), persons, up)
         if opts.out_video is not None:
             with summary.stage("render"):
-                _render(video, opts, info, intr, persons, up, console)
+                summary.notes += _render(video, opts, info, intr, persons, up, console)
     summary.wall_s = time.perf_counter() - start
     return summary
