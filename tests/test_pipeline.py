@@ -98,9 +98,23 @@ def test_no_video_mode_and_thinned_json(clip, tmp_path):
     assert not list(tmp_path.glob("*.mp4"))
 
 
-def test_json_v2_stores_each_forecast_once_and_every_frame_refers_to_one(clip, tmp_path):
+def test_the_json_keeps_one_forecast_every_0_2_s_by_default(clip, tmp_path):
+    """Lean by default: every 5th distinct forecast (0.2 s of the grid), each entry whole."""
     js = tmp_path / "f.json"
     result = _run(clip / "walk.mp4", "--no-video", "--json", js, "--weights", clip / "tiny.safetensors")
+    assert result.exit_code == 0, result.output
+    doc = json.loads(js.read_text())
+    jsonschema.validate(doc, schema())
+    forecasts = doc["persons"][0]["forecasts"]
+    assert [f["id"] for f in forecasts] == list(range(9, 37, 5))
+    assert all(np.array(f["observed"]["joints_m"]).shape == (10, 24, 3) for f in forecasts)
+
+
+def test_json_v2_stores_each_forecast_once_and_every_frame_refers_to_one(clip, tmp_path):
+    js = tmp_path / "f.json"
+    result = _run(
+        clip / "walk.mp4", "--no-video", "--json", js, "--json-every", "1", "--weights", clip / "tiny.safetensors"
+    )
     assert result.exit_code == 0, result.output
     doc = json.loads(js.read_text())
     jsonschema.validate(doc, schema())  # every entry
@@ -213,6 +227,16 @@ def test_track_ids_are_written_above_the_head_unless_turned_off(clip, tmp_path):
     assert rows[-1] - rows[0] < 0.5 * a.shape[1] and rows[0] < a.shape[1] // 2  # a label band, in the upper part
     white = (a.min(axis=-1) > 200) & (b.min(axis=-1) < 200)
     assert white.any()
+
+
+@needs_render
+def test_a_frame_too_small_for_the_map_is_said_once(clip, tmp_path):
+    out = tmp_path / "small.mp4"
+    result = _run(clip / "walk.mp4", "--out", out, "--weights", clip / "tiny.safetensors")
+    assert result.exit_code == 0, result.output
+    assert " ".join(result.output.split()).count("no map: the frame is under 320 px high") == 1
+    quiet = _run(clip / "walk.mp4", "--out", tmp_path / "b.mp4", "--no-map", "--weights", clip / "tiny.safetensors")
+    assert quiet.exit_code == 0 and "no map" not in quiet.output
 
 
 SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"

@@ -33,7 +33,8 @@ def test_on_real_footage_moving_people_beat_holding_still_and_forecasts_start_wh
     res = {}
     for hold in (True, False):
         js = tmp_path / f"real_{hold}.json"
-        run_clip(REAL_CLIP, RunOptions(json_out=js, mocap_dir=tmp_path / "mocap", quiet=True, hold_still=hold))
+        opts = RunOptions(json_out=js, json_every=1, mocap_dir=tmp_path / "mocap", quiet=True, hold_still=hold)
+        run_clip(REAL_CLIP, opts)
         res[hold] = score_file(js)
     i04, i10 = (res[True]["horizons_s"].index(h) for h in (0.4, 1.0))
     models = res[True]["models"]

@@ -162,7 +162,7 @@ def test_the_scissor_box_cuts_nothing_off(renderer):
     crop = renderer.render_crop(skeletons)
     assert 0 < crop.rgba.shape[0] < 240 or 0 < crop.rgba.shape[1] < 320
     whole_box = render.SkeletonRenderer(CAMERA, PARENTS)
-    whole_box._pixel_box = lambda joints: (0, 0, 320, 240)
+    whole_box._pixel_box = lambda joints, scale=1.0: (0, 0, 320, 240)
     try:
         full = whole_box.render_crop(skeletons)
     finally:
@@ -182,3 +182,87 @@ def test_composite_of_a_crop_equals_composite_of_the_whole_overlay():
         assert np.array_equal(composite.composite(frame, crop), composite.composite(frame, crop.full(60, 40)))
     with pytest.raises(ValueError):
         composite.composite(frame, composite.OverlayCrop(50, 30, rgba))  # sticks out of the frame
+
+
+def test_a_skeleton_s_radius_scale_sizes_its_spheres_and_tubes():
+    style = mesh.SkeletonStyle(sphere_subdivisions=1, cylinder_sections=8)
+    two = np.stack([t_pose(), t_pose(x=1)])
+    pos, _, _, owner = mesh.skeleton_geometry(two, PARENTS, style, np.array([1.0, 0.5]))
+    n_sphere = 42
+    for s, want in ((0, style.joint_radius_m), (1, 0.5 * style.joint_radius_m)):
+        spheres = pos[owner == s][: 24 * n_sphere].reshape(24, n_sphere, 3)
+        radius = np.linalg.norm(spheres - two[s][:, None], axis=2)
+        np.testing.assert_allclose(radius, want, rtol=1e-4)
+
+
+def _still_person(intr, frames: int = 12):
+    """One person standing still, facing the camera 3 m away: every observed and forecast frame the same
+    (what the still gate makes of someone who stood still: the last frame seen, held)."""
+    from vidforecast.core.skeleton import forward_kinematics_np
+    from vidforecast.forecast.predict import PersonForecasts
+
+    k = frames - 9
+    pose = np.zeros(72)
+    pose[0] = np.pi  # upright in camera axes (y down)
+    trans = np.array([0.0, 0.2, 3.0])
+    joints = forward_kinematics_np(pose[None], trans[None])[0]
+    steps = np.arange(9, frames)
+    return PersonForecasts(
+        person_id=1,
+        frames=steps.copy(),
+        frame_forecast=np.arange(k),
+        steps=steps,
+        time_s=steps / 25,
+        observed_time_s=(steps[:, None] + np.arange(-9, 1)) / 25,
+        observed_pose_aa=np.tile(pose, (k, 10, 1)),
+        observed_translation_m=np.tile(trans, (k, 10, 1)),
+        observed_filled=np.zeros((k, 10), bool),
+        observed_joints_m=np.tile(joints, (k, 10, 1, 1)),
+        observed_joints_px=np.tile(intr.project(joints), (k, 10, 1, 1)),
+        forecast_time_s=(steps[:, None] + np.arange(1, 26)) / 25,
+        pose_aa=np.tile(pose, (k, 25, 1)),
+        translation_m=np.tile(trans, (k, 25, 1)),
+        joints_m=np.tile(joints, (k, 25, 1, 1)),
+        joints_px=np.tile(intr.project(joints), (k, 25, 1, 1)),
+    )
+
+
+@needs_gl
+def test_a_still_person_s_forecast_shows_green_edged_in_red():
+    """A forecast that lies on the observed skeleton (someone standing still) is drawn in front of it and
+    thinner: green where the skeleton is, the red observed round it. Before, the green was hidden inside
+    the red and the picture showed no forecast at all."""
+    intr = CAMERA
+    person = _still_person(intr)
+    drawer = overlay.FrameDrawer([person], overlay.DrawnSteps.every(5), intr, show_ids=False)
+    frame = np.full((240, 320, 3), 128, np.uint8)
+    with render.SkeletonRenderer(intr, PARENTS) as r:
+        out = drawer.draw(10, frame, r).astype(int)
+    b, g, red = out[..., 0], out[..., 1], out[..., 2]
+    green = (g > red + 60) & (g > b + 60)
+    reds = (red > g + 60) & (red > b + 60)
+    drawn = green | reds
+    assert drawn.sum() > 300
+    assert green.sum() > 0.4 * drawn.sum(), (green.sum(), reds.sum())  # the forecast reads first
+    assert reds.sum() > 0.1 * drawn.sum(), (green.sum(), reds.sum())  # and the observed still shows
+    uv = np.rint(intr.project(person.joints_m[0, -1])).astype(int)
+    on_joints = [green[v - 1 : v + 2, u - 1 : u + 2].any() for u, v in uv if 1 <= u < 319 and 1 <= v < 239]
+    assert np.mean(on_joints) > 0.8  # green at the joints themselves
+
+
+def test_a_label_sits_on_a_dark_box_that_reads_on_light_and_dark_ground():
+    """Each id label has a dark box round it (its edge rows and columns dark on a white frame), and its
+    text in the track's colour, 2 px strokes, reads on white and on black alike."""
+    for ground in (255, 0):
+        frame = np.full((432, 320, 3), ground, np.uint8)
+        colour = composite.track_colour_bgr(1)  # magenta
+        composite.draw_label(frame, "id 1", (160.0, 100.0), colour)
+        changed = (frame != ground).any(axis=2) if ground else (frame > 40).any(axis=2)
+        ys, xs = np.nonzero(changed)
+        box = frame[ys.min() : ys.max() + 1, xs.min() : xs.max() + 1].astype(int)
+        if ground:  # the changed area's border is the box, dark: not the white the frame was
+            ring = np.concatenate([box[0], box[-1], box[:, 0], box[:, -1]])
+            assert (ring.max(axis=1) < 90).all(), ring.max()
+            assert box.shape[1] > 30 and box.shape[0] > 14
+        near = np.abs(frame.astype(int) - colour).max(axis=2) < 40
+        assert near.sum() >= 40  # the text in its colour

@@ -27,7 +27,7 @@ META = {
 @pytest.fixture(scope="module")
 def sample_json(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("score") / "s.json"
-    r = CliRunner().invoke(app, ["run", str(SAMPLE), "--no-video", "--json", str(out), "--quiet"])
+    r = CliRunner().invoke(app, ["run", str(SAMPLE), "--no-video", "--json", str(out), "--json-every", "1", "--quiet"])
     assert r.exit_code == 0, r.output
     return out
 

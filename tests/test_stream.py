@@ -106,7 +106,7 @@ def test_run_online_writes_the_schema_and_scores_near_offline(tmp_path):
     runs = {}
     for online in (False, True):
         out = tmp_path / f"{online}.json"
-        s = run_clip(SAMPLE, RunOptions(json_out=out, quiet=True, online=online))
+        s = run_clip(SAMPLE, RunOptions(json_out=out, json_every=1, quiet=True, online=online))
         assert s.persons == 2
         validate(json.loads(out.read_text()))
         runs[online] = out

@@ -18,6 +18,7 @@ from vidforecast.forecast.predict import PersonForecasts
 from vidforecast.geometry.camera import Intrinsics
 from vidforecast.geometry.camera_up import rotation_from_up, up_from_pitch_roll
 from vidforecast.geometry.trajectory import R_CW, world_to_camera
+from vidforecast.outputs import inset_place as ip
 from vidforecast.outputs import topdown_map as tm
 from vidforecast.outputs.composite import OverlayCrop, track_colour_bgr
 from vidforecast.outputs.export import document, write_document
@@ -112,16 +113,74 @@ def test_the_scale_bar_is_as_long_as_its_metres_at_the_map_s_scale():
     assert (far >= 0).all() and (far[:, 0] < 240).all() and (far[:, 1] < 200).all()
 
 
+def _boxes(*centres: tuple[float, float], half: float = 20.0) -> np.ndarray:
+    return np.array([[u - half, v - half, u + half, v + half] for u, v in centres])
+
+
 def test_inset_goes_where_the_people_are_not_and_is_left_out_without_room():
-    none_there = tm.inset_rect(960, 540, np.empty((0, 2)), 1.0)
+    none_there = ip.inset_rect(960, 540, 1.0)
     assert none_there is not None and none_there[0] > 480 and none_there[1] < 100  # top right by default
-    crowd = np.array([[900.0, 60.0]] * 10 + [[60.0, 60.0]] * 3 + [[900.0, 500.0]] + [[60.0, 500.0]] * 2)
-    x0, y0, w, h = tm.inset_rect(960, 540, crowd, 1.0)
-    assert (x0, y0) == (none_there[0], 540 - h - none_there[1])  # bottom right: the fewest there
+    crowd = _boxes(*[(900.0, 60.0)] * 10, *[(60.0, 60.0)] * 3, (900.0, 500.0), *[(60.0, 500.0)] * 2)
+    x0, y0, w, h = ip.inset_rect(960, 540, 1.0, crowd, n_times=10)
+    assert (x0, y0) == (none_there[0], 540 - h - none_there[1])  # bottom right: the least covered
     assert h == round(0.3 * 540) and w == h
-    assert tm.inset_rect(320, 240, crowd, 1.0) is None  # 72 px high: no room
+    assert ip.inset_rect(320, 240, 1.0, crowd) is None  # 72 px high: no room
     persons, info, intr = _scene(width=320, height=240)
     assert map_inset(persons, info, intr, None) is None
+
+
+def _captioned(width: int, height: int, corner: str) -> np.ndarray:
+    """A plain frame with a caption (text, as the sample has top left) in one corner."""
+    frame = np.full((height, width, 3), (200, 170, 140), np.uint8)
+    x = 12 if corner.endswith("left") else width - 190
+    y = 24 if corner.startswith("top") else height - 14
+    cv2.putText(frame, "SYNTHETIC SAMPLE", (x, y), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1, cv2.LINE_AA)
+    return frame
+
+
+def test_the_map_leaves_a_caption_alone_where_people_pass_a_little():
+    """The sample's case: the caption sits in the corner the people pass least; the map goes to the corner
+    whose people cover less than the caption's text does, not over the text."""
+    detail = ip.image_detail([_captioned(960, 540, "top left")] * 3)
+    assert detail is not None and detail.shape == (540, 960)
+    feet = _boxes(*[(100.0, 480.0), (860.0, 480.0)] * 10, half=60.0)  # people walk the floor, both bottom corners
+    heads = _boxes(*[(880.0, 80.0)] * 2, (60.0, 80.0), half=30.0)  # and cross the top right now and then
+    passing = np.concatenate([feet, heads])
+    x0, y0, _, _ = ip.inset_rect(960, 540, 1.0, passing, n_times=20, detail=detail)
+    assert x0 > 480 and y0 < 100  # top right, not over the caption
+    without_detail = ip.inset_rect(960, 540, 1.0, passing, n_times=20)
+    assert without_detail[0] < 480  # by the people alone: top left, over the caption
+    # a caption top right and nobody anywhere: top left
+    x0, y0, _, _ = ip.inset_rect(960, 540, 1.0, detail=ip.image_detail([_captioned(960, 540, "top right")]))
+    assert x0 < 480 and y0 < 100
+    # a few long lines (a window's frame) count for little beside text: the people decide
+    frame = np.full((540, 960, 3), 200, np.uint8)
+    cv2.rectangle(frame, (20, -5), (150, 140), (20, 20, 20), 3)
+    region = np.s_[:170, :170]
+    lines, text = ip.image_detail([frame])[region].mean(), detail[region].mean()
+    assert lines < 0.25 * text, (lines, text)
+
+
+def test_map_inset_reads_the_frames_it_is_given_and_fits_a_portrait_frame_beside_its_subject():
+    persons, info, intr = _scene()
+    plain = map_inset(persons, info, intr, None)
+    corner = f"{'top' if plain.y0 < 270 else 'bottom'} {'left' if plain.x0 < 480 else 'right'}"
+    inset = map_inset(persons, info, intr, None, [_captioned(960, 540, corner)])  # a caption where it went
+    assert (inset.x0, inset.y0) != (plain.x0, plain.y0)  # elsewhere once the caption is seen
+    # portrait 540 x 960, a subject standing in the middle third: the map, 30% of the shorter side,
+    # fits beside them (30% of the height would reach into them)
+    w, h = ip.inset_size(540, 960, 1.0)
+    assert h == round(0.3 * 540)
+    subject = np.array([[180.0, 100.0, 360.0, 900.0]])
+    x0, y0, w, h = ip.inset_rect(540, 960, 1.0, subject)
+    assert x0 >= 360 or x0 + w <= 180
+
+
+def test_no_room_is_said_in_one_sentence():
+    assert ip.no_room_note(320, 240) == "no map: the frame is under 320 px high"
+    assert ip.no_room_note(240, 427) == "no map: the frame is under 320 px wide"
+    assert ip.no_room_note(768, 432) is None and ip.no_room_note(320, 320) is None
+    assert ip.inset_size(320, 320, 1.5) is not None
 
 
 # --- the inset of run -----------------------------------------------------------------------------

@@ -31,8 +31,8 @@ if TYPE_CHECKING:  # the forecaster's output; imported for types only, so `vidfo
     from vidforecast.forecast.predict import PersonForecasts
 
 SCHEMA_VERSION = "2.0"
-# What score and export read: a forecast JSON of at most MAX_JSON_BYTES (run writes about 1 MB per person
-# and second of video: 2 GiB is over half an hour of one person, a longer clip can be thinned with --json-every),
+# What score and export read: a forecast JSON of at most MAX_JSON_BYTES (run writes about 0.2 MB per person
+# and second of video by default, 1 MB with --json-every 1: 2 GiB is over half an hour of one person at that),
 # holding values within these bounds (check_values), so that nothing derived from them grows without bound.
 MAX_JSON_BYTES = 2 * 1024**3
 FPS_RANGE = (1.0, 240.0)  # video.fps (the rates run reads) and forecast_fps

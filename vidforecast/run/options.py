@@ -65,8 +65,15 @@ class RunOptions:
     )
     persons: tuple[int, ...] | None = option(None, "--person", "Only these track ids (repeatable).", (RUN, STREAM))
     every: int = option(5, "--every", "Draw every k-th observed and forecast frame.", (RUN, BATCH), min=1)
+    # 5 by default: one forecast every 0.2 s, a fifth of the file (every forecast of a 139 s clip is 130 MB);
+    # score's horizons are 0.2 s apart, so every comparison it makes still has its target (docs/json_format.md)
     json_every: int = option(
-        1, "--json-every", "Keep every k-th distinct forecast (25 fps grid time) in the JSON.", (RUN, BATCH), min=1
+        5,
+        "--json-every",
+        "Keep every k-th distinct forecast (25 fps grid time) in the JSON: by default one every 0.2 s; "
+        "--json-every 1 keeps every forecast.",
+        (RUN, BATCH),
+        min=1,
     )
     show_ids: bool = option(True, "--ids/--no-ids", "Write each person's track id above their head.", (RUN, BATCH))
     draw_map: bool = option(
