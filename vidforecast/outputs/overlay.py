@@ -2,8 +2,9 @@
 
 What ``run`` draws over each video frame, for every person with a forecast there: the last
 observed 400 ms (every ``every``-th frame) in red, the forecast 1 s (every ``every``-th step)
-from light to dark green, and the person's track id, in the track's colour, above the head of
-the newest observed skeleton. The skeletons are drawn by
+from light to dark green, in front of the observed and thinner (a still person's forecast lies on
+the observed skeleton: it shows green edged in red), and the person's track id, in the track's
+colour on a dark box, above the head of the newest observed skeleton. The skeletons are drawn by
 :class:`~vidforecast.outputs.render.SkeletonRenderer` and composited with
 :func:`~vidforecast.outputs.composite.composite`; decoding and encoding overlap
 the drawing (:mod:`vidforecast.outputs.overlap`). Where the frame has room, a top-down map of the
