@@ -20,3 +20,12 @@ def one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+@pytest.fixture(autouse=True)
+def own_cache(tmp_path_factory, monkeypatch) -> Path:
+    """Every test its own user cache: estimates (keyed by a video's content, so a sample copied by
+    two tests would be one estimate) and their keys never reach ~/.cache, nor one test another's."""
+    cache = tmp_path_factory.mktemp("cache")
+    monkeypatch.setenv("VIDFORECAST_CACHE", str(cache))
+    return cache

@@ -11,6 +11,7 @@ from test_batch_signals import batch_cli, clip_copies, hidden, holder, needs_ren
 
 from vidforecast.batch.jobs import ClipJob, sweep
 from vidforecast.core.files import lock_path
+from vidforecast.inputs.mocap_places import user_mocap_cache
 
 
 @needs_render
@@ -56,20 +57,29 @@ def test_sweep_removes_what_a_killed_clip_left_and_nothing_a_live_run_holds(tmp_
     left += [".a_forecast.made_from.json.q1.json", ".a_forecast.made_from.json.lock"]
     for name in [*left, ".b_forecast.mp4.live.mp4", "a_forecast.mp4", "b_forecast.mp4"]:
         (out / name).write_bytes(b"x")
-    (in_dir / "a" / ".mocap.partial-1234").mkdir()
-    (in_dir / "a" / ".mocap.partial-1234" / "00000_prediction_result.pkl").write_bytes(b"x")
+    (in_dir / "a.mp4").write_bytes(b"video a")
+    cached = user_mocap_cache(in_dir / "a.mp4").parent  # where run builds a's estimate
+    cached.mkdir(parents=True)
+    for partial in (".mocap.partial-1234", ".mocap.partial-live"):
+        (cached / partial).mkdir()
+        (cached / partial / "00000_prediction_result.pkl").write_bytes(b"x")
     held = os.open(lock_path(out / "b_forecast.mp4"), os.O_RDWR | os.O_CREAT, 0o666)  # a live run writing b
     fcntl.flock(held, fcntl.LOCK_EX)
+    building = os.open(lock_path(cached / ".mocap.partial-live"), os.O_RDWR | os.O_CREAT, 0o666)  # a live estimate
+    fcntl.flock(building, fcntl.LOCK_EX)
     try:
         for clip in ("a", "b"):
             sweep(ClipJob(str(in_dir / f"{clip}.mp4"), str(out), True, None, "auto"), wait_s=0.3)
     finally:
         os.close(held)
+        os.close(building)
     assert sorted(p.name for p in out.iterdir()) == [".b_forecast.mp4.live.mp4", ".b_forecast.mp4.lock"] + [
         "a_forecast.mp4",
         "b_forecast.mp4",
     ]
-    assert list((in_dir / "a").iterdir()) == []
+    assert sorted(p.name for p in cached.iterdir()) == sorted(
+        [".mocap.partial-live", lock_path(cached / ".mocap.partial-live").name]
+    )
 
 
 def test_a_worker_that_dies_while_another_reports_still_has_its_clip_reported(monkeypatch):

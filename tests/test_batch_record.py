@@ -94,3 +94,55 @@ def test_a_pickle_rewritten_during_the_run_leaves_no_record(tmp_path, monkeypatc
     monkeypatch.setattr(jobs, "run_clip", fake)
     assert [r.status for r in run_batch(src, out)] == ["done"]  # made again, from the frame as it is now
     assert [r.status for r in run_batch(src, out)] == ["skipped"]
+
+
+def _estimate_into(folder: Path, frames: dict[str, bytes]) -> None:
+    """What the CPU estimator leaves: its frame files and the summary listing them."""
+    import json
+
+    from vidforecast.inputs import estimate
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, data in frames.items():
+        (folder / name).write_bytes(data)
+    doc = {"estimator": estimate.ESTIMATOR_NAME, "written_by": estimate.WRITTEN_BY, "files": sorted(frames)}
+    (folder / estimate.SUMMARY_FILE).write_text(json.dumps(doc))
+
+
+def test_poses_estimated_into_the_cache_are_recorded_and_a_stale_estimate_beside_the_video_is_not(
+    tmp_path, monkeypatch
+):
+    """The estimates moved to the user cache: the record fingerprints the folder the run reads there,
+    one where nobody was found (no frame files) too, and not an old estimate beside the video that the
+    run passes over as older than the video."""
+    from vidforecast.inputs.mocap_places import user_mocap_cache
+
+    ran: list[str] = []
+    fake = _fake_run(ran)
+    src, out = tmp_path / "in", tmp_path / "out"
+    src.mkdir()
+    video = src / "a.mp4"
+    video.write_bytes(b"video a")
+    stale = src / "a" / "mocap"  # an earlier version's estimate, from the clip a was before
+    _estimate_into(stale, {"00000000_prediction_result.pkl": b"the old clip's frame"})
+    os.utime(stale / "estimate.json", (1, 1))
+    cache = user_mocap_cache(video)
+
+    def estimating(video, opts, console=None, model=None):
+        if not cache.is_dir():
+            _estimate_into(cache, {})  # nobody in view: a summary and no frame file
+        return fake(video, opts, console, model)
+
+    monkeypatch.setattr(batch, "require_renderer", lambda hint: None)
+    monkeypatch.setattr(jobs, "run_clip", estimating)
+    monkeypatch.setattr(jobs, "cached_model", lambda weights: None)
+    assert [r.status for r in run_batch(src, out)] == ["done"]
+    import json
+
+    record = json.loads(record_path(out / "a_forecast.mp4").read_text())
+    assert record["mocap"]["path"] == str(cache.resolve()) and record["mocap"]["files"] == 1
+    assert [r.status for r in run_batch(src, out)] == ["skipped"]
+    _estimate_into(cache, {"00000003_prediction_result.pkl": b"someone after all"})  # estimated again since
+    assert [r.status for r in run_batch(src, out)] == ["done"]
+    assert [r.status for r in run_batch(src, out)] == ["skipped"]
+    assert ran == ["a.mp4", "a.mp4"]

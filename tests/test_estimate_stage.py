@@ -15,19 +15,42 @@ import pytest
 import vidforecast.inputs.estimate as estimate
 from vidforecast.core.errors import InputError
 from vidforecast.inputs.blazepose import estimator_problem
-from vidforecast.inputs.mocap_places import SharedMocapError, user_mocap_cache
+from vidforecast.inputs.mocap_places import SharedMocapError, beside_video, user_mocap_cache
 
 SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
 
 
-def test_estimates_go_beside_the_video_or_to_the_user_cache(tmp_path, monkeypatch):
+def test_estimates_go_to_the_user_cache_keyed_by_the_videos_content_never_beside_it(tmp_path, own_cache):
+    """As root every folder is writable: estimates went into the user's <video dir>/<stem>/mocap/."""
     video = tmp_path / "clip.mp4"
-    video.write_bytes(b"")
-    assert estimate.default_estimate_dir(video) == tmp_path / "clip" / "mocap"
-    monkeypatch.setenv("VIDFORECAST_CACHE", str(tmp_path / "cache"))
-    monkeypatch.setattr(estimate.os, "access", lambda *_: False)  # root can write anywhere: pretend
-    cached = estimate.default_estimate_dir(video)
-    assert cached == user_mocap_cache(video) and cached.is_relative_to(tmp_path / "cache")
+    video.write_bytes(b"frames")
+    target = estimate.default_estimate_dir(video)
+    assert target == user_mocap_cache(video) and target.is_relative_to(own_cache / "mocap")
+    assert not target.is_relative_to(tmp_path / "clip")
+    copy = tmp_path / "elsewhere" / "renamed.mp4"
+    copy.parent.mkdir()
+    shutil.copy(video, copy)
+    assert user_mocap_cache(copy) == target  # the same bytes: the same estimate
+    video.write_bytes(b"other frames")
+    assert user_mocap_cache(video) != target  # replaced under the same name: not the old clip's people
+
+
+def test_a_videos_content_is_hashed_once_per_path_size_and_time(tmp_path, monkeypatch):
+    import hashlib
+
+    from vidforecast.inputs import mocap_places
+
+    video = tmp_path / "clip.mp4"
+    video.write_bytes(os.urandom(3 * mocap_places.HASH_CHUNK + 5))  # read in chunks
+    hashed = []
+    real_hash = mocap_places._hash_file
+    monkeypatch.setattr(mocap_places, "_hash_file", lambda p: hashed.append(p) or real_hash(p))
+    key = mocap_places.content_key(video)
+    assert key == hashlib.sha256(f"{video.stat().st_size}\n".encode() + video.read_bytes()).hexdigest()
+    assert mocap_places.content_key(video) == key and len(hashed) == 1  # the second time from the kept key
+    os.utime(video, ns=(1, 1))  # touched: hashed again (the bytes may have changed)
+    assert mocap_places.content_key(video) == key and len(hashed) == 2
+    assert mocap_places.content_key(tmp_path / "missing.mp4") is None
 
 
 def test_frankmocap_only_says_where_it_looked_and_a_missing_estimator_says_how_to_install(tmp_path, monkeypatch):
@@ -106,7 +129,7 @@ def test_run_estimates_into_the_cache_where_the_mocap_folder_holds_a_users_notes
     """<stem>/mocap/ with a stale estimate and a user's notes.txt: run's estimate goes elsewhere."""
     video = tmp_path / "clip.mp4"
     shutil.copy(SAMPLE, video)
-    first = estimate.mocap_dir_candidates(video)[0]
+    first = beside_video(video)[0]
     first.mkdir(parents=True)
     (first / estimate.SUMMARY_FILE).write_text(json.dumps(_summary()))
     (first / "notes.txt").write_text("mine")
@@ -115,12 +138,11 @@ def test_run_estimates_into_the_cache_where_the_mocap_folder_holds_a_users_notes
 
 
 def test_an_estimate_older_than_its_video_is_made_again_and_is_never_frankmocaps(tmp_path, monkeypatch):
-    """A clip replaced under the same name must not be forecast from the old clip's people."""
-    import os
-
+    """A clip replaced under the same name must not be forecast from the old clip's people: an
+    estimate an earlier version wrote beside the video is reused only while newer than the video."""
     video = tmp_path / "clip.mp4"
     shutil.copy(SAMPLE, video)
-    old = estimate.default_estimate_dir(video)
+    old = tmp_path / "clip" / "mocap"  # where earlier versions wrote
     old.mkdir(parents=True)
     frame_file = next((SAMPLE.parent / "walk_turn" / "mocap").glob("*.pkl"))
     shutil.copy(frame_file, old)
@@ -129,11 +151,15 @@ def test_an_estimate_older_than_its_video_is_made_again_and_is_never_frankmocaps
     made = []
     monkeypatch.setattr(estimate, "estimator_problem", lambda: None)
     monkeypatch.setattr(estimate, "estimate_with_progress", lambda v, out, *a, **k: made.append(out))
-    assert estimate.mocap_folder(video, "auto", quiet=True) == old and made == [old]  # estimated again
+    cache = user_mocap_cache(video)
+    assert estimate.mocap_folder(video, "auto", quiet=True) == cache and made == [cache]  # estimated again
     with pytest.raises(InputError, match="has no FrankMocap outputs"):  # the estimator's are not FrankMocap's
         estimate.mocap_folder(video, "frankmocap")
     os.utime(old / estimate.SUMMARY_FILE)  # now newer than the video: reused as it is
-    assert estimate.mocap_folder(video, "auto", quiet=True) == old and made == [old]
+    for source in ("auto", "mediapipe"):
+        notes: list[str] = []
+        assert estimate.mocap_folder(video, source, quiet=True, notes=notes) == old and made == [cache]
+        assert len(notes) == 1 and notes[0].startswith(f"reused the CPU estimator's poses from {old} (made 2")
 
 
 def test_estimating_beside_frankmocaps_own_outputs_goes_to_the_user_cache(tmp_path, monkeypatch):
@@ -175,7 +201,7 @@ def test_outputs_in_a_folder_every_video_would_read_are_only_for_a_video_alone(t
     assert made == []
     shutil.copytree(SAMPLE.parent / "walk_turn" / "mocap", tmp_path / "a_mocap")  # named after a: a's
     assert estimate.mocap_folder(a, "auto") == tmp_path / "a_mocap"
-    assert estimate.mocap_folder(a, "mediapipe", quiet=True) == made[0] == tmp_path / "a" / "mocap"
+    assert estimate.mocap_folder(a, "mediapipe", quiet=True) == made[0] == user_mocap_cache(a)
 
 
 def _outputs_in_shared_mocap(folder: Path) -> None:

@@ -16,7 +16,7 @@ from vidforecast.batch.jobs import clip_outputs as batch_outputs
 from vidforecast.batch.runner import run_batch
 from vidforecast.cli.app import app
 from vidforecast.core.errors import InputError
-from vidforecast.core.video import read_frames
+from vidforecast.core.video import probe, read_frames
 from vidforecast.forecast.model import CONFIGS, TwoChannelTransformer
 from vidforecast.forecast.weights import save_model
 from vidforecast.inputs.frankmocap import load_mocap
@@ -308,26 +308,75 @@ def test_run_and_batch_name_outputs_alike(tmp_path):
     ]
 
 
-def test_without_outputs_run_estimates_them_once_and_reuses_them(clip, tmp_path, monkeypatch):
+def test_without_outputs_run_estimates_them_once_into_the_user_cache_and_reuses_them(clip, tmp_path, monkeypatch):
+    """As root every folder is writable: run wrote its estimates into the user's <video dir>/<stem>/mocap/."""
     from vidforecast.inputs.blazepose import estimator_problem
+    from vidforecast.inputs.mocap_places import user_mocap_cache
 
     if estimator_problem() is not None:
         pytest.skip(estimator_problem())
-    video = tmp_path / "own.mp4"
+    videos = tmp_path / "videos"
+    videos.mkdir()
+    video = videos / "own.mp4"
     shutil.copy(clip / "walk.mp4", video)
     args = ["--weights", clip / "tiny.safetensors", "--no-video", "--json", tmp_path / "f.json"]
     r = _run(video, *args)
     assert r.exit_code == 0, r.output
-    assert "estimating poses with BlazePose" in r.output
-    written = sorted((tmp_path / "own" / "mocap").glob("*_prediction_result.pkl"))
+    cache = user_mocap_cache(video)
+    assert cache.is_relative_to(os.environ["VIDFORECAST_CACHE"])
+    assert f"estimating poses with BlazePose on the CPU into {cache}" in " ".join(r.output.split())
+    written = sorted(cache.glob("*_prediction_result.pkl"))
     assert len(written) > 30  # the mannequin is in view in most of the 45 frames
-    assert not list(tmp_path.rglob(".*partial*"))  # no temporary folder left behind
+    assert [p.name for p in videos.iterdir()] == ["own.mp4"]  # nothing written into the user's folder
+    assert not list(cache.parent.rglob(".*partial*"))  # no temporary folder left behind
     doc = json.loads((tmp_path / "f.json").read_text())
     assert len(doc["persons"]) == 1
-    # a rerun reads what the first one wrote instead of estimating again
+    # a rerun reads what the first one wrote instead of estimating again, and says so
     import vidforecast.inputs.estimate as estimate
 
     monkeypatch.setattr(estimate, "estimate_video", lambda *a, **k: pytest.fail("estimated again"))
     r = _run(video, *args)
     assert r.exit_code == 0, r.output
-    assert "estimating" not in r.output
+    said = " ".join(r.output.split())
+    assert "estimating" not in said and f"note reused the CPU estimator's poses from {cache} (made 2" in said
+    # the same bytes under another name are the same estimate
+    shutil.copy(video, tmp_path / "copy.mp4")
+    r = _run(tmp_path / "copy.mp4", *args)
+    assert r.exit_code == 0 and f"reused the CPU estimator's poses from {cache}" in " ".join(r.output.split())
+
+
+def _remux(source: Path, target: Path, *args: str) -> Path:
+    import subprocess
+
+    exe = pytest.importorskip("imageio_ffmpeg").get_ffmpeg_exe()
+    subprocess.run([exe, "-y", "-loglevel", "error", "-i", str(source), *args, str(target)], check=True)
+    return target
+
+
+@needs_render
+def test_a_container_claiming_twice_its_timestamps_rate_is_forecast_and_written_at_theirs(clip, tmp_path):
+    """walk.mp4 (30 fps) remuxed into Matroska claiming 60 fps: run said "claims 90 frames but only 45
+    decode (truncated or damaged?)" and wrote the video at 60 fps, playing at 2x."""
+    video = _remux(clip / "walk.mp4", tmp_path / "walk.mkv", "-c", "copy", "-r", "60")
+    shutil.copytree(clip / "walk" / "mocap", tmp_path / "walk" / "mocap")
+    out, js = tmp_path / "out.mp4", tmp_path / "f.json"
+    r = _run(video, "--out", out, "--json", js, "--weights", clip / "tiny.safetensors")
+    assert r.exit_code == 0, r.output
+    said = " ".join(r.output.split())
+    assert f"note {video} claims 60 fps but its frames' timestamps are 33.3 ms apart (30 fps)" in said
+    assert "decode" not in said and "1.5 s of video" in said
+    doc = json.loads(js.read_text())
+    assert (doc["video"]["fps"], doc["video"]["frames"]) == (30.0, 45)
+    written = probe(out)
+    assert (written.fps, written.container_fps, written.n_frames) == (30.0, 30.0, 45)
+    # --fps: the rate given, said
+    r = _run(video, "--no-video", "--json", js, "--weights", clip / "tiny.safetensors", "--fps", "25")
+    assert r.exit_code == 0, r.output
+    assert "forecast and written at 25 fps as --fps asks (its container claims 60 fps, its timestamps 30 fps)" in (
+        " ".join(r.output.split())
+    )
+    assert json.loads(js.read_text())["video"]["fps"] == 25.0
+    r = _run(video, "--no-video", "--fps", "0.5")
+    assert r.exit_code == 2 and "--fps" in r.output
+    with pytest.raises(InputError, match=r"--fps must be a frame rate from 1 to 240 \(got 500\)"):
+        run_clip(video, RunOptions(fps=500.0, quiet=True))

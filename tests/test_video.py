@@ -161,3 +161,52 @@ def test_colours_survive_the_yuv420p_pipe(tmp_path):
     for i, c in enumerate(colours):
         mean = back[3 * i + 1][8:-8, 8:-8].reshape(-1, 3).mean(axis=0)
         assert np.abs(mean - c).max() < 8, (c, mean)
+
+
+def _remuxed_at_a_wrong_rate(tmp_path, fps=30, claimed=60, n=24):
+    """A clip written at ``fps``, remuxed to Matroska claiming ``claimed`` fps: the frames keep their
+    timestamps (``fps`` apart) while the container's rate, and the frame count it makes of its
+    duration, say ``claimed``, as a remux that set the wrong rate leaves them."""
+    import subprocess
+
+    exe = pytest.importorskip("imageio_ffmpeg").get_ffmpeg_exe()
+    src, out = tmp_path / "src.mp4", tmp_path / "wrong_rate.mkv"
+    with video.VideoWriter(src, fps=fps, width=64, height=48) as w:
+        for f in _frames(n, 64, 48):
+            w.write(f)
+    subprocess.run([exe, "-y", "-loglevel", "error", "-i", src, "-c", "copy", "-r", str(claimed), out], check=True)
+    import cv2
+
+    cap = cv2.VideoCapture(str(out))
+    assert cap.get(cv2.CAP_PROP_FPS) == claimed and cap.get(cv2.CAP_PROP_FRAME_COUNT) == n * claimed / fps
+    cap.release()
+    return out
+
+
+def test_a_container_rate_its_timestamps_disagree_with_is_not_taken_nor_called_truncation(tmp_path):
+    """It was "claims 48 frames but only 24 decode (truncated or damaged?)" and 60 fps: written out at 2x."""
+    wrong = _remuxed_at_a_wrong_rate(tmp_path)
+    info = video.probe(wrong)
+    assert (info.fps, info.container_fps, info.timestamp_fps, info.fps_from) == (30.0, 60.0, 30.0, "timestamps")
+    assert info.n_frames == info.container_frames == 24 and info.count_note() is None
+    assert info.rate_note() == (
+        f"{wrong} claims 60 fps but its frames' timestamps are 33.3 ms apart (30 fps); forecast and written at "
+        "30 fps (--fps FPS to choose another)"
+    )
+    given = video.probe(wrong, fps=60)
+    assert (given.fps, given.fps_from, given.n_frames) == (60.0, "--fps", 24)
+    assert given.rate_note() == (
+        f"{wrong} forecast and written at 60 fps as --fps asks (its container claims 60 fps, its timestamps 30 fps)"
+    )
+    plain = video.probe(tmp_path / "src.mp4")  # rates that agree: no note
+    assert (plain.fps, plain.fps_from, plain.rate_note()) == (30.0, "container", None)
+
+
+def test_an_absurd_rate_may_be_given_instead(tmp_path):
+    out = tmp_path / "fast.mp4"
+    with video.VideoWriter(out, fps=500, width=32, height=32) as w:
+        for _ in range(3):
+            w.write(np.zeros((32, 32, 3), np.uint8))
+    with pytest.raises(InputError, match=r"reports an fps of 500; .* \(pass --fps FPS, or re-encode it"):
+        video.probe(out)
+    assert video.probe(out, fps=25).fps == 25.0

@@ -119,12 +119,19 @@ def sweep(job: ClipJob, wait_s: float = 10.0, estimates: bool = True) -> None:
                     tmp.unlink(missing_ok=True)
         finally:
             release_output(target)  # and its lock file
-    if estimates and job.estimator != "frankmocap":  # built beside <video dir>/<stem>/mocap, or in the cache
-        from vidforecast.inputs.mocap_places import mocap_dir_candidates, user_mocap_cache
+    if estimates and job.estimator != "frankmocap":  # built in the user cache, beside the video's folder there
+        from vidforecast.inputs.mocap_places import user_mocap_cache
 
-        for target in (mocap_dir_candidates(Path(job.video))[0], user_mocap_cache(Path(job.video))):
-            for partial in target.parent.glob(f".{glob.escape(target.name)}.partial-*"):
+        target = user_mocap_cache(Path(job.video))
+        for partial in target.parent.glob(f".{glob.escape(target.name)}.partial-*"):
+            try:
+                claim_outputs([partial])  # a live estimate of the same content elsewhere holds its lock
+            except InputError:
+                continue
+            try:
                 shutil.rmtree(partial, ignore_errors=True)
+            finally:
+                release_output(partial)
 
 
 def _claim_within(target: Path, wait_s: float) -> bool:

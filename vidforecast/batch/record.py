@@ -45,13 +45,17 @@ def _folder_digest(folder: Path) -> dict:
 
 def made_from(video: Path, weights: Path | None, options: dict) -> dict | None:
     """The fingerprint of what a clip's outputs would be made from now; None when its FrankMocap
-    outputs do not exist yet (the run will estimate them: nothing can be up to date)."""
+    outputs do not exist yet (the run will estimate them: nothing can be up to date). The outputs are
+    the folder the run would read (``options``' estimator and fps): FrankMocap's beside the video, or
+    the CPU estimator's in the user cache (or beside the video, from earlier versions)."""
     from vidforecast.forecast.weights import DEFAULT_WEIGHTS, sha256_of
-    from vidforecast.inputs.mocap_places import find_mocap_dir
+    from vidforecast.inputs.estimate import existing_mocap_folder
 
     try:
-        mocap = find_mocap_dir(Path(video))
+        mocap = existing_mocap_folder(Path(video), options.get("estimator", "auto"), options.get("fps"))
     except InputError:
+        return None
+    if mocap is None:
         return None
     weights = Path(weights) if weights else DEFAULT_WEIGHTS
     return {

@@ -24,6 +24,7 @@ from vidforecast.cli.options import choice_type, with_run_options
 from vidforecast.cli.stream import register as register_stream
 from vidforecast.cli.tracks import register as register_tracks
 from vidforecast.core.errors import InputError
+from vidforecast.core.motion import MAX_FPS, MIN_FPS
 from vidforecast.run.options import BATCH, RUN, RunOptions, default_output
 
 Engine = choice_type("Engine", ENGINES)
@@ -70,7 +71,17 @@ def run(
 def estimate(
     video: Path = typer.Argument(..., help="The video (any format OpenCV reads)."),
     out: Path | None = typer.Option(
-        None, "--out", help="Folder for the outputs (default: <video dir>/<stem>/mocap/, where `run` looks first)."
+        None,
+        "--out",
+        help="Folder for the outputs (default: the user cache, $VIDFORECAST_CACHE/mocap/ or "
+        "~/.cache/vidforecast/mocap/, one folder per video content, where `run` looks).",
+    ),
+    fps: float | None = typer.Option(
+        None,
+        "--fps",
+        help="The video's frame rate (default: the container's, or its timestamps' where they disagree).",
+        min=MIN_FPS,
+        max=MAX_FPS,
     ),
     quiet: bool = typer.Option(False, help="No progress bar."),
 ) -> None:
@@ -83,7 +94,7 @@ def estimate(
     if problem is not None:
         fail(problem)
     try:
-        s = estimate_with_progress(video, out or default_estimate_dir(video), console, quiet)
+        s = estimate_with_progress(video, out or default_estimate_dir(video), console, quiet, fps)
     except InputError as err:
         fail(str(err))
     console.print(

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+MIN_FPS, MAX_FPS = 1.0, 240.0  # the video frame rates run reads (a container's, its timestamps' or --fps)
 FPS = 25.0  # the model's frame rate: 10 observed frames = 400 ms, 25 predicted = 1 s
 
 

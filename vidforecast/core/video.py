@@ -27,12 +27,12 @@ import numpy as np
 
 from vidforecast.core.errors import InputError, display_path
 from vidforecast.core.files import atomic_path, check_regular_file
+from vidforecast.core.motion import MAX_FPS, MIN_FPS
 
 log = logging.getLogger(__name__)
 
 ENCODER_X264 = "libx264 (imageio-ffmpeg)"
 ENCODER_MP4V = "mp4v (OpenCV)"
-MIN_FPS, MAX_FPS = 1.0, 240.0
 # Frames larger than DCI 4K on either side are refused when probed: each stage holds a few frames (decoded,
 # drawn, composited, encoded) and an 8000 x 8000 one is 192 MB, so a 3-frame clip took 1.5-2.2 GB.
 MAX_SIDE_PX = 4096
@@ -57,12 +57,15 @@ X264_CRF = 23
 @dataclass
 class VideoInfo:
     path: Path
-    fps: float
+    fps: float  # the rate forecast and written at: the container's, its timestamps' where they disagree, or --fps
     width: int
     height: int
     n_frames: int  # frames that decode: what read_frames yields
     container_frames: int | None = None  # what the container claims (0: no usable count); None: not probed
     frame_gaps_ms: tuple[float, float] | None = None  # (shortest, longest) time between frames when they vary
+    container_fps: float | None = None  # the rate the container claims (None: not probed)
+    timestamp_fps: float | None = None  # the rate the frames' timestamps give (None: too few to tell)
+    fps_from: str = "container"  # where ``fps`` came from: "container", "timestamps" or "--fps"
 
     def count_note(self) -> str | None:
         """A note for the run when fewer frames decode than the container claims, else None."""
@@ -80,6 +83,20 @@ class VideoInfo:
             f"{display_path(self.path)} has a variable frame rate (frames {lo:.0f} to {hi:.0f} ms apart), forecast as "
             f"if {1000 / fps:.0f} ms apart ({fps:g} fps); re-encode it at a fixed rate (`ffmpeg -i IN -r 30 OUT.mp4`)"
         )
+
+    def rate_note(self) -> str | None:
+        """A note for the run when ``fps`` is not the container's claim (its timestamps' rate, or --fps), else None."""
+        name, fps = display_path(self.path), self.fps
+        claim = f"{self.container_fps:g} fps" if self.container_fps is not None else "no rate"
+        if self.fps_from == "timestamps":
+            return (
+                f"{name} claims {claim} but its frames' timestamps are {1000 / fps:.1f} ms apart ({fps:g} fps); "
+                f"forecast and written at {fps:g} fps (--fps FPS to choose another)"
+            )
+        if self.fps_from == "--fps":
+            stamps = f", its timestamps {self.timestamp_fps:g} fps" if self.timestamp_fps is not None else ""
+            return f"{name} forecast and written at {fps:g} fps as --fps asks (its container claims {claim}{stamps})"
+        return None
 
 
 def _utf8(text: str) -> bool:
@@ -119,11 +136,14 @@ def _capture(path: Path) -> Iterator[cv2.VideoCapture]:
             cap.release()
 
 
-def probe(path: str | Path) -> VideoInfo:
-    """Frame rate, size and frame count of a video; :class:`InputError` if it cannot be used."""
+def probe(path: str | Path, fps: float | None = None) -> VideoInfo:
+    """Frame rate, size and frame count of a video; :class:`InputError` if it cannot be used.
+
+    The rate is the container's unless its frames' timestamps disagree (a remux that kept the wrong
+    rate: the frames play at another speed), then theirs; ``fps`` (``--fps``) overrides both."""
     path = Path(path)
     with _capture(path) as cap:
-        fps = float(cap.get(cv2.CAP_PROP_FPS))
+        claimed_fps = float(cap.get(cv2.CAP_PROP_FPS))
         width = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH))
         height = int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
         claimed = float(cap.get(cv2.CAP_PROP_FRAME_COUNT))
@@ -137,16 +157,59 @@ def probe(path: str | Path) -> VideoInfo:
         ok, frame = cap.read()
     if not ok or frame is None or width <= 0 or height <= 0:
         raise InputError(path, "has no decodable video frames")
-    if not math.isfinite(fps) or not (MIN_FPS <= fps <= MAX_FPS):
-        raise InputError(
-            path,
-            f"reports an fps of {fps:g}; it needs a constant frame rate between {MIN_FPS:g} and {MAX_FPS:g} "
-            "(re-encode it, e.g. `ffmpeg -i IN -r 30 OUT.mp4`)",
-        )
     # no duration in the container gives a huge negative count, an estimate from it a fraction
     container = int(claimed) if math.isfinite(claimed) and 0 < claimed <= MAX_CLAIMED_FRAMES else 0
     times = _frame_times(path, container)
-    return VideoInfo(path, fps, width, height, len(times), container, _variable_gaps(times))
+    gaps = _variable_gaps(times)
+    stamped = _timestamp_rate(times)
+    rate, source = claimed_fps, "container"
+    if stamped is not None and _disagree(claimed_fps, stamped, gaps is not None):
+        rate, source = stamped, "timestamps"
+        # a count the container made from its duration at the wrong rate is no claim of missing frames
+        scaled = container * stamped / claimed_fps if claimed_fps > 0 else 0.0
+        if container and abs(scaled - len(times)) <= max(2.0, 0.02 * len(times)):
+            container = len(times)
+    if fps is not None:
+        rate, source = float(fps), "--fps"
+    if not math.isfinite(rate) or not (MIN_FPS <= rate <= MAX_FPS):
+        raise InputError(
+            path,
+            f"reports an fps of {claimed_fps:g}; it needs a constant frame rate between {MIN_FPS:g} and {MAX_FPS:g} "
+            "(pass --fps FPS, or re-encode it, e.g. `ffmpeg -i IN -r 30 OUT.mp4`)",
+        )
+    container_fps = claimed_fps if math.isfinite(claimed_fps) else None
+    return VideoInfo(path, rate, width, height, len(times), container, gaps, container_fps, stamped, source)
+
+
+# Common rates: a rate from millisecond timestamps within their rounding of one of these is that one.
+COMMON_FPS = (24000 / 1001, 24.0, 25.0, 30000 / 1001, 30.0, 48.0, 50.0, 60000 / 1001, 60.0, 90.0, 100.0, 120.0)
+# How far the container's rate may be from its timestamps' before theirs is taken: evenly spaced frames
+# (1%: far above a millisecond time base's rounding, below any real mix-up such as 25 for 30 fps), and
+# frames of a variable rate (10%: a container's mean over its duration counts the last frame's too).
+RATE_TOLERANCE, VARIABLE_RATE_TOLERANCE = 0.01, 0.10
+
+
+def _timestamp_rate(times: list[float]) -> float | None:
+    """Frames per second from the frames' timestamps (ms): their count over their span; None where
+    there are too few frames, or no times (all the same), to tell."""
+    stamps = np.sort(np.asarray(times, dtype=np.float64))
+    if stamps.size < 3 or not np.all(np.isfinite(stamps)):
+        return None
+    span_ms = float(stamps[-1] - stamps[0])
+    if span_ms <= 0:
+        return None
+    rate = 1000.0 * (stamps.size - 1) / span_ms
+    slack = rate * max(1.5 / span_ms, 1e-4)  # a millisecond time base rounds each end by up to 0.5 ms
+    common = min(COMMON_FPS, key=lambda c: abs(c - rate))
+    rate = common if abs(common - rate) <= slack else round(rate, 3)
+    return rate if MIN_FPS <= rate <= MAX_FPS else None
+
+
+def _disagree(claimed: float, stamped: float, variable: bool) -> bool:
+    """Whether the container's rate is not its timestamps' (or no usable rate at all)."""
+    if not math.isfinite(claimed) or not (MIN_FPS <= claimed <= MAX_FPS):
+        return True
+    return abs(stamped / claimed - 1.0) > (VARIABLE_RATE_TOLERANCE if variable else RATE_TOLERANCE)
 
 
 def _frame_times(path: Path, container: int) -> list[float]:

@@ -18,6 +18,7 @@ import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from pathlib import Path
 
 from rich.console import Console
@@ -33,8 +34,9 @@ from vidforecast.inputs.frankmocap_writer import write_frame
 from vidforecast.inputs.mocap_places import (
     SOURCES,
     SharedMocapError,
+    beside_video,
     find_mocap_dir,
-    mocap_dir_candidates,
+    path_mocap_cache,
     user_mocap_cache,
 )
 
@@ -58,6 +60,7 @@ class EstimateSummary:
     frames_with_people: int = 0
     person_frames: int = 0
     wall_s: float = 0.0
+    fps: float = 0.0  # the rate the frames were read at (the estimator re-detects every 0.25 s of it)
 
     @property
     def ms_per_frame(self) -> float:
@@ -65,12 +68,10 @@ class EstimateSummary:
 
 
 def default_estimate_dir(video: Path) -> Path:
-    """``<video dir>/<stem>/mocap/``, where ``run`` looks first, or the user cache if that is read-only
-    or holds files the estimator did not write (FrankMocap's own outputs, with ``--estimator mediapipe``)."""
-    first = mocap_dir_candidates(video)[0]
-    parent = first.parent if first.parent.exists() else first.parent.parent
-    theirs = first.is_dir() and bool(_foreign_names(first))
-    return first if os.access(parent, os.W_OK) and not theirs else user_mocap_cache(video)
+    """Where ``run`` and ``estimate`` put the CPU estimator's outputs unless told otherwise: the user
+    cache, keyed by the video's content (:func:`~vidforecast.inputs.mocap_places.user_mocap_cache`);
+    never the user's own folders."""
+    return user_mocap_cache(video)
 
 
 def _write_chunk(
@@ -153,14 +154,16 @@ def estimate_video(
     out_dir: Path | None = None,
     config: EstimatorConfig | None = None,
     on_frame: Callable[[int, int], None] | None = None,
+    fps: float | None = None,
 ) -> EstimateSummary:
     """Estimate every person in ``video`` and write FrankMocap-format outputs to ``out_dir``.
 
     ``out_dir`` defaults to :func:`default_estimate_dir`. ``on_frame(done, total)`` reports
-    progress. Raises :class:`InputError` for an unreadable video or an unwritable folder.
+    progress; ``fps``: the video's rate (``--fps``), else probed. Raises :class:`InputError` for an
+    unreadable video or an unwritable folder.
     """
     video = Path(video)
-    info = probe(video)
+    info = probe(video, fps)
     target = Path(out_dir) if out_dir is not None else default_estimate_dir(video)
     _check_replaceable(target)
     built = contextlib.ExitStack()
@@ -171,7 +174,7 @@ def estimate_video(
     except OSError as err:
         raise InputError(target, f"cannot be written ({err.strerror or err}); pass a writable --out DIR") from None
     with built:
-        summary = EstimateSummary(mocap_dir=target)
+        summary = EstimateSummary(mocap_dir=target, fps=info.fps)
         intr = Intrinsics.default(info.width, info.height)
         estimator = BlazePoseEstimator(config or EstimatorConfig())
         start = time.perf_counter()
@@ -201,6 +204,8 @@ def _write_summary(path: Path, video: Path, summary: EstimateSummary) -> None:
         "frames_with_people": summary.frames_with_people,
         "person_frames": summary.person_frames,
         "ms_per_frame": round(summary.ms_per_frame, 2),
+        "fps": summary.fps,
+        "made": datetime.now(UTC).isoformat(timespec="seconds"),
         "written_by": WRITTEN_BY,
         # every file beside this one: all that a later estimate into the folder may replace
         "files": sorted(p.name for p in path.parent.iterdir() if p.name != SUMMARY_FILE),
@@ -213,30 +218,63 @@ def is_estimated(folder: Path) -> bool:
     return _written_names(Path(folder)) is not None
 
 
-def _estimated_and_current(folder: Path, video: Path) -> bool:
-    """Whether ``folder`` holds this estimator's outputs, newer than ``video`` (a rerun reuses them)."""
+def _summary_of(folder: Path) -> dict:
     try:
-        current = (folder / SUMMARY_FILE).stat().st_mtime >= video.stat().st_mtime
-    except OSError:
+        doc = json.loads((folder / SUMMARY_FILE).read_text())
+    except (OSError, ValueError):
+        return {}
+    return doc if isinstance(doc, dict) else {}
+
+
+def _estimated_and_current(folder: Path, video: Path, fps: float | None = None) -> bool:
+    """Whether ``folder`` holds this estimator's outputs for ``video`` as it is now (a rerun reuses them):
+    in its content's cache folder, or elsewhere newer than the video; and, where ``fps`` is given and the
+    summary says, read at that rate (its re-detections are every 0.25 s of it)."""
+    if not is_estimated(folder):
         return False
-    return current and is_estimated(folder)
+    if folder != user_mocap_cache(video):  # named by path, not content: the video may have been replaced
+        try:
+            if (folder / SUMMARY_FILE).stat().st_mtime < video.stat().st_mtime:
+                return False
+        except OSError:
+            return False
+    made_at = _summary_of(folder).get("fps")
+    return fps is None or not isinstance(made_at, (int, float)) or abs(made_at - fps) <= 1e-3 * fps
 
 
-def mocap_folder(video: Path, source: str = "auto", console: Console | None = None, quiet: bool = False) -> Path:
-    """The FrankMocap-format outputs ``run`` reads for ``video``, estimated first when needed.
+def estimate_places(video: Path) -> list[Path]:
+    """Where a current estimate of ``video`` is reused from, in order: its content's folder in the user
+    cache, then where earlier versions wrote: ``<video dir>/<stem>/mocap/`` and the path-named cache folder."""
+    return [user_mocap_cache(video), beside_video(video)[0], path_mocap_cache(video)]
 
-    source: ``frankmocap`` (outputs beside the video, else an error), ``mediapipe`` (the CPU
-    estimator's, made unless current ones exist) or ``auto`` (FrankMocap's when found, else the
-    estimator's). Raises :class:`InputError` with one sentence when there is nothing to read.
-    """
+
+def reused_note(folder: Path) -> str:
+    """What a run says of an estimate it reused: where from, and when it was made."""
+    made = _summary_of(folder).get("made")
+    try:
+        when = datetime.fromisoformat(made) if isinstance(made, str) else None
+    except ValueError:
+        when = None
+    if when is None:
+        try:
+            when = datetime.fromtimestamp((folder / SUMMARY_FILE).stat().st_mtime, UTC)
+        except OSError:
+            return f"reused the CPU estimator's poses from {folder}"
+    return f"reused the CPU estimator's poses from {folder} (made {when.astimezone():%Y-%m-%d %H:%M})"
+
+
+def existing_mocap_folder(video: Path, source: str = "auto", fps: float | None = None) -> Path | None:
+    """The folder :func:`mocap_folder` would read for ``video`` as things are, estimating nothing:
+    None where it would estimate. Raises :class:`InputError` as it does (``frankmocap`` with no outputs,
+    outputs only in a shared folder)."""
     video = Path(video)
     if source not in SOURCES:
         raise ValueError(f"source must be one of {', '.join(SOURCES)}, not {source!r}")
     if source != "mediapipe":
-        # FrankMocap's own outputs; the estimator's only under auto, and only while newer than the video
+        # FrankMocap's own outputs; the estimator's only under auto, and only while current
         # (a clip replaced under the same name would be forecast from the old clip's people)
         def accept(folder: Path) -> bool:
-            return not is_estimated(folder) or (source == "auto" and _estimated_and_current(folder, video))
+            return not is_estimated(folder) or (source == "auto" and _estimated_and_current(folder, video, fps))
 
         try:
             return find_mocap_dir(video, accept)
@@ -245,9 +283,32 @@ def mocap_folder(video: Path, source: str = "auto", console: Console | None = No
         except InputError:
             if source == "frankmocap":
                 raise
+    return next((f for f in estimate_places(video) if _estimated_and_current(f, video, fps)), None)
+
+
+def mocap_folder(
+    video: Path,
+    source: str = "auto",
+    console: Console | None = None,
+    quiet: bool = False,
+    fps: float | None = None,
+    notes: list[str] | None = None,
+) -> Path:
+    """The FrankMocap-format outputs ``run`` reads for ``video``, estimated first when needed.
+
+    source: ``frankmocap`` (outputs beside the video, else an error), ``mediapipe`` (the CPU
+    estimator's, made unless current ones exist) or ``auto`` (FrankMocap's when found, else the
+    estimator's). New estimates go to :func:`default_estimate_dir`. ``fps``: the rate the video is
+    read at; ``notes``: where an estimate reused is said. Raises :class:`InputError` with one sentence
+    when there is nothing to read.
+    """
+    video = Path(video)
+    found = existing_mocap_folder(video, source, fps)
+    if found is not None:
+        if notes is not None and is_estimated(found):
+            notes.append(reused_note(found))
+        return found
     target = default_estimate_dir(video)
-    if _estimated_and_current(target, video):
-        return target
     problem = estimator_problem()
     if problem is not None:
         raise InputError(video, f"has no FrankMocap outputs beside it, and the CPU estimator cannot run: {problem}")
@@ -257,15 +318,20 @@ def mocap_folder(video: Path, source: str = "auto", console: Console | None = No
         highlight=False,
         soft_wrap=True,
     )
-    estimate_with_progress(video, target, console, quiet)
+    estimate_with_progress(video, target, console, quiet, fps)
     return target
 
 
-def estimate_with_progress(video: Path, out_dir: Path, console: Console, quiet: bool = False) -> EstimateSummary:
+def estimate_with_progress(
+    video: Path, out_dir: Path, console: Console, quiet: bool = False, fps: float | None = None
+) -> EstimateSummary:
     """:func:`estimate_video` with a progress bar over the frames (unless ``quiet``)."""
     columns = (TextColumn("estimate"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
     with Progress(*columns, console=console, transient=True, disable=quiet) as progress:
         bar = progress.add_task("estimate", total=None)
         return estimate_video(
-            video, out_dir, on_frame=lambda done, total: progress.update(bar, completed=done, total=total or None)
+            video,
+            out_dir,
+            on_frame=lambda done, total: progress.update(bar, completed=done, total=total or None),
+            fps=fps,
         )

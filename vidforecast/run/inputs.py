@@ -33,11 +33,12 @@ def load_model(opts: RunOptions, model: ForecastModel | None) -> tuple[ForecastM
     return model or load_model(weights, expect=RUN_MODEL_SHAPE), weights
 
 
-def _find_or_estimate(video: Path, opts: RunOptions, console: Console) -> Path:
-    """FrankMocap's outputs beside the video, or the CPU estimator's (made now if needed)."""
+def _find_or_estimate(video: Path, opts: RunOptions, console: Console, fps: float, notes: list[str]) -> Path:
+    """FrankMocap's outputs beside the video, or the CPU estimator's (made now at ``fps`` if needed;
+    one reused is said in ``notes``)."""
     from vidforecast.inputs.estimate import mocap_folder
 
-    return mocap_folder(video, opts.estimator, console, opts.quiet)
+    return mocap_folder(video, opts.estimator, console, opts.quiet, fps=fps, notes=notes)
 
 
 def _is_estimated(folder: Path) -> bool:
@@ -61,16 +62,16 @@ class Inputs:
 def load_inputs(video: Path, opts: RunOptions, console: Console, model: ForecastModel | None = None) -> Inputs:
     """The video probed, the model loaded and the detections found, given or estimated (``run``,
     ``run --online`` and ``stream`` alike)."""
-    info = probe(video)
+    info = probe(video, opts.fps)
     model, weights = load_model(opts, model)
-    folder = opts.mocap_dir or _find_or_estimate(Path(video), opts, console)
+    notes = video_notes(info)
+    folder = opts.mocap_dir or _find_or_estimate(Path(video), opts, console, info.fps, notes)
     # detections made from the whole file load; only the frames that decode are forecast
     claimed = max(info.container_frames or 0, info.n_frames)
     mocap = load_mocap(folder, claimed, allow_empty=_is_estimated(folder))
     mocap = replace(
         mocap, frames={f: d for f, d in mocap.frames.items() if f < info.n_frames}, n_frames_hint=info.n_frames
     )
-    notes = video_notes(info)
     if not mocap.frames:
         notes.append(f"nobody was found in {video}")
     notes += [f"skipped {Path(folder) / name}: {reason}" for name, reason in mocap.skipped]

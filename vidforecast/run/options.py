@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from vidforecast.core.errors import InputError
+from vidforecast.core.motion import MAX_FPS, MIN_FPS
 from vidforecast.forecast import RUN_MODELS
 from vidforecast.inputs.mocap_places import OUTPUT_TAIL, SOURCES
 
@@ -50,6 +51,14 @@ class RunOptions:
     mot_out: Path | None = None  # run's --mot: the tracks as a MOTChallenge file (vidforecast.outputs.mot)
     mocap_dir: Path | None = option(
         None, "--mocap", "FrankMocap output folder (default: searched beside the video).", (RUN, STREAM)
+    )
+    fps: float | None = option(
+        None,
+        "--fps",
+        "The video's frame rate, from 1 to 240 (default: the container's, or its frames' timestamps' where "
+        "they disagree).",
+        min=MIN_FPS,
+        max=MAX_FPS,
     )
     focal_px: float | None = option(
         None, "--focal", "Focal length in pixels, finite and above 0 (default sqrt(W^2 + H^2))."
@@ -136,6 +145,8 @@ def check_options(opts: RunOptions) -> None:
     for flag, k in (("--every", opts.every), ("--json-every", opts.json_every)):
         if k < 1:
             raise InputError(None, f"{flag} must be at least 1 (got {k})")
+    if opts.fps is not None and not (math.isfinite(opts.fps) and MIN_FPS <= opts.fps <= MAX_FPS):
+        raise InputError(None, f"--fps must be a frame rate from {MIN_FPS:g} to {MAX_FPS:g} (got {opts.fps:g})")
     if opts.focal_px is not None and not (math.isfinite(opts.focal_px) and opts.focal_px > 0):
         raise InputError(None, f"--focal must be a finite number of pixels above 0 (got {opts.focal_px})")
     for flag, deg in (("--pitch", opts.pitch_deg), ("--roll", opts.roll_deg)):

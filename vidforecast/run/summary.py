@@ -72,8 +72,9 @@ class ClipSummary:
 
 
 def video_notes(info: VideoInfo) -> list[str]:
-    """What a run says of the video itself: frames that do not decode, timestamps off the frame rate."""
-    notes = []
+    """What a run says of the video itself: a rate not the container's, frames that do not decode,
+    timestamps off the frame rate."""
+    notes = [note] if (note := info.rate_note()) is not None else []
     if (note := info.count_note()) is not None:
         notes.append(f"{note}; forecasting its first {info.n_frames} frames only")
     if (note := info.timing_note()) is not None:

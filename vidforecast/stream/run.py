@@ -149,7 +149,7 @@ def _live_source(video: Path, opts: RunOptions, console: Console) -> tuple[Video
         raise InputError(
             opts.mocap_dir, "is given with --live, which estimates each frame as it is read; give --mocap or --live"
         )
-    info = probe(video)
+    info = probe(video, opts.fps)
     model, _ = load_model(opts, None)
     estimator = LiveEstimator(info.width, info.height, str(video))
     for note in video_notes(info):
