@@ -183,13 +183,14 @@ def test_a_run_renders_exactly_the_frames_it_probed(tmp_path, monkeypatch):
     said 130, the video had 251, the last 121 without forecasts."""
     from dataclasses import replace
 
+    import vidforecast.run.inputs as run_inputs
     import vidforecast.run.pipeline as pipeline
     from vidforecast.outputs.render import renderer_available
 
     if not renderer_available()[0]:
         pytest.skip(f"offscreen OpenGL is not available: {renderer_available()[1]}")
-    real_probe = pipeline.probe
-    monkeypatch.setattr(pipeline, "probe", lambda path: replace(real_probe(path), n_frames=130))
+    real_probe = run_inputs.probe  # where the run probes its video
+    monkeypatch.setattr(run_inputs, "probe", lambda path, fps=None: replace(real_probe(path, fps), n_frames=130))
     out, js = tmp_path / "a.mp4", tmp_path / "a.json"
     pipeline.run_clip(SAMPLE, pipeline.RunOptions(out_video=out, json_out=js, quiet=True))
     monkeypatch.undo()
