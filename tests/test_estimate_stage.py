@@ -312,3 +312,50 @@ def test_an_estimate_folder_that_cannot_be_listed_is_refused_not_written_over(tm
     monkeypatch.setattr(os, "listdir", denied)
     with pytest.raises(InputError, match=r"mocap: is a folder that cannot be read \(Permission denied\), so it"):
         estimate._check_replaceable(target)
+
+
+@pytest.mark.skipif(estimator_problem() is not None, reason=f"no CPU estimator: {estimator_problem()}")
+def test_estimate_writes_into_the_cache_at_the_rate_given_and_a_run_at_another_rate_estimates_again(
+    tmp_path, monkeypatch
+):
+    import numpy as np
+    from typer.testing import CliRunner
+
+    from vidforecast.cli.app import app
+    from vidforecast.core.video import VideoWriter
+
+    videos = tmp_path / "videos"
+    videos.mkdir()
+    video = videos / "clip.mp4"
+    with VideoWriter(video, fps=10, width=64, height=48) as w:
+        for i in range(4):
+            w.write(np.full((48, 64, 3), 40 * i, np.uint8))
+    r = CliRunner().invoke(app, ["estimate", str(video), "--quiet", "--fps", "12"])
+    cache = user_mocap_cache(video)
+    assert r.exit_code == 0 and f"wrote {cache}" in " ".join(r.output.split()), r.output
+    assert [p.name for p in videos.iterdir()] == ["clip.mp4"]
+    assert json.loads((cache / estimate.SUMMARY_FILE).read_text())["fps"] == 12.0
+    made = []
+    monkeypatch.setattr(estimate, "estimate_with_progress", lambda v, out, *a, **k: made.append((out, a[-1])))
+    assert estimate.mocap_folder(video, "mediapipe", quiet=True, fps=12.0) == cache and made == []
+    assert estimate.mocap_folder(video, "mediapipe", quiet=True, fps=10.0) == cache and made == [(cache, 10.0)]
+    for command in ("run", "stream", "batch", "estimate"):
+        assert "--fps" in CliRunner().invoke(app, [command, "--help"]).output
+    r = CliRunner().invoke(app, ["estimate", str(video), "--quiet", "--fps", "0"])
+    assert r.exit_code == 2 and "--fps" in r.output
+
+
+def test_an_estimate_an_earlier_version_put_in_the_path_named_cache_folder_is_reused(tmp_path, monkeypatch):
+    """Earlier versions named the cache folder after the video's path (when its own folder was read-only)."""
+    from vidforecast.inputs.mocap_places import path_mocap_cache
+
+    video = tmp_path / "clip.mp4"
+    shutil.copy(SAMPLE, video)
+    old = path_mocap_cache(video)
+    assert old.parent.name.startswith("clip-") and old != user_mocap_cache(video)
+    old.mkdir(parents=True)
+    (old / estimate.SUMMARY_FILE).write_text(json.dumps(_summary()))  # nobody was found
+    monkeypatch.setattr(estimate, "estimate_with_progress", lambda *a, **k: pytest.fail("estimated again"))
+    notes: list[str] = []
+    assert estimate.mocap_folder(video, "auto", quiet=True, notes=notes) == old
+    assert notes[0].startswith(f"reused the CPU estimator's poses from {old} (made ")
