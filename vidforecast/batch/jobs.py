@@ -119,7 +119,7 @@ def sweep(job: ClipJob, wait_s: float = 10.0, estimates: bool = True) -> None:
                     tmp.unlink(missing_ok=True)
         finally:
             release_output(target)  # and its lock file
-    if estimates and job.estimator != "frankmocap":  # built in the user cache, beside the video's folder there
+    if estimates and job.estimator != "frankmocap":  # a clip's estimate is built in the user cache
         from vidforecast.inputs.mocap_places import user_mocap_cache
 
         target = user_mocap_cache(Path(job.video))
