@@ -188,8 +188,8 @@ def test_a_run_renders_exactly_the_frames_it_probed(tmp_path, monkeypatch):
 
     if not renderer_available()[0]:
         pytest.skip(f"offscreen OpenGL is not available: {renderer_available()[1]}")
-    real_probe = run_inputs.probe
-    monkeypatch.setattr(run_inputs, "probe", lambda path: replace(real_probe(path), n_frames=130))
+    real_probe = run_inputs.probe  # where the run probes its video
+    monkeypatch.setattr(run_inputs, "probe", lambda path, fps=None: replace(real_probe(path, fps), n_frames=130))
     out, js = tmp_path / "a.mp4", tmp_path / "a.json"
     from vidforecast.run.options import RunOptions
     from vidforecast.run.pipeline import run_clip

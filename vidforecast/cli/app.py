@@ -71,7 +71,10 @@ def run(
 def estimate(
     video: Path = typer.Argument(..., help="The video (any format OpenCV reads)."),
     out: Path | None = typer.Option(
-        None, "--out", help="Folder for the outputs (default: <video dir>/<stem>/mocap/, where `run` looks first)."
+        None,
+        "--out",
+        help="Folder for the outputs (default: the user cache, $VIDFORECAST_CACHE/mocap/ or "
+        "~/.cache/vidforecast/mocap/, one folder per video content, where `run` looks).",
     ),
     quiet: bool = typer.Option(False, help="No progress bar."),
     *,
@@ -87,7 +90,7 @@ def estimate(
         fail(problem)
     try:
         config = EstimatorConfig(max_people=opts.max_people)
-        s = estimate_with_progress(video, out or default_estimate_dir(video), console, quiet, config)
+        s = estimate_with_progress(video, out or default_estimate_dir(video), console, quiet, opts.fps, config)
     except InputError as err:
         fail(str(err))
     console.print(
