@@ -300,8 +300,8 @@ def mocap_folder(
     source: ``frankmocap`` (outputs beside the video, else an error), ``mediapipe`` (the CPU
     estimator's, made unless current ones exist) or ``auto`` (FrankMocap's when found, else the
     estimator's). New estimates go to :func:`default_estimate_dir`. ``fps``: the rate the video is
-    read at; ``notes``: where an estimate reused is said; ``config``: the estimator's settings. Raises :class:`InputError` with one sentence
-    when there is nothing to read.
+    read at; ``notes``: where an estimate reused is said; ``config``: the estimator's settings. Raises
+    :class:`InputError` with one sentence when there is nothing to read.
     """
     video = Path(video)
     found = existing_mocap_folder(video, source, fps)

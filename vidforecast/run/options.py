@@ -104,7 +104,8 @@ class RunOptions:
         16,
         "--max-people",
         "The CPU estimator tracks at most this many people at once (each costs about 20 ms a frame on 2 cores); "
-        "more people in view are left out until one of them leaves.",
+        "more people in view are left out until one of them leaves. A clip's estimate, once made, is reused as "
+        "it is: `vidforecast estimate VIDEO --max-people N` makes it again.",
         (RUN, STREAM, BATCH, ESTIMATE),
         min=1,
     )
