@@ -78,6 +78,7 @@ def test_both_people_of_the_sample_are_estimated_with_stable_ids(sample_estimate
     assert summary.frames == 251 and summary.frames_with_people == len(list(mocap_dir.glob("*.pkl")))
 
 
+@pytest.mark.slow
 def test_estimated_files_name_their_estimator_and_read_as_frankmocap(sample_estimate):
     from vidforecast.inputs.safe_pickle import load_pickle
 

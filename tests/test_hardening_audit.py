@@ -506,6 +506,7 @@ for case in sys.argv[1:]:
 """
 
 
+@pytest.mark.slow
 def test_hostile_inputs_print_their_sentence_or_notes_and_nothing_else(short, tmp_path):
     """In a fresh interpreter, as a user sees it: no FFmpeg or OpenCV log line, no numpy warning, no traceback."""
     data = (SAMPLES / "walk_turn.mp4").read_bytes()

@@ -226,6 +226,7 @@ def test_the_lock_is_held_during_the_write_and_released_after_the_rename(tmp_pat
     assert sorted(p.name for p in tmp_path.iterdir()) == ["doc.json"]
 
 
+@pytest.mark.slow
 def test_a_json_or_render_step_that_fails_leaves_neither_new_output(video, tmp_path, monkeypatch):
     """Neither output is renamed into place before both are complete (the video used to be renamed
     before the JSON was written, so a failing JSON step left a new video without its JSON)."""

@@ -178,6 +178,7 @@ def test_frames_over_4096_pixels_on_a_side_are_refused_when_probed(tmp_path, siz
         video.probe(clip)
 
 
+@pytest.mark.slow
 def test_a_run_renders_exactly_the_frames_it_probed(tmp_path, monkeypatch):
     """A video still being written has more frames when it is rendered than when it was probed: the JSON
     said 130, the video had 251, the last 121 without forecasts."""

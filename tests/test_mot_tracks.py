@@ -155,6 +155,7 @@ def _ground_truth_mot(path: Path, frames_flag: str) -> int:
     return len(rows)
 
 
+@pytest.mark.slow
 @needs_motmetrics
 def test_run_writes_valid_mot_tracks_of_the_sample_that_score_against_its_ground_truth(tmp_path):
     tracks, js = tmp_path / "tracks.txt", tmp_path / "s.json"

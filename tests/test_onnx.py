@@ -271,6 +271,7 @@ def test_auto_is_onnx_runtime_where_installed_else_torch(monkeypatch):
     assert resolve_backend("auto") == "torch"
 
 
+@pytest.mark.slow
 @needs_ort
 def test_bench_times_both_backends_in_one_run():
     from rich.console import Console

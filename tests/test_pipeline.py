@@ -59,6 +59,7 @@ def _run(*args):
     return CliRunner().invoke(app, ["run", *map(str, args), "--quiet"])
 
 
+@pytest.mark.slow
 @needs_render
 def test_run_draws_green_forecasts_where_they_project_and_writes_valid_json(clip, tmp_path):
     out, js = tmp_path / "annotated.mp4", tmp_path / "forecasts.json"
@@ -110,6 +111,7 @@ def test_the_json_keeps_one_forecast_every_0_2_s_by_default(clip, tmp_path):
     assert all(np.array(f["observed"]["joints_m"]).shape == (10, 24, 3) for f in forecasts)
 
 
+@pytest.mark.slow
 def test_json_v2_stores_each_forecast_once_and_every_frame_refers_to_one(clip, tmp_path):
     js = tmp_path / "f.json"
     result = _run(
@@ -174,6 +176,7 @@ def test_a_malicious_frame_among_good_ones_is_skipped_and_named(clip, tmp_path, 
     assert not (tmp_path / "EVIL_MARKER").exists()
 
 
+@pytest.mark.slow
 def test_a_person_with_too_little_history_is_skipped_and_said(tmp_path):
     short = generated_walk(9, fps=30.0, start_xz=(0.5, -4.0))  # 0.3 s: under 10 frames at 25 fps
     make_clip(

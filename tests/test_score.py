@@ -99,6 +99,7 @@ def test_sample_score_json_layout_and_the_model_beats_the_baselines(sample_json,
     assert tr[-1] < zv[-1]  # people walk: holding still is the worse guess a second ahead
 
 
+@pytest.mark.slow
 def test_sample_export_is_v2_with_unique_forecasts_and_frames_that_refer_to_them(sample_json):
     doc = json.loads(sample_json.read_text())
     assert doc["schema_version"] == "2.0"

@@ -45,6 +45,7 @@ def assert_same(a: dict, b: dict, upto: int) -> None:
                 np.testing.assert_allclose(getattr(pa, name), getattr(pb, name), atol=1e-9, err_msg=f"{f} {name}")
 
 
+@pytest.mark.slow
 def test_forecasts_up_to_a_frame_do_not_change_when_the_later_detections_are_deleted(model):
     info = probe(SAMPLE)
     mocap = load_mocap(SAMPLE_MOCAP, info.n_frames)
@@ -67,6 +68,7 @@ def crossing_with_gaps() -> MocapFrames:
     return mocap
 
 
+@pytest.mark.slow
 def test_causal_on_generated_crossings_and_gaps(model):
     mocap = crossing_with_gaps()
     full = pushed(model, mocap.frames, 95, 25.0)

@@ -352,6 +352,7 @@ def test_the_benchmark_times_the_map_s_own_calls_and_puts_them_back(tmp_path):
     assert table.row_count == 2 and "1.1% of the run" in str(table.title)
 
 
+@pytest.mark.slow
 def test_a_map_of_absurd_extent_draws_no_grid_instead_of_one_line_per_100_m(tmp_path):
     """Translations of 1e300 m followed the schema: the grid ranged over some 1e300 lines and never ended."""
     import subprocess

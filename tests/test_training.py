@@ -133,6 +133,7 @@ def test_training_with_recovered_occlusions_runs_and_learns(one_thread):
     assert np.mean(state.losses[-5:]) < np.mean(state.losses[:5])
 
 
+@pytest.mark.slow
 def test_resume_can_extend_a_finished_run(one_thread, tmp_path):
     cfg = TrainConfig(model="tiny", steps=20, batch=16, warmup=2, threads=1, occlusion_share=0.0, checkpoint_every=10)
     train(generated_windows(), cfg, checkpoint=tmp_path / "ckpt.pt")
