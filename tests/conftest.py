@@ -3,6 +3,9 @@ from pathlib import Path
 import pytest
 import torch
 
+# fixtures shared by several test files live with their helpers
+pytest_plugins = ["helpers.protocols"]
+
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
 

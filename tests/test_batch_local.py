@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 import pytest
-from test_batch_signals import batch_cli, clip_copies, hidden, holder, needs_render, start_batch, table_rows, wait_until
+from helpers.batch import batch_cli, clip_copies, hidden, holder, needs_render, start_batch, table_rows, wait_until
 
 from vidforecast.batch.jobs import ClipJob, sweep
 from vidforecast.core.files import lock_path

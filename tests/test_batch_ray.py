@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
-from test_batch_signals import (
+from helpers.batch import (
     batch_cli,
     clip_copies,
     hidden,

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.forecast_json import N, walking_person_doc, world_walk, write_forecast_json
 from scipy.spatial.transform import Rotation
 from typer.testing import CliRunner
 
@@ -18,66 +19,11 @@ from vidforecast.cli.app import app
 from vidforecast.core import skeleton as smpl
 from vidforecast.datasets.bvh import read_bvh
 from vidforecast.datasets.source import source_forward_kinematics
-from vidforecast.forecast.predict import PersonForecasts
 from vidforecast.geometry.camera_up import rotation_from_up, up_from_pitch_roll
 from vidforecast.geometry.trajectory import R_CW, world_to_camera
-from vidforecast.outputs.export import document, keep_forecasts, write_document
+from vidforecast.outputs.export import keep_forecasts
 
-N = 60  # grid steps of the synthetic track: 2.4 s
 HEAD, ANKLES = 15, (7, 8)
-
-
-def _world_walk(n: int = N, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """(n, 72) pose and (n, 3) pelvis in the y-up world: an upright body swinging its joints, turning
-    about y by 1.5 turns while it walks along +x."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(n) / 25
-    pose = 0.4 * np.sin(2 * np.pi * rng.uniform(0.3, 1.5, 72) * t[:, None] + rng.uniform(0, 6, 72))
-    pose[:, :3] = Rotation.from_euler("y", (3 * np.pi * t / t[-1])[:, None]).as_rotvec()
-    trans = np.stack([-1.0 + 1.2 * t, 0.9 + 0.02 * np.sin(4 * t), -4.0 + 0.1 * t], axis=1)
-    return pose, trans
-
-
-def _person(pose_c: np.ndarray, trans_c: np.ndarray, pid: int = 0) -> PersonForecasts:
-    """Forecasts at every grid step with 10 steps of history; each forecast is the track's own next 25."""
-    n = len(pose_c)
-    steps = np.arange(9, n)
-    obs = steps[:, None] + np.arange(-9, 1)
-    fut = np.clip(steps[:, None] + np.arange(1, 26), 0, n - 1)
-    k = len(steps)
-    return PersonForecasts(
-        person_id=pid,
-        frames=np.arange(k),
-        frame_forecast=np.arange(k),
-        steps=steps,
-        time_s=steps / 25,
-        observed_time_s=obs / 25,
-        observed_pose_aa=pose_c[obs],
-        observed_translation_m=trans_c[obs],
-        observed_filled=np.zeros((k, 10), bool),
-        observed_joints_m=np.zeros((k, 10, 24, 3)),
-        observed_joints_px=np.zeros((k, 10, 24, 2)),
-        forecast_time_s=(steps[:, None] + np.arange(1, 26)) / 25,
-        pose_aa=pose_c[fut] * 0.9,  # not the track: a forecast is its own motion
-        translation_m=trans_c[fut],
-        joints_m=np.zeros((k, 25, 24, 3)),
-        joints_px=np.zeros((k, 25, 24, 2)),
-    )
-
-
-def _write_json(path: Path, up_camera: np.ndarray | None = None, persons=None) -> tuple[np.ndarray, np.ndarray]:
-    """A forecast JSON of the synthetic walk; returns the world motion, rounded as the JSON rounds it."""
-    pose_w, trans_w = _world_walk()
-    r_cw = R_CW if up_camera is None else rotation_from_up(up_camera)
-    pose_c, trans_c = world_to_camera(pose_w, trans_w, r_cw)
-    camera = {"fx": 800.0, "fy": 800.0, "cx": 320.0, "cy": 240.0}
-    if up_camera is not None:
-        camera["up_camera"] = [float(v) for v in up_camera]
-    video = {"path": "v.mp4", "fps": 25.0, "width": 640, "height": 480, "frames": N}
-    model = {"name": "2CH-TR", "weights": "w", "sha256": "0" * 64}
-    doc = document(video, camera, model, 25.0, persons or [_person(pose_c, trans_c)])
-    write_document(path, doc)
-    return np.round(pose_c, 5), np.round(trans_c, 4)
 
 
 def _export(*args: str):
@@ -99,7 +45,7 @@ def _expected(pose_c: np.ndarray, trans_c: np.ndarray, r_cw: np.ndarray) -> np.n
 
 @pytest.mark.parametrize("up", [None, up_from_pitch_roll(25.0, -8.0)], ids=["level", "tilted-up_camera"])
 def test_observed_bvh_round_trips_through_read_bvh(tmp_path, up):
-    pose_c, trans_c = _write_json(tmp_path / "f.json", up)
+    pose_c, trans_c = write_forecast_json(tmp_path / "f.json", up)
     r = _export(tmp_path / "f.json", "--bvh", tmp_path / "out")
     assert r.exit_code == 0, r.output
     got, motion = _bvh_joints(tmp_path / "out" / "person_0_observed.bvh")
@@ -109,13 +55,13 @@ def test_observed_bvh_round_trips_through_read_bvh(tmp_path, up):
     assert err.mean() < 1e-3 and err.max() < 1e-3
     offsets = motion.skeleton.offsets_m[[list(motion.skeleton.joint_names).index(n) for n in smpl.JOINT_NAMES]]
     assert np.abs(offsets[1:] - smpl.REST_OFFSETS_M[1:]).max() < 1e-6  # metres, guessed as metres
-    pose_w, trans_w = _world_walk()  # the world the motion was made in comes back: upright, walking along +x
+    pose_w, trans_w = world_walk()  # the world the motion was made in comes back: upright, walking along +x
     assert np.linalg.norm(got - smpl.forward_kinematics_np(pose_w, trans_w), axis=-1).mean() < 1e-3
     assert (got[:, HEAD, 1] - got[:, ANKLES, 1].mean(axis=1)).min() > 1.0  # head up, not down
 
 
 def test_forecast_bvh_holds_the_window_and_the_forecast_made_at_or_before_t(tmp_path):
-    pose_c, trans_c = _write_json(tmp_path / "f.json")
+    pose_c, trans_c = write_forecast_json(tmp_path / "f.json")
     r = _export(tmp_path / "f.json", "--bvh", tmp_path / "out", "--at", "1.02")
     assert r.exit_code == 0, r.output
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
@@ -133,7 +79,7 @@ def test_forecast_bvh_holds_the_window_and_the_forecast_made_at_or_before_t(tmp_
 
 
 def test_default_times_every_2_s_and_the_text_of_the_file(tmp_path):
-    _write_json(tmp_path / "f.json")
+    write_forecast_json(tmp_path / "f.json")
     r = _export(tmp_path / "f.json", "--bvh", tmp_path / "out")
     assert r.exit_code == 0, r.output
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["person_0_forecast_2s.bvh", "person_0_observed.bvh"]
@@ -144,11 +90,11 @@ def test_default_times_every_2_s_and_the_text_of_the_file(tmp_path):
 
 
 def test_a_gap_in_the_track_is_interpolated_and_said(tmp_path):
-    pose_w, trans_w = _world_walk()
+    pose_w, trans_w = world_walk()
     pose_c, trans_c = world_to_camera(pose_w, trans_w)
-    p = _person(pose_c, trans_c)
+    p = walking_person_doc(pose_c, trans_c)
     p = keep_forecasts(p, ~np.isin(p.steps, np.arange(21, 40)))  # steps 21-30 in no observed window
-    _write_json(tmp_path / "f.json", persons=[p])
+    write_forecast_json(tmp_path / "f.json", persons=[p])
     r = _export(tmp_path / "f.json", "--bvh", tmp_path / "out", "--at", "0.5")
     assert r.exit_code == 0, r.output
     assert "10 of them interpolated" in r.output
@@ -162,7 +108,7 @@ def test_a_gap_in_the_track_is_interpolated_and_said(tmp_path):
 
 def test_independent_parser_reads_the_file(tmp_path):
     bvh = pytest.importorskip("bvh")  # PyPI's `bvh` 0.3, where installed
-    _write_json(tmp_path / "f.json")
+    write_forecast_json(tmp_path / "f.json")
     assert _export(tmp_path / "f.json", "--bvh", tmp_path / "out").exit_code == 0
     mocap = bvh.Bvh((tmp_path / "out" / "person_0_observed.bvh").read_text())
     assert sorted(mocap.get_joints_names()) == sorted(smpl.JOINT_NAMES)
@@ -216,7 +162,7 @@ def test_a_file_that_is_no_forecast_export_is_refused_in_one_sentence(tmp_path, 
     ids=["unknown-person", "after-the-clip", "before-the-clip", "before-the-first-forecast"],
 )
 def test_bad_options_are_refused_and_the_output_folder_is_left_as_it_was(tmp_path, args, sentence):
-    _write_json(tmp_path / "f.json")
+    write_forecast_json(tmp_path / "f.json")
     out = tmp_path / "out"
     out.mkdir()
     (out / "notes.txt").write_text("mine")
@@ -228,7 +174,7 @@ def test_bad_options_are_refused_and_the_output_folder_is_left_as_it_was(tmp_pat
 
 
 def test_other_files_in_the_output_folder_are_untouched(tmp_path):
-    _write_json(tmp_path / "f.json")
+    write_forecast_json(tmp_path / "f.json")
     out = tmp_path / "out"
     out.mkdir()
     (out / "notes.txt").write_text("mine")
@@ -243,7 +189,7 @@ def test_other_files_in_the_output_folder_are_untouched(tmp_path):
 
 
 def test_an_output_folder_that_is_a_file_is_refused(tmp_path):
-    _write_json(tmp_path / "f.json")
+    write_forecast_json(tmp_path / "f.json")
     (tmp_path / "out").write_text("a file")
     r = _export(tmp_path / "f.json", "--bvh", tmp_path / "out")
     assert r.exit_code == 1 and "out: is a file, not a folder" in _sentence(r), r.output
@@ -253,7 +199,7 @@ def test_an_output_folder_that_is_a_file_is_refused(tmp_path):
 def test_a_write_that_fails_part_way_leaves_every_file_as_it_was(tmp_path, monkeypatch):
     """docs/bvh_export.md: a call that fails leaves the folder as it was (a full disk at the third
     file used to leave the first two new and the rest old)."""
-    _write_json(tmp_path / "f.json")
+    write_forecast_json(tmp_path / "f.json")
     out = tmp_path / "out"
     out.mkdir()
     (out / "person_0_observed.bvh").write_text("old")
@@ -275,7 +221,7 @@ def test_a_write_that_fails_part_way_leaves_every_file_as_it_was(tmp_path, monke
 
 
 def test_a_symlink_planted_in_the_output_folder_is_not_written_through(tmp_path):
-    _write_json(tmp_path / "f.json")
+    write_forecast_json(tmp_path / "f.json")
     out, outside = tmp_path / "out", tmp_path / "outside"
     out.mkdir()
     outside.mkdir()
@@ -291,7 +237,7 @@ def test_a_symlink_planted_in_the_output_folder_is_not_written_through(tmp_path)
 def test_a_track_spanning_more_than_an_hour_of_grid_steps_is_refused(tmp_path):
     """The observed track is built on every grid step from the first forecast to the last: two forecasts
     a day apart once made arrays of millions of steps."""
-    _write_json(tmp_path / "f.json")
+    write_forecast_json(tmp_path / "f.json")
     doc = json.loads((tmp_path / "f.json").read_text())
     doc["video"]["frames"] = 25 * 5000
     last = doc["persons"][0]["forecasts"][-1]

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from test_camera import upright_pose
+from helpers.camera import upright_pose
 
 from vidforecast.core.rotations import aa_to_matrix, axis_rotation, matrix_to_aa
 from vidforecast.geometry.camera_up import (

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from test_training_run import _h36m_folder
+from helpers.training import h36m_folder
 from typer.testing import CliRunner
 
 from vidforecast.cli.app import app
@@ -86,7 +86,7 @@ def test_an_untrained_continuous_model_holds_the_last_rotation_still():
 def test_train_continuous_expmap_records_it(one_thread, tmp_path: Path, monkeypatch):
     monkeypatch.setattr("vidforecast.training.train.os.cpu_count", lambda: 1)
     out = tmp_path / "h.safetensors"
-    args = ["train", "--config", "tiny", "--task", "h36m-expmap", "--h36m", str(_h36m_folder(tmp_path / "h36m"))]
+    args = ["train", "--config", "tiny", "--task", "h36m-expmap", "--h36m", str(h36m_folder(tmp_path / "h36m"))]
     args += ["--steps", "2", "--batch", "4", "--quiet", "--out", str(out), "--checkpoint", str(tmp_path / "c.pt")]
     r = CliRunner().invoke(app, [*args, "--continuous-expmap"])
     assert r.exit_code == 0, r.output

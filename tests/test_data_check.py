@@ -1,7 +1,7 @@
 import json
 
-import numpy as np
 import pytest
+from helpers.datasets import h36m_file
 from typer.testing import CliRunner
 
 from vidforecast.cli.app import app
@@ -9,21 +9,10 @@ from vidforecast.datasets.check import run_check
 from vidforecast.datasets.convert import read_cache
 
 
-def _h36m_file(path, n_frames=120, seed=0):
-    """A Human3.6M-format exp-map text file of smooth random motion (50 fps)."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(n_frames)[:, None] / 50.0
-    values = 0.2 * np.sin(2 * np.pi * rng.uniform(0.2, 1.0, 99) * t + rng.uniform(0, 6, 99))
-    values[:, :3] = [10.0, 0.0, 0.0]  # 10 mm a frame forward
-    values[:, 3:6] *= 0.01
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(",".join(f"{v:.6f}" for v in row) for row in values) + "\n")
-
-
 def test_folder_with_a_bad_file_converts_the_good_ones_and_lists_the_bad(tmp_path):
     data = tmp_path / "data"
-    _h36m_file(data / "h36m" / "S1" / "walking_1.txt")
-    _h36m_file(data / "h36m" / "S11" / "walking_1.txt", seed=1)
+    h36m_file(data / "h36m" / "S1" / "walking_1.txt")
+    h36m_file(data / "h36m" / "S11" / "walking_1.txt", seed=1)
     bad = data / "h36m" / "S1" / "eating_1.txt"
     bad.write_text("1,2,3\n4,5,6\n")
     result = CliRunner().invoke(

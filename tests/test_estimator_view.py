@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from test_training_run import tiny_train_args
+from helpers.training import tiny_train_args
 from typer.testing import CliRunner
 
 from vidforecast.cli.app import app

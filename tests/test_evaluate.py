@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from test_protocols import _smooth_expmaps, _write, make_tiny_subject
+from helpers.protocols import TINY_99, smooth_expmaps, write_expmap_file
 from typer.testing import CliRunner
 
 from vidforecast.cli.app import EvalProtocol, app
@@ -17,13 +17,6 @@ from vidforecast.evaluation.evaluate import evaluate
 from vidforecast.evaluation.protocols import PROTOCOLS, evaluate_protocol, model_forecaster, zero_velocity_forecaster
 from vidforecast.forecast.model import CONFIGS, ModelConfig, TwoChannelTransformer
 from vidforecast.forecast.weights import save_model
-
-TINY_99 = ModelConfig(n_params=99, d_model=16, n_heads=2, n_layers=1, d_ff=16)
-
-
-@pytest.fixture
-def tiny_subject(tmp_path: Path) -> Path:
-    return make_tiny_subject(tmp_path)
 
 
 def _evaluate(*args: str):
@@ -68,7 +61,7 @@ def test_a_folder_without_action_files_is_one_sentence(tmp_path: Path):
 
 def test_a_folder_of_too_short_actions_is_one_sentence(tmp_path: Path):
     for sub in (1, 2):
-        _write(tmp_path / f"walking_{sub}.txt", _smooth_expmaps(300, seed=sub))
+        write_expmap_file(tmp_path / f"walking_{sub}.txt", smooth_expmaps(300, seed=sub))
     r = _evaluate("--protocol", "h36m-euler", "--data", str(tmp_path))
     _assert_one_sentence(r, tmp_path, "has no action long enough")
 

@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.forecast_json import META, forecast_person
+from helpers.frankmocap import body_frame_dict, dump, good_person_dict
 from rich.console import Console
-from test_export import META, _person
-from test_frankmocap import body_frame_dict, dump, good_person_dict
 from typer.testing import CliRunner
 
 from vidforecast.cli.app import app
@@ -412,9 +412,9 @@ def test_unicode_and_spaces_in_every_path(short, tmp_path):
 
 
 def test_data_check_refuses_its_json_folder_before_checking(tmp_path):
-    from test_data_check import _h36m_file
+    from helpers.datasets import h36m_file
 
-    _h36m_file(tmp_path / "data" / "h36m" / "S1" / "walking_1.txt")
+    h36m_file(tmp_path / "data" / "h36m" / "S1" / "walking_1.txt")
     (tmp_path / "out").mkdir()
     r = CliRunner().invoke(app, ["data", "check", str(tmp_path / "data"), "--json", str(tmp_path / "out")])
     _one_sentence(r, "out: is a folder")
@@ -422,10 +422,10 @@ def test_data_check_refuses_its_json_folder_before_checking(tmp_path):
 
 def test_the_document_refuses_a_person_at_the_camera_as_its_last_guard():
     """The issue's zero-filled forecasts had their pelvis at the camera centre and still validated."""
-    p = _person(3, bad={"observed_translation_m": np.zeros((3, 10, 3))})
+    p = forecast_person(3, bad={"observed_translation_m": np.zeros((3, 10, 3))})
     with pytest.raises(ValueError, match="forecasts no camera could show.*'a pelvis at or behind the camera.*': 3"):
         document(**META, persons=[p])
-    p = _person(3, bad={"joints_px": np.full((3, 25, 24, 2), 1e6)})
+    p = forecast_person(3, bad={"joints_px": np.full((3, 25, 24, 2), 1e6)})
     with pytest.raises(ValueError, match="joints beyond 10x the image size': 3"):
         document(**META, persons=[p])
 

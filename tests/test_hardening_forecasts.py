@@ -9,9 +9,9 @@ from pathlib import Path
 import jsonschema
 import numpy as np
 import pytest
-from test_camera import INTR
-from test_export import META, _person
-from test_trajectory import walking_track
+from helpers.camera import INTR
+from helpers.forecast_json import META, forecast_person
+from helpers.trajectory import walking_track
 
 from vidforecast.core.video import VideoInfo
 from vidforecast.forecast.model import CONFIGS, TwoChannelTransformer
@@ -79,7 +79,7 @@ def test_refusals_name_nan_a_pelvis_behind_the_camera_and_pixels_far_off_the_ima
     arrays["translation_m"][2, -1, 2] = MIN_DEPTH_M  # at the camera counts as behind it
     arrays["observed_translation_m"][3, 0, 2] = -1.0
     arrays["joints_px"][4, 0, 5, 0] = (MAX_FRAMES_OFF + 0.5) * 64
-    p = _person(5, bad=arrays)
+    p = forecast_person(5, bad=arrays)
     why = refusals(p, 64, 48)
     nan, behind, off = why.values()
     assert nan.tolist() == [False, True, False, False, False]
@@ -94,7 +94,7 @@ def test_refusals_name_nan_a_pelvis_behind_the_camera_and_pixels_far_off_the_ima
 
 
 def test_keep_forecasts_renumbers_the_rows_the_frames_refer_to():
-    p = _person(4, frames_per=2, bad={"translation_m": np.arange(4.0)[:, None, None] * np.ones((4, 25, 3))})
+    p = forecast_person(4, frames_per=2, bad={"translation_m": np.arange(4.0)[:, None, None] * np.ones((4, 25, 3))})
     kept = keep_forecasts(p, np.array([True, False, True, True]))
     assert kept.steps.tolist() == [9, 11, 12] and kept.frames.tolist() == [0, 1, 4, 5, 6, 7]
     assert kept.frame_forecast.tolist() == [0, 0, 1, 1, 2, 2] and kept.translation_m[1, 0, 0] == 2.0
@@ -132,7 +132,7 @@ def test_the_document_still_refuses_non_finite_values(value):
     arrays = _sane()
     arrays["joints_px"][0, 0, 0, 0] = value
     with pytest.raises(ValueError, match="NaN or inf"):
-        document(**META, persons=[_person(3, bad=arrays)])
+        document(**META, persons=[forecast_person(3, bad=arrays)])
 
 
 # --- forecast JSON that follows the schema but holds values that made score and export hang or fill memory ---
@@ -189,10 +189,10 @@ HOSTILE = {
 @pytest.mark.slow
 @pytest.mark.parametrize("mutate, said", HOSTILE.values(), ids=HOSTILE.keys())
 def test_values_no_run_writes_are_one_sentence_for_score_and_export_in_bounded_time(tmp_path, mutate, said):
-    from test_bvh_export import _write_json
+    from helpers.forecast_json import write_forecast_json
 
     src = tmp_path / "f.json"
-    _write_json(src)
+    write_forecast_json(src)
     doc = json.loads(src.read_text())
     mutate(doc)
     src.write_text(json.dumps(doc))

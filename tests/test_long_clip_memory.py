@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_camera import INTR
-from test_tracking import scene, walker
+from helpers.camera import INTR
+from helpers.tracking import scene, walker
 
 from vidforecast.core.video import VideoInfo
 from vidforecast.forecast.track_forecast import forecast_track

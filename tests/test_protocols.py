@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import io
 import json
-import lzma
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.protocols import make_tiny_subject, smooth_expmaps
 from scipy.spatial.transform import Rotation
 
 from vidforecast.core.errors import InputError
@@ -73,21 +73,6 @@ def _martinez_euler_error(pred, truth):
         idx_to_use = np.where(np.std(t, 0) > 1e-4)[0]
         errs.append(np.sqrt(np.sum((t[:, idx_to_use] - p[:, idx_to_use]) ** 2, 1)))
     return np.mean(errs, 0)
-
-
-def _smooth_expmaps(n_frames: int, seed: int, n_windows: int | None = None) -> np.ndarray:
-    """(F, 99) smooth random exp-map motion in the H3.6M layout (some joints held at zero)."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(n_frames) / 50.0
-    freq = rng.uniform(0.2, 1.5, size=99)
-    phase = rng.uniform(0, 2 * np.pi, size=99)
-    amp = rng.uniform(0.05, 0.8, size=99)
-    x = amp * np.sin(2 * np.pi * freq * t[:, None] + phase) + rng.uniform(-0.5, 0.5, size=99)
-    x[:, :3] = 10 * np.sin(t)[:, None] + rng.normal(0, 1, size=(n_frames, 3))  # root increments (mm)
-    x[:, 3:6] *= 0.05
-    x[:, 3 * 11 : 3 * 11 + 3] = 0.0  # constant joints, as in the release (left out by the std test)
-    x[:, 3 * 25 : 3 * 25 + 3] = 0.3
-    return x
 
 
 # ------------------------------------------------------------------ rotations
@@ -226,7 +211,7 @@ def test_protocol_windows_frames():
 
 
 def test_euler_error_matches_a_literal_port_of_the_reference():
-    seq = _smooth_expmaps(400, seed=5)[::2]
+    seq = smooth_expmaps(400, seed=5)[::2]
     obs, fut = protocol_windows(seq, seq[::-1].copy(), 8)
     pred = zero_velocity_forecaster(obs) + np.random.default_rng(6).normal(0, 0.05, size=fut.shape)
     # to 1e-6: the reference's expmap2rotmat divides by |r| + eps32 (see expmap_to_euler)
@@ -237,7 +222,7 @@ def test_euler_error_matches_a_literal_port_of_the_reference():
 
 
 def test_euler_error_ignores_root_and_still_columns():
-    seq = _smooth_expmaps(400, seed=7)[::2]
+    seq = smooth_expmaps(400, seed=7)[::2]
     obs, fut = protocol_windows(seq, seq, 8)
     pred = fut.copy()
     pred[..., :6] += 5.0  # root position and rotation are not scored
@@ -249,7 +234,7 @@ def test_forward_kinematics_matches_the_project_skeleton_fk():
     from vidforecast.datasets.expmap import H36M_SKELETON
     from vidforecast.datasets.source import SourceMotion, source_forward_kinematics
 
-    frames = _smooth_expmaps(20, seed=8)
+    frames = smooth_expmaps(20, seed=8)
     ours = h36m_positions_mm(frames)
     local = np.swapaxes(aa_to_matrix(frames[:, 3:].reshape(20, 32, 3)), -1, -2)  # expmap.py's convention
     local[:, 0] = np.eye(3)
@@ -264,7 +249,7 @@ def test_forward_kinematics_matches_the_project_skeleton_fk():
 
 
 def test_mpjpe_3d_conventions():
-    seq = _smooth_expmaps(400, seed=9)[::2]
+    seq = smooth_expmaps(400, seed=9)[::2]
     obs, fut = protocol_windows(seq, seq, 8)
     pred = zero_velocity_forecaster(obs)
     lit, used = mpjpe_3d(pred, fut), mpjpe_3d(pred, fut, joints="used22")
@@ -285,32 +270,6 @@ def test_mpjpe_3d_conventions():
 # ------------------------------------------------------------------ runner
 
 
-def _write(path: Path, frames: np.ndarray) -> None:
-    text = "\n".join(",".join(f"{v:.6f}" for v in row) for row in frames) + "\n"
-    if path.suffix == ".xz":
-        path.write_bytes(lzma.compress(text.encode()))
-    else:
-        path.write_text(text)
-
-
-def make_tiny_subject(root: Path) -> Path:
-    """A subject folder S99: 3 complete actions (.txt, .txt.xz and mixed), one without its _2, one too short."""
-    subject = root / "S99"
-    subject.mkdir()
-    files = {
-        "walking": (".txt", ".txt"),
-        "eating": (".txt.xz", ".txt.xz"),
-        "smoking": (".txt", ".txt.xz"),
-    }
-    for i, (action, exts) in enumerate(files.items()):
-        for sub, ext in zip((1, 2), exts):
-            _write(subject / f"{action}_{sub}{ext}", _smooth_expmaps(400 + 20 * sub, seed=10 * i + sub))
-    _write(subject / "discussion_1.txt", _smooth_expmaps(400, seed=99))  # its _2 is missing
-    _write(subject / "greeting_1.txt.xz", _smooth_expmaps(300, seed=98))  # too short even if paired
-    _write(subject / "greeting_2.txt.xz", _smooth_expmaps(300, seed=97))
-    return subject
-
-
 @pytest.fixture
 def tiny_subject(tmp_path: Path) -> Path:
     return make_tiny_subject(tmp_path)
@@ -321,7 +280,7 @@ def test_load_subject(tiny_subject: Path):
     assert set(data) == {"walking", "eating", "smoking", "greeting"}
     seq1, seq2 = data["smoking"]
     assert seq1.shape == (210, 99) and seq2.shape == (220, 99)  # every second of 420 / 440 frames
-    raw = _smooth_expmaps(420, seed=21)
+    raw = smooth_expmaps(420, seed=21)
     np.testing.assert_allclose(seq1, raw[::2], atol=1e-6)
     with pytest.raises(InputError, match="is not a folder"):
         load_subject(tiny_subject / "nope")

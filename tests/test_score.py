@@ -322,10 +322,10 @@ def test_a_json_file_over_the_size_cap_is_refused_unread(tmp_path):
 
 
 def test_a_person_without_forecasts_is_left_out_and_a_numeric_schema_version_is_named(tmp_path):
-    from test_bvh_export import _write_json
+    from helpers.forecast_json import write_forecast_json
 
     src = tmp_path / "f.json"
-    _write_json(src)
+    write_forecast_json(src)
     doc = json.loads(src.read_text())
     doc["persons"].append({"id": 1, "forecasts": []})  # a valid file: every forecast of person 1 dropped
     src.write_text(json.dumps(doc))

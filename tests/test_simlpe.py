@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from test_evaluate import TINY_99, tiny_subject  # noqa: F401 (a fixture)
-from test_training_run import _h36m_folder, tiny_train_args
+from helpers.protocols import TINY_99
+from helpers.training import h36m_folder, tiny_train_args
 from typer.testing import CliRunner
 
 from vidforecast.cli.app import app
@@ -116,7 +116,7 @@ def test_train_config_simlpe_writes_a_peer_card(one_thread, tmp_path: Path, monk
     assert card["model"] == "siMLPe (translation-aware: 72 SMPL axis-angle + 3 pelvis translation)"
     assert card["config_name"] == "simlpe" and card["config"]["n_blocks"] == 48
     assert isinstance(load_model(out), SiMLPe)
-    h36m = _h36m_folder(tmp_path / "h36m")
+    h36m = h36m_folder(tmp_path / "h36m")
     args = ["train", "--config", "simlpe", "--task", "h36m-expmap", "--h36m", str(h36m), "--steps", "2"]
     args += [
         "--batch",
@@ -148,7 +148,7 @@ def test_a_peer_of_the_models_own_architecture_gets_its_own_name():
     assert list(named_models([a, b])) == ["2CH-TR", "2CH-TR (peer)"]
 
 
-def test_evaluate_h36m_protocol_with_a_peer(tiny_subject: Path, tmp_path: Path):  # noqa: F811
+def test_evaluate_h36m_protocol_with_a_peer(tiny_subject: Path, tmp_path: Path):
     main, peer = tmp_path / "main.safetensors", tmp_path / "peer.safetensors"
     save_model(TwoChannelTransformer(TINY_99), main)
     save_model(_trained_looking(replace(SMALL, n_params=99)), peer)

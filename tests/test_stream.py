@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_tracking import scene, walker
+from helpers.tracking import scene, walker
 
 from vidforecast.core.video import probe
 from vidforecast.forecast.weights import DEFAULT_WEIGHTS, load_model

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_training_run import tiny_train_args
+from helpers.training import tiny_train_args
 from typer.testing import CliRunner
 
 from vidforecast.cli.app import app

@@ -1,23 +1,15 @@
 import numpy as np
 import pytest
 import torch
+from helpers.training import generated_windows
 
 from vidforecast.core.errors import InputError
 from vidforecast.evaluation.baselines import damped_constant_velocity, zero_velocity
 from vidforecast.evaluation.evaluate import errors
 from vidforecast.forecast.model import CONFIGS, TwoChannelTransformer
 from vidforecast.forecast.predict import predict
-from vidforecast.training.data import SMPL_MIRROR, WindowSet
+from vidforecast.training.data import SMPL_MIRROR
 from vidforecast.training.train import TrainConfig, train
-
-
-def generated_windows(n_frames=3000, seed=0) -> WindowSet:
-    """Smooth periodic 'motion' with a drifting translation: learnable, not constant."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(n_frames)[:, None] / 25.0
-    motion = 0.3 * np.sin(2 * np.pi * rng.uniform(0.3, 1.2, 75) * t + rng.uniform(0, 6, 75))
-    motion[:, 72:] = np.cumsum(0.03 * np.cos(0.2 * t + rng.uniform(0, 6, 3)), axis=0)
-    return WindowSet(motion.astype(np.float32), np.arange(n_frames - 35), 35, ["generated"])
 
 
 @pytest.mark.slow

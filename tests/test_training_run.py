@@ -3,55 +3,15 @@
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
+from helpers.training import h36m_folder, tiny_cache
 from typer.testing import CliRunner
 
 from vidforecast.cli.app import TrainModel, TrainTask, app
-from vidforecast.core.motion import SmplMotion
-from vidforecast.datasets.convert import ClipResult, write_cache
 from vidforecast.forecast.model import CONFIGS
 from vidforecast.forecast.weights import load_model, read_card
 from vidforecast.training.run import MODEL_DESCRIPTIONS, SPLITS
 from vidforecast.training.train import TASK_PARAMS, TrainConfig, train
-
-
-def _smpl_clip(name: str, n_frames: int, seed: int) -> ClipResult:
-    """A smooth random SMPL motion at 25 fps: small joint angles and a walk along z."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(n_frames)[:, None] / 25.0
-    pose = 0.2 * np.sin(2 * np.pi * rng.uniform(0.3, 1.2, 72) * t + rng.uniform(0, 6, 72))
-    trans = np.concatenate([0.1 * np.sin(t), 0.9 + 0.0 * t, 1.2 * t], axis=1)
-    motion = SmplMotion(pose.astype(np.float32), trans.astype(np.float32), 25.0, name)
-    return ClipResult(name, "train", motion, np.zeros(0), 0.0)
-
-
-def _tiny_cache(folder: Path) -> Path:
-    """``h36m_train.npz`` and ``cmu_expmap_train.npz``, two clips each, as ``data build`` writes them."""
-    for k, name in enumerate(("h36m", "cmu_expmap")):
-        write_cache(name, [_smpl_clip(f"{name}/a", 60, 2 * k), _smpl_clip(f"{name}/b", 50, 2 * k + 1)], folder)
-    return folder
-
-
-def tiny_train_args(tmp_path: Path, config: str = "tiny") -> tuple[list[str], Path]:
-    """`vidforecast train` arguments for 2 steps of batch 4 on a :func:`_tiny_cache` in ``tmp_path``, and
-    the weights file they write."""
-    cache = _tiny_cache(tmp_path / "cache")
-    out = tmp_path / "w.safetensors"
-    args = ["train", "--config", config, "--steps", "2", "--batch", "4", "--quiet", "--out", str(out)]
-    args += ["--checkpoint", str(tmp_path / "c.pt"), "--cache-dir", str(cache), "--datasets", "h36m"]
-    return args, out
-
-
-def _h36m_folder(folder: Path) -> Path:
-    """``S1/walking_1.txt``: 100 frames (50 fps) of Human3.6M's 99 comma-separated exp-map values."""
-    rng = np.random.default_rng(5)
-    t = np.arange(100)[:, None] / 50.0
-    values = 0.2 * np.sin(2 * np.pi * rng.uniform(0.2, 1.0, 99) * t + rng.uniform(0, 6, 99))
-    values[:, :3] = [10.0, 0.0, 0.0]  # 10 mm a frame forward
-    (folder / "S1").mkdir(parents=True)
-    (folder / "S1" / "walking_1.txt").write_text("\n".join(",".join(f"{v:.6f}" for v in r) for r in values) + "\n")
-    return folder
 
 
 def _train(tmp_path: Path, *args: str):
@@ -69,7 +29,7 @@ def one_core(one_thread, monkeypatch):
 
 
 def test_train_command_writes_the_translation_aware_card(one_core, tmp_path):
-    cache = _tiny_cache(tmp_path / "cache")
+    cache = tiny_cache(tmp_path / "cache")
     out, card = _train(
         tmp_path, "--cache-dir", str(cache), "--datasets", "h36m,cmu_expmap", "--share", "cmu_expmap=0.5"
     )
@@ -85,7 +45,7 @@ def test_train_command_writes_the_translation_aware_card(one_core, tmp_path):
 
 
 def test_train_init_fine_tunes_given_weights_and_the_card_says_so(one_core, tmp_path):
-    cache = _tiny_cache(tmp_path / "cache")
+    cache = tiny_cache(tmp_path / "cache")
     first, _ = _train(tmp_path, "--cache-dir", str(cache), "--datasets", "h36m", "--estimator-noise", "0")
     (tmp_path / "a").mkdir()
     out, card = _train(
@@ -104,7 +64,7 @@ def test_train_init_fine_tunes_given_weights_and_the_card_says_so(one_core, tmp_
 
 
 def test_train_command_writes_the_h36m_expmap_card(one_core, tmp_path):
-    out, card = _train(tmp_path, "--task", "h36m-expmap", "--h36m", str(_h36m_folder(tmp_path / "h36m")))
+    out, card = _train(tmp_path, "--task", "h36m-expmap", "--h36m", str(h36m_folder(tmp_path / "h36m")))
     assert card["model"] == MODEL_DESCRIPTIONS["h36m-expmap"].format(name="2CH-TR") and "99 values" in card["model"]
     assert card["splits"] == SPLITS["h36m-expmap"] and card["splits"].startswith("train: Human3.6M S1,")
     assert card["config_name"] == "tiny" and card["training"]["steps"] == 3
@@ -142,7 +102,7 @@ def test_bad_choices_and_shares_are_refused_before_any_work(tmp_path):
 
 
 def test_train_leaves_its_callers_config_alone(one_thread):
-    from test_training import generated_windows
+    from helpers.training import generated_windows
 
     cfg = TrainConfig(model="tiny", steps=80, batch=4, warmup=2, threads=1, occlusion_share=0.0)
     seen = []

@@ -1,0 +1,102 @@
+"""Shared by the tests (forecast json): generated inputs and what reads them back."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from vidforecast.forecast.predict import PersonForecasts
+from vidforecast.geometry.camera_up import rotation_from_up
+from vidforecast.geometry.trajectory import R_CW, world_to_camera
+from vidforecast.outputs.export import document, write_document
+
+
+def forecast_person(k=3, frames_per=2, bad=None):
+    """``k`` distinct forecasts at grid steps 9.., each shown at ``frames_per`` video frames."""
+    steps = 9 + np.arange(k)
+    arrays = {
+        "frames": np.arange(k * frames_per),
+        "frame_forecast": np.repeat(np.arange(k), frames_per),
+        "steps": steps,
+        "time_s": steps / 25,
+        "observed_time_s": (steps[:, None] + np.arange(-9, 1)) / 25,
+        "observed_pose_aa": np.zeros((k, 10, 72)),
+        "observed_translation_m": np.tile([0.0, 0.0, 3.0], (k, 10, 1)),  # 3 m in front of the camera
+        "observed_filled": np.zeros((k, 10), bool),
+        "observed_joints_m": np.zeros((k, 10, 24, 3)),
+        "observed_joints_px": np.zeros((k, 10, 24, 2)),
+        "forecast_time_s": (steps[:, None] + np.arange(1, 26)) / 25,
+        "pose_aa": np.zeros((k, 25, 72)),
+        "translation_m": np.tile([0.0, 0.0, 3.0], (k, 25, 1)),
+        "joints_m": np.zeros((k, 25, 24, 3)),
+        "joints_px": np.zeros((k, 25, 24, 2)),
+    }
+    if bad:
+        arrays.update(bad)
+    return PersonForecasts(person_id=0, **arrays)
+
+
+META = {
+    "video": {"path": "v.mp4", "fps": 30.0, "width": 64, "height": 48, "frames": 10},
+    "camera": {"fx": 80.0, "fy": 80.0, "cx": 32.0, "cy": 24.0},
+    "model": {"name": "2CH-TR", "weights": "w", "sha256": "0" * 64, "backend": "torch", "hold_still": None},
+    "forecast_fps": 25.0,
+}
+
+
+N = 60  # grid steps of the synthetic track: 2.4 s
+
+
+def world_walk(n: int = N, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 72) pose and (n, 3) pelvis in the y-up world: an upright body swinging its joints, turning
+    about y by 1.5 turns while it walks along +x."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / 25
+    pose = 0.4 * np.sin(2 * np.pi * rng.uniform(0.3, 1.5, 72) * t[:, None] + rng.uniform(0, 6, 72))
+    pose[:, :3] = Rotation.from_euler("y", (3 * np.pi * t / t[-1])[:, None]).as_rotvec()
+    trans = np.stack([-1.0 + 1.2 * t, 0.9 + 0.02 * np.sin(4 * t), -4.0 + 0.1 * t], axis=1)
+    return pose, trans
+
+
+def walking_person_doc(pose_c: np.ndarray, trans_c: np.ndarray, pid: int = 0) -> PersonForecasts:
+    """Forecasts at every grid step with 10 steps of history; each forecast is the track's own next 25."""
+    n = len(pose_c)
+    steps = np.arange(9, n)
+    obs = steps[:, None] + np.arange(-9, 1)
+    fut = np.clip(steps[:, None] + np.arange(1, 26), 0, n - 1)
+    k = len(steps)
+    return PersonForecasts(
+        person_id=pid,
+        frames=np.arange(k),
+        frame_forecast=np.arange(k),
+        steps=steps,
+        time_s=steps / 25,
+        observed_time_s=obs / 25,
+        observed_pose_aa=pose_c[obs],
+        observed_translation_m=trans_c[obs],
+        observed_filled=np.zeros((k, 10), bool),
+        observed_joints_m=np.zeros((k, 10, 24, 3)),
+        observed_joints_px=np.zeros((k, 10, 24, 2)),
+        forecast_time_s=(steps[:, None] + np.arange(1, 26)) / 25,
+        pose_aa=pose_c[fut] * 0.9,  # not the track: a forecast is its own motion
+        translation_m=trans_c[fut],
+        joints_m=np.zeros((k, 25, 24, 3)),
+        joints_px=np.zeros((k, 25, 24, 2)),
+    )
+
+
+def write_forecast_json(path: Path, up_camera: np.ndarray | None = None, persons=None) -> tuple[np.ndarray, np.ndarray]:
+    """A forecast JSON of the synthetic walk; returns the world motion, rounded as the JSON rounds it."""
+    pose_w, trans_w = world_walk()
+    r_cw = R_CW if up_camera is None else rotation_from_up(up_camera)
+    pose_c, trans_c = world_to_camera(pose_w, trans_w, r_cw)
+    camera = {"fx": 800.0, "fy": 800.0, "cx": 320.0, "cy": 240.0}
+    if up_camera is not None:
+        camera["up_camera"] = [float(v) for v in up_camera]
+    video = {"path": "v.mp4", "fps": 25.0, "width": 640, "height": 480, "frames": N}
+    model = {"name": "2CH-TR", "weights": "w", "sha256": "0" * 64}
+    doc = document(video, camera, model, 25.0, persons or [walking_person_doc(pose_c, trans_c)])
+    write_document(path, doc)
+    return np.round(pose_c, 5), np.round(trans_c, 4)
