@@ -1,5 +1,6 @@
 """`vidforecast score`: a run's forecasts against what the same run observed later."""
 
+import io
 import json
 from pathlib import Path
 
@@ -333,3 +334,83 @@ def test_a_person_without_forecasts_is_left_out_and_a_numeric_schema_version_is_
         r = CliRunner().invoke(app, [str(a) for a in args])
         said = " ".join(r.output.split())
         assert r.exit_code == 1 and 'f.json: has schema_version 2.0, a float; it must be the string "2.0".' in said
+
+
+def test_the_tables_fit_80_columns_and_hold_every_number(sample_score):
+    """An 80-column terminal shows every table whole: no line past 80, no cell cut ("…") or wrapped, every
+    median / p90 there, the short forecaster names explained once."""
+    from rich.console import Console
+
+    from vidforecast.evaluation.score import print_score_tables
+
+    console = Console(width=80, record=True, file=io.StringIO())
+    print_score_tables(sample_score, console)
+    text = console.export_text()
+    lines = text.splitlines()
+    assert max(len(line) for line in lines) <= 80 and "…" not in text
+    for key, (label, digits) in MEASURES.items():
+        at = next(i for i, line in enumerate(lines) if line.strip() == label)  # each measure its own table
+        for i, h in enumerate(HORIZONS_S):
+            row = next(line for line in lines[at:] if line.strip().startswith(f"{h:.1f} s"))
+            for model in MODELS:
+                stats = sample_score["models"][model][key]
+                assert f"{stats['median'][i]:.{digits}f} / {stats['p90'][i]:.{digits}f}" in row, (key, h, model)
+    flat = " ".join(text.split())
+    for short, long in [("zero-vel:", "zero-velocity"), ("damped CV:", "damped-const-velocity"), ("LS line:", "")]:
+        assert flat.count(short) == 1 and long in flat
+    assert "model: 2CH-TR + still gate" in flat and "per person" in flat and "still (the pelvis" in flat
+
+
+def test_a_file_with_nothing_to_compare_is_one_sentence_and_exit_1(tmp_path):
+    """Three forecasts 40 ms apart: none has an observation 0.2 s later. One sentence, not tables of dashes,
+    and neither --json nor --plot written."""
+    path = tmp_path / "short.json"
+    path.write_text(json.dumps(_v2(tmp_path)))
+    r = CliRunner().invoke(
+        app, ["score", str(path), "--json", str(tmp_path / "s.json"), "--plot", str(tmp_path / "s.png")]
+    )
+    message = " ".join(r.output.split())
+    assert r.exit_code == 1, r.output
+    assert message.startswith(f"error: {path}: no forecast has a later observation to compare with"), message
+    assert "0.2 s" in message and message.count(".") <= 3 and " - " not in message and "Traceback" not in message
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["short.json"]
+
+
+def test_plot_draws_the_median_error_against_the_horizon_for_each_forecaster(sample_json, tmp_path):
+    import cv2
+
+    from vidforecast.evaluation.score_plot import COLOURS, PANELS
+
+    out = tmp_path / "plots" / "score.png"
+    r = CliRunner().invoke(app, ["score", str(sample_json), "--plot", str(out)])
+    assert r.exit_code == 0, r.output
+    assert [p.name for p in out.parent.iterdir()] == ["score.png"]  # renamed from its temporary file
+    img = cv2.imread(str(out))
+    assert img is not None and img.shape[1] > img.shape[0] and len(PANELS) == 3
+    for model, bgr in COLOURS.items():  # each forecaster's line is drawn
+        assert (np.abs(img.astype(int) - bgr).sum(-1) < 10).sum() > 200, model
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 50  # not a blank picture
+
+
+@pytest.mark.parametrize(
+    ("target", "said"),
+    [("s.jpg", "is no .png file name; --plot writes a PNG picture"), ("d.png", "is a folder; --plot must name a file")],
+)
+def test_a_plot_target_that_cannot_be_written_is_refused_before_scoring(tmp_path, target, said):
+    path = tmp_path / "f.json"
+    path.write_text(json.dumps(_still_or_moving(np.zeros(3), exact=False)))
+    (tmp_path / "d.png").mkdir()
+    r = CliRunner().invoke(app, ["score", str(path), "--plot", str(tmp_path / target)])
+    message = " ".join(r.output.split())
+    assert r.exit_code == 1 and message.startswith("error:") and said in message, message
+    assert "median" not in message  # refused before any table
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.png", "f.json"]
+
+
+def test_piped_tables_keep_to_COLUMNS_where_it_is_set(monkeypatch):
+    from vidforecast.cli.common import tables_console
+
+    monkeypatch.setenv("COLUMNS", "80")
+    assert tables_console().width == 80
+    monkeypatch.delenv("COLUMNS")
+    assert tables_console().width == 160  # a file or a pipe: the wide tables of bench and evaluate kept whole

@@ -103,16 +103,36 @@ def score(
         help="Score against another run's observations of the same clip (e.g. an offline run's, for an --online "
         "one: both then face the same targets); people are matched by where they were.",
     ),
+    plot: Path | None = typer.Option(
+        None,
+        "--plot",
+        help="Also draw a PNG: the median error against the horizon, one panel per measure (2D % box, pelvis "
+        "3D m, root-relative mm), a line per forecaster.",
+    ),
 ) -> None:
-    """Score a run's forecasts against what the same run observed later, beside zero-velocity, damped
-    constant velocity and the least-squares line (no ground truth needed)."""
-    from vidforecast.evaluation.score import print_score_tables, score_file
+    """Score a run's forecasts against what the same run observed later (no ground truth needed).
+
+    Beside the forecasts of the run's model: zero-velocity, damped constant velocity and the
+    least-squares line, on the same windows and targets. Exit 1, with one sentence, when no forecast
+    has a later observation to compare with (a clip too short, or its people unseen later).
+    """
+    from vidforecast.cli.common import check_png_target, write_png
+    from vidforecast.evaluation.score import nothing_compared, print_score_tables, score_file
 
     try:
+        if plot is not None:
+            check_png_target(plot, "--plot", [(forecasts, "the forecasts file"), (truth, "the --truth file")])
         result = score_file(forecasts, truth)
+        if (nothing := nothing_compared(result)) is not None:
+            fail(nothing)
         print_score_tables(result, tables_console())
         if json_out:
             write_json_atomic(json_out, result)
+        if plot is not None:
+            from vidforecast.evaluation.score_plot import score_plot
+
+            write_png(plot, score_plot(result))
+            console.print(f"wrote {plot}", highlight=False, soft_wrap=True)
     except InputError as err:
         fail(str(err))
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import typer
 
-from vidforecast.cli.common import console, fail
+from vidforecast.cli.common import check_png_target, console, fail, write_png
 from vidforecast.core.errors import InputError
 from vidforecast.core.wording import count
 
@@ -245,13 +245,7 @@ def _times_note(times: list[float]) -> str:
 
 def _check_map_target(target: Path, source: Path) -> None:
     """The --map target names a PNG file that can be written and is not the forecasts file."""
-    from vidforecast.core.files import check_not_overwriting, check_output_file, ensure_writable_folder
-
-    if Path(target).suffix.lower() != ".png":
-        raise InputError(target, "is no .png file name; --map writes a PNG picture, so name one ending in .png")
-    check_output_file(target, "--map")
-    check_not_overwriting([(Path(target), "--map")], [(Path(source), "the forecasts file")])
-    ensure_writable_folder(target)
+    check_png_target(target, "--map", [(Path(source), "the forecasts file")])
 
 
 def map_picture(run, ids: list[int], times: list[float]):
@@ -278,16 +272,3 @@ def map_picture(run, ids: list[int], times: list[float]):
         f"bright: {_times_note(times)}, 1 s ahead, a dot every 0.2 s",
     ]
     return clip_map(paths, None, lines)
-
-
-def write_png(target: Path, picture) -> None:
-    """``picture`` (BGR uint8) as a PNG at ``target``, written to a temporary file beside it and renamed."""
-    import cv2
-
-    from vidforecast.core.files import atomic_path
-
-    ok, data = cv2.imencode(".png", picture)
-    if not ok:
-        raise InputError(target, "could not be encoded as PNG")
-    with atomic_path(Path(target)) as tmp:
-        tmp.write_bytes(data.tobytes())

@@ -40,6 +40,8 @@ from rich import box
 from rich.console import Console
 from rich.table import Table
 
+from vidforecast.core.errors import display_path
+from vidforecast.core.wording import count
 from vidforecast.evaluation.baselines import damped_constant_velocity, zero_velocity
 from vidforecast.evaluation.forecast_json import PersonRun, RunForecasts, load_run, matching_person
 from vidforecast.evaluation.line_baseline import least_squares_line
@@ -253,94 +255,137 @@ def score_file(path: Path, truth: Path | None = None) -> dict:
     }
 
 
+# how the tables name each forecaster (80 columns leave no room for the full names), explained once above them
+SHORT = {
+    "2CH-TR": "model",
+    "zero-velocity": "zero-vel",
+    "damped-const-velocity": "damped CV",
+    "least-squares-line": "LS line",
+}
+# the measures of the per-person and still/moving tables, and their short column names
+SHORT_MEASURES = {"joints_2d_pct_bbox": "2D % box", "pelvis_3d_m": "pelvis 3D m", "root_relative_mm": "root-rel mm"}
+
+
 def _cell(stats: dict, i: int, digits: int) -> str:
     med, p90 = stats["median"][i], stats["p90"][i]
     return "-" if med is None else f"{med:.{digits}f} / {p90:.{digits}f}"
 
 
 def _name(result: dict, model: str) -> str:
-    """How a model of ``MODELS`` is shown: the first is the run's own forecaster."""
+    """How a model of ``MODELS`` is named: the first is the run's own forecaster."""
     return result.get("forecaster", model) if model == MODELS[0] else model
 
 
-def print_score_tables(result: dict, console: Console | None = None) -> None:
-    """One table over all persons (median / p90 per horizon), then each person's 1 s medians."""
-    console = console or Console()
-    counts = ", ".join(str(n) for n in result["compared"])
-    against = f"{result['truth']}'s observation" if result.get("truth") else "later observation"
-    table = Table(title=f"{result['file']}: forecast vs {against}, median / p90 ({counts} compared)")
-    table.box = box.SIMPLE_HEAD
-    table.add_column("measure", no_wrap=True)
-    table.add_column("model", no_wrap=True)
-    for h in result["horizons_s"]:
-        table.add_column(f"{h:.1f} s", justify="right")
-    for key, (label, digits) in MEASURES.items():
-        for j, model in enumerate(MODELS):
-            stats = result["models"][model][key]
-            cells = [_cell(stats, i, digits) for i in range(len(result["horizons_s"]))]
-            shown = _name(result, model)
-            table.add_row(label if j == 0 else "", shown, *cells, end_section=model == MODELS[-1])
+def _table(title: str) -> Table:
+    return Table(title=title, title_justify="left", box=box.SIMPLE_HEAD, show_edge=False)
+
+
+def _show(console: Console, table: Table) -> None:
+    console.print()  # a blank line between tables: without the box's edges they would run together
     console.print(table)
+
+
+def nothing_compared(result: dict) -> str | None:
+    """The one sentence to say instead of tables when no forecast could be compared (else None)."""
+    if any(result["compared"]):
+        return None
+    name = display_path(result["file"])
+    if not result["persons"] and result.get("unmatched_persons"):
+        return f"{name}: none of its people was found in {display_path(result['truth'])}, so there is nothing to score"
+    if not result["persons"]:
+        return f"{name}: holds no forecast, so there is nothing to score"
+    return (
+        f"{name}: no forecast has a later observation to compare with (the clip goes on for under "
+        f"{HORIZONS_S[0]:g} s after its first forecast, or its people were not seen {HORIZONS_S[0]:g} to "
+        f"{HORIZONS_S[-1]:g} s after their forecasts), so there is nothing to score"
+    )
+
+
+def print_score_tables(result: dict, console: Console | None = None) -> None:
+    """What the scores are, then one table per measure (median / p90 per horizon and forecaster), the
+    first-frame jump, each person's 1 s medians and the still / moving split; each table fits 80 columns."""
+    console = console or Console()
+    _print_legend(result, console)
+    for key, (label, digits) in MEASURES.items():
+        table = _table(label)
+        table.add_column("ahead", justify="right", no_wrap=True)
+        for model in MODELS:
+            table.add_column(SHORT[model], justify="right", no_wrap=True)
+        for i, h in enumerate(result["horizons_s"]):
+            cells = [_cell(result["models"][model][key], i, digits) for model in MODELS]
+            table.add_row(f"{h:.1f} s", *cells)
+        _show(console, table)
+    notes = []
     if result.get("unmatched_persons"):
         ids = ", ".join(map(str, result["unmatched_persons"]))
-        console.print(f"left out: person {ids}, not found in {result['truth']}", highlight=False)
+        notes.append(f"left out: person {ids}, not found in {display_path(result['truth'])}")
     jump = result["first_frame_jump"]
     if jump["median_mm"] is not None:
-        console.print(
-            f"first-frame jump ({_name(result, MODELS[0])}, root-relative): median {jump['median_mm']:.1f} mm; "
-            f"median observed step {jump['observed_step_median_mm']:.1f} mm ({jump['forecasts']} forecasts)",
-            highlight=False,
+        notes.append(
+            f'first-frame jump (model, root-relative; "jump mm" per person below): median {jump["median_mm"]:.1f} '
+            f"mm from the last observed frame to the first forecast one, beside a median observed step of "
+            f"{jump['observed_step_median_mm']:.1f} mm ({jump['forecasts']} forecasts)"
         )
+    if notes:
+        console.print()
+    for note in notes:
+        console.print(note, highlight=False)
     _print_persons(result, console)
     _print_by_motion(result, console)
 
 
-def _medians_at_1s(person: dict, key: str, digits: int) -> str:
+def _print_legend(result: dict, console: Console) -> None:
+    counts = ", ".join(str(n) for n in result["compared"])
+    horizons = ", ".join(f"{h:.1f}" for h in result["horizons_s"])
+    against = f"what {display_path(result['truth'])} observed" if result.get("truth") else "what it observed later"
+    for line in (
+        f"{display_path(result['file'])}: each forecast against {against}; a cell is the median / 90th "
+        f"percentile of the error over the forecasts compared ({counts} at {horizons} s ahead).",
+        f"model: {_name(result, MODELS[0])}, this run's forecaster; zero-vel: "
+        "zero-velocity, the last observed pose held; damped CV: damped-const-velocity, the last step's "
+        "velocity, slowing; LS line: least-squares-line, a straight line through the 10 observed frames.",
+    ):
+        console.print(line, highlight=False)
+
+
+def _medians_at_1s(person: dict, key: str, digits: int) -> list[str]:
     values = [person["models"][m][key]["median"][-1] for m in MODELS]
-    return " / ".join("-" if v is None else f"{v:.{digits}f}" for v in values)
+    return ["-" if v is None else f"{v:.{digits}f}" for v in values]
 
 
 def _print_persons(result: dict, console: Console) -> None:
-    table = Table(title=f"per person, medians at 1.0 s ({' / '.join(_name(result, m) for m in MODELS)})")
-    table.box = box.SIMPLE_HEAD
-    for name in ("person", "forecasts", "compared at 1 s", "2D % box", "pelvis 3D m", "root-rel mm", "jump mm"):
-        table.add_column(name, justify="right")
+    table = _table(f"per person, medians at {result['horizons_s'][-1]:.1f} s ahead")
+    table.add_column("person", no_wrap=True)
+    table.add_column("measure", no_wrap=True)
+    for model in MODELS:
+        table.add_column(SHORT[model], justify="right", no_wrap=True)
     for p in result["persons"]:
         jump = p["first_frame_jump"]["median_mm"]
-        table.add_row(
-            str(p["id"]),
-            str(p["forecasts"]),
-            str(p["compared"][-1]),
-            _medians_at_1s(p, "joints_2d_pct_bbox", 1),
-            _medians_at_1s(p, "pelvis_3d_m", 3),
-            _medians_at_1s(p, "root_relative_mm", 1),
-            "-" if jump is None else f"{jump:.1f}",
-        )
-    console.print(table)
+        about = [str(p["id"]), count(p["forecasts"], "forecast"), f"{p['compared'][-1]} compared", ""]
+        rows = [[SHORT_MEASURES[k], *_medians_at_1s(p, k, MEASURES[k][1])] for k in SHORT_MEASURES]
+        rows.append(["jump mm", "-" if jump is None else f"{jump:.1f}", "", "", ""])
+        for j, (person_cell, row) in enumerate(zip(about, rows)):
+            table.add_row(person_cell, *row, end_section=j == len(rows) - 1)
+    _show(console, table)
 
 
 def _print_by_motion(result: dict, console: Console) -> None:
+    """The still / moving split, medians at 0.4 and 1.0 s; a group without a forecast compared is left out."""
     still = result["still_pct_box"]
-    table = Table(
-        title=f"still (pelvis moved under {still:g}% of the box height in 400 ms) and moving, medians at 0.4 / 1.0 s"
+    table = _table(
+        f"still (the pelvis moved under {still:g}% of the box height in 400 ms) and moving, medians at 0.4 / 1.0 s"
     )
-    table.box = box.SIMPLE_HEAD
-    for name in ("people", "forecasts", "model", "2D % box", "pelvis 3D m", "root-rel mm"):
-        table.add_column(name, justify="left" if name == "model" else "right", no_wrap=True)
+    for name in ("group", "forecaster", *SHORT_MEASURES.values()):
+        table.add_column(name, justify="left" if name in ("group", "forecaster") else "right", no_wrap=True)
     i04, i10 = result["horizons_s"].index(0.4), result["horizons_s"].index(1.0)
     for group, g in result["by_motion"].items():
-        for j, model in enumerate(MODELS):  # one row per model: the table keeps its width as models are added
+        if not any(g["compared"]):
+            continue
+        about = [group, count(g["forecasts"], "forecast")]
+        for j, model in enumerate(MODELS):
             cells = []
-            for key in ("joints_2d_pct_bbox", "pelvis_3d_m", "root_relative_mm"):
-                digits = MEASURES[key][1]
+            for key in SHORT_MEASURES:
                 at = [g["models"][model][key]["median"][i] for i in (i04, i10)]
-                cells.append(" / ".join("-" if v is None else f"{v:.{digits}f}" for v in at))
-            first = j == 0
-            table.add_row(
-                group if first else "",
-                str(g["forecasts"]) if first else "",
-                _name(result, model),
-                *cells,
-                end_section=model == MODELS[-1],
-            )
-    console.print(table)
+                cells.append(" / ".join("-" if v is None else f"{v:.{MEASURES[key][1]}f}" for v in at))
+            table.add_row(about[j] if j < len(about) else "", SHORT[model], *cells, end_section=model == MODELS[-1])
+    _show(console, table)
