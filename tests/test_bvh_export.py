@@ -26,6 +26,9 @@ from vidforecast.outputs.export import document, keep_forecasts, write_document
 N = 60  # grid steps of the synthetic track: 2.4 s
 HEAD, ANKLES = 15, (7, 8)
 
+# what export says it reads, after a file it cannot read
+READS = "; export reads the JSON that `vidforecast run VIDEO --json FILE` writes."
+
 
 def _world_walk(n: int = N, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """(n, 72) pose and (n, 3) pelvis in the y-up world: an upright body swinging its joints, turning
@@ -191,8 +194,14 @@ def _sentence(r) -> str:
 @pytest.mark.parametrize(
     ("content", "sentence"),
     [
-        ("not json {", "f.json: is not JSON (Expecting value at line 1, column 1)."),
-        ('{"persons": []}', "f.json: is not a vidforecast forecast export (it has no schema_version)."),
+        (
+            "not json {",
+            "f.json: is not JSON (Expecting value at line 1, column 1)" + READS,
+        ),
+        (
+            '{"persons": []}',
+            "f.json: is not a vidforecast forecast export (it has no schema_version)" + READS,
+        ),
         ('{"schema_version": "1.0"}', "f.json: has schema_version '1.0', not the 2.0 that export reads"),
         ('{"schema_version": "2.0"}', "f.json: does not follow the forecast schema 2.0"),
     ],

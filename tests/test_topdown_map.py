@@ -25,6 +25,9 @@ from vidforecast.outputs.overlay import DrawnSteps, FrameDrawer, map_inset
 
 TILTED = rotation_from_up(up_from_pitch_roll(25.0, -8.0))  # a camera looking down 25 degrees, rolled
 
+# what export says it reads, after a file it cannot read
+READS = "; export reads the JSON that `vidforecast run VIDEO --json FILE` writes."
+
 
 def _world_path(n: int, start_xz: tuple[float, float], step_xz: tuple[float, float]) -> np.ndarray:
     """(n, 3) pelvis positions in the y-up world, 25 fps: from ``start_xz``, ``step_xz`` metres a step,
@@ -239,7 +242,7 @@ def test_export_map_and_bvh_together_and_only_the_persons_asked(tmp_path):
         (
             '{"persons": []}',
             ["--map", "m.png"],
-            "f.json: is not a vidforecast forecast export (it has no schema_version).",
+            "f.json: is not a vidforecast forecast export (it has no schema_version)" + READS,
         ),
         (None, ["--map", "m.png", "--at", "0.1"], "f.json: has no forecast at 0.1 s for the persons asked"),
     ],

@@ -49,6 +49,34 @@ def check_regular_file(path: Path, what: str, max_bytes: int | None = None) -> N
         raise InputError(path, f"is {st.st_size:,} bytes, more than {what} can be ({max_bytes:,}), so it is not read")
 
 
+def _looks_like_video(head: bytes) -> bool:
+    """Whether a file's first bytes are a video container's: MP4/MOV (an ``ftyp``, ``moov`` or ``mdat`` box),
+    Matroska/WebM (EBML), AVI (RIFF), FLV or MPEG."""
+    return (
+        head[4:8] in (b"ftyp", b"moov", b"mdat", b"free", b"wide")
+        or head.startswith((b"\x1a\x45\xdf\xa3", b"FLV", b"\x00\x00\x01\xba", b"\x00\x00\x01\xb3"))
+        or (head[:4] == b"RIFF" and head[8:12] == b"AVI ")
+    )
+
+
+def not_text_error(path: Path, expected: str, reader: str) -> InputError:
+    """The sentence for an input that is not UTF-8 text where ``expected`` (e.g. "a forecast JSON") was:
+    a video said as one, then what the command reads (``reader``; ``{video}`` in it becomes the path
+    when the file is a video, else VIDEO), instead of a decoder's complaint about a byte."""
+    from vidforecast.core.errors import display_path
+
+    try:
+        with open(path, "rb") as f:
+            head = f.read(16)
+    except OSError:
+        head = b""
+    if _looks_like_video(head):
+        return InputError(path, f"is a video, not {expected}; {reader.format(video=display_path(path))}")
+    return InputError(
+        path, f"is not text (it holds bytes that are no UTF-8), so not {expected}; {reader.format(video='VIDEO')}"
+    )
+
+
 def ensure_writable_folder(target: Path) -> Path:
     """The folder ``target`` will be written into, created if needed; InputError if it cannot be."""
     folder = Path(target).parent if str(Path(target).parent) else Path(".")

@@ -98,7 +98,7 @@ def _person(path: Path, p: dict) -> PersonRun:
 
 def load_run(path: Path) -> RunForecasts:
     """The forecasts of ``path``; :class:`InputError` if it is not a schema 2.0 forecast JSON."""
-    doc = read_json(path, "forecast JSON")
+    doc = read_json(path, "forecast JSON", "score")
     _check_version_and_schema(path, doc)
     # a person without forecasts (all dropped, or thinned away) has nothing to score
     persons = [_person(path, p) for p in doc["persons"] if p["forecasts"]]

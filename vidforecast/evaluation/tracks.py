@@ -33,6 +33,7 @@ from rich.console import Console
 from rich.table import Table
 
 from vidforecast.core.errors import InputError
+from vidforecast.core.files import not_text_error
 
 MIN_IOU = 0.3  # a track box must overlap a ground-truth box this much (IoU) to be matched to it
 HEIGHT_BINS: tuple[tuple[float, float], ...] = ((0, 40), (40, 60), (60, 80), (80, 120), (120, math.inf))
@@ -83,9 +84,19 @@ def read_mot(path: Path, ground_truth: bool = False) -> MotBoxes:
     if not path.is_file():
         raise InputError(path, "does not exist" if not path.exists() else "is not a file")
     try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as err:
-        raise InputError(path, f"cannot be read as text ({err})") from None
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:  # a video given for its tracks, most often
+        expected, reads = (
+            ("MOTChallenge ground truth", "--gt reads a text file of frame,id,left,top,width,height,... rows (gt.txt)")
+            if ground_truth
+            else (
+                "a MOTChallenge tracks file",
+                "score-tracks reads the tracks `vidforecast run {video} --mot FILE` writes",
+            )
+        )
+        raise not_text_error(path, expected, reads) from None
+    except OSError as err:
+        raise InputError(path, f"cannot be read ({err.strerror or err})") from None
     frames, ids, boxes, left_out, seen = [], [], [], 0, set()
     for n, raw in enumerate(text.splitlines(), start=1):
         line = raw.strip()

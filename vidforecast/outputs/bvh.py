@@ -176,7 +176,7 @@ class ForecastRun:
 
 
 def _load_json(path: Path) -> dict:
-    doc = read_json(path, "forecast export")
+    doc = read_json(path, "forecast export", "export")
     version = doc["schema_version"]
     if not isinstance(version, str):  # 2.0 written as a number reads back as the same text
         kind = type(version).__name__

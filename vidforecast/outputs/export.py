@@ -58,29 +58,34 @@ def validate(doc: dict) -> None:
     jsonschema.validate(doc, schema())
 
 
-def read_json(path: Path, what: str) -> dict:
+def read_json(path: Path, what: str, command: str = "this command") -> dict:
     """A forecast JSON's text parsed, one sentence when it cannot be read, is not JSON or has no
-    ``schema_version`` (``what``: how the reading command names the file)."""
+    ``schema_version`` (``what``: how the reading command names the file; ``command``: its name, for
+    the sentence's hint at the file it reads)."""
     from vidforecast.core.errors import InputError
-    from vidforecast.core.files import check_regular_file
+    from vidforecast.core.files import check_regular_file, not_text_error
 
+    reads = f"{command} reads the JSON that `vidforecast run {{video}} --json FILE` writes"
     if Path(path).exists():  # a FIFO would block the read forever, a link to /dev/zero fill memory
         check_regular_file(path, f"a {what} file", MAX_JSON_BYTES)
     try:
         text = Path(path).read_text(encoding="utf-8")
     except FileNotFoundError as err:
         raise InputError(path, "does not exist") from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise InputError(path, f"cannot be read as text ({err})") from err
+    except UnicodeDecodeError:  # a video given for the JSON of its run, most often
+        raise not_text_error(path, f"a {what}", reads) from None
+    except OSError as err:
+        raise InputError(path, f"cannot be read ({err.strerror or err})") from err
     try:
         doc = json.loads(text, object_hook=_arrays_hook)
     except json.JSONDecodeError as err:
-        raise InputError(path, f"is not JSON ({err.msg} at line {err.lineno}, column {err.colno})") from err
+        where = f"{err.msg} at line {err.lineno}, column {err.colno}"
+        raise InputError(path, f"is not JSON ({where}); {reads.format(video='VIDEO')}") from err
     except RecursionError:
         raise InputError(path, "is not a forecast JSON: its arrays or objects are nested too deep to read") from None
     del text
     if not isinstance(doc, dict) or "schema_version" not in doc:
-        raise InputError(path, f"is not a vidforecast {what} (it has no schema_version)")
+        raise InputError(path, f"is not a vidforecast {what} (it has no schema_version); {reads.format(video='VIDEO')}")
     return doc
 
 
