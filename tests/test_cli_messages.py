@@ -68,3 +68,46 @@ def test_a_binary_file_that_is_no_video_is_said_to_be_no_text(tmp_path):
     message = _said(r)
     assert r.exit_code == 1 and f"{blob}: is not text" in message and "forecast JSON" in message, message
     assert "`vidforecast run VIDEO --json FILE`" in message
+
+
+def _commands(group, prefix: str = "") -> list[tuple[str, object]]:
+    out = []
+    for name, command in group.commands.items():
+        out.append((prefix + name, command))
+        if hasattr(command, "commands"):
+            out += _commands(command, f"{prefix}{name} ")
+    return out
+
+
+def test_help_says_what_the_tool_does_and_lists_run_first_then_the_model_commands():
+    from vidforecast.cli.app import ORDER
+
+    r = CliRunner().invoke(app, ["--help"], env={"COLUMNS": "80"})
+    assert r.exit_code == 0, r.output
+    text = " ".join(r.output.replace("│", " ").split())
+    assert "Forecast where each person in a video moves over the next second" in text
+    assert "thin layer" not in text and "stages" not in text
+    rows = [line.split()[1] for line in r.output.splitlines() if line.startswith("│ ") and line[2] != " "]
+    names = [n for n in rows if not n.startswith("-")]
+    assert names[:7] == ["run", "estimate", "batch", "stream", "score", "score-tracks", "export"], names
+    assert sorted(names) == sorted(ORDER) and names.index("info") < names.index("train")
+    assert [p for p in ("Forecast", "Score and export", "Models and data") if f"╭─ {p} " in r.output] == [
+        "Forecast",
+        "Score and export",
+        "Models and data",
+    ]
+
+
+def test_every_commands_help_is_whole_sentences_that_the_terminal_wraps():
+    """In rich markup mode typer keeps a docstring's line breaks, which cut sentences mid-line in --help: each
+    paragraph must reach it as one line, and the summary in the command list must be one sentence."""
+    import typer
+
+    for name, command in _commands(typer.main.get_command(app)):
+        paragraphs = command.help.split("\n\n")
+        assert all("\n" not in p for p in paragraphs), name
+        summary = paragraphs[0]
+        assert summary.endswith(".") and len(summary) <= 120, (name, summary)
+        r = CliRunner().invoke(app, [*name.split(), "--help"], env={"COLUMNS": "80"})
+        shown = " ".join(r.output.split())
+        assert r.exit_code == 0 and all(" ".join(p.split()) in shown for p in paragraphs), name

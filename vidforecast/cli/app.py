@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import inspect
 import json
 import signal
 import sys
 from dataclasses import replace
 from pathlib import Path
 
+import click
 import typer
 from rich.console import Console
+from typer.core import TyperGroup
 
 from vidforecast.batch import ENGINES
 from vidforecast.cli.common import (
@@ -27,7 +30,31 @@ from vidforecast.core.errors import InputError
 from vidforecast.run.options import BATCH, RUN, RunOptions, default_output
 
 Engine = choice_type("Engine", ENGINES)
-app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
+# --help's panels, in this order, and each panel's commands in theirs: what a user runs first comes first
+PANELS = {
+    "Forecast": ("run", "estimate", "batch", "stream"),
+    "Score and export": ("score", "score-tracks", "export"),
+    "Reference": ("schema", "info"),
+    "Models and data": ("data", "train", "evaluate", "bench", "results", "export-model"),
+}
+ORDER = [name for names in PANELS.values() for name in names]
+
+
+class CommandsInOrder(TyperGroup):
+    """The commands in :data:`ORDER` (typer lists them as they were registered, the model commands first)."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        names = super().list_commands(ctx)
+        return sorted(names, key=lambda n: ORDER.index(n) if n in ORDER else len(ORDER))
+
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    cls=CommandsInOrder,
+    help="Forecast where each person in a video moves over the next second; score, export and stream the "
+    "forecasts, and train and evaluate the forecaster.",
+)
 
 
 register(app)
@@ -163,8 +190,9 @@ def batch(
     *,
     opts: RunOptions,
 ) -> None:
-    """Run every video in IN_DIR with the options `run` takes; a failing clip does not stop the others;
-    exit 0 only if all succeeded."""
+    """Run every video in IN_DIR with the options `run` takes.
+
+    A failing clip does not stop the others; exit 0 only if all succeeded."""
     from vidforecast.batch.runner import print_batch_table, run_batch
 
     try:
@@ -197,10 +225,36 @@ def schema() -> None:
 
 @app.command()
 def info() -> None:
-    """Version, model configurations, default weights and what this machine can do."""
+    """Show the version, the model configurations, the default weights and what this machine can do."""
     from vidforecast.run.info import print_info
 
     print_info(Console())
+
+
+def reflowed(doc: str | None) -> str | None:
+    """A docstring as --help shows it well: each paragraph one line, so rich wraps it at the terminal's width
+    (in rich markup mode typer keeps the docstring's own line breaks, which cut sentences short mid-line)."""
+    if doc is None:
+        return None
+    return "\n\n".join(" ".join(p.split()) for p in inspect.cleandoc(doc).split("\n\n"))
+
+
+def _tidy_help(typer_app: typer.Typer, panels: bool = True) -> None:
+    """Every command's help reflowed and, on the main app, put in its panel of :data:`PANELS`."""
+    panel_of = {name: panel for panel, names in PANELS.items() for name in names}
+    for info in typer_app.registered_commands:
+        name = info.name or info.callback.__name__.replace("_", "-")
+        info.help = reflowed(info.help or info.callback.__doc__)
+        if panels:
+            info.rich_help_panel = panel_of.get(name)
+    for group in typer_app.registered_groups:
+        group.help = reflowed(group.help or group.typer_instance.info.help)
+        if panels:
+            group.rich_help_panel = panel_of.get(group.name)
+        _tidy_help(group.typer_instance, panels=False)
+
+
+_tidy_help(app)
 
 
 def _terminated(signum: int, _frame) -> None:

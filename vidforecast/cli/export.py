@@ -44,9 +44,10 @@ def export_model(
     onnx: Path = typer.Option(..., "--onnx", help="The ONNX file to write (replaced if it exists)."),
     weights: Path | None = typer.Option(None, help="Weights file (default: the shipped weights)."),
 ) -> None:
-    """Write the forecaster (2CH-TR or the siMLPe peer) as ONNX for ONNX Runtime and other runtimes: batch
-    axis dynamic, the model card's essentials (configuration, weights sha256, training steps, input/output
-    layout) in its metadata."""
+    """Write the forecaster (2CH-TR or the siMLPe peer) as ONNX, for ONNX Runtime and other runtimes.
+
+    The batch axis is dynamic; the model card's essentials (configuration, weights sha256, training steps,
+    input/output layout) are in its metadata."""
     from vidforecast.forecast.model import ARCHITECTURE_NAMES, architecture_of
     from vidforecast.forecast.onnx_model import export_weights, layout
     from vidforecast.forecast.weights import DEFAULT_WEIGHTS
@@ -84,9 +85,11 @@ def export(
     ),
     person: list[int] | None = typer.Option(None, "--person", help="Only these track ids (repeatable)."),
 ) -> None:
-    """Export each person's observed motion and forecasts as BVH (SMPL skeleton, metres, y up, 25 fps):
+    """Export a run's forecasts as BVH animations and/or a top-down map of everyone's paths.
+
+    --bvh: each person's observed motion and forecasts as BVH (SMPL skeleton, metres, y up, 25 fps),
     person_<id>_observed.bvh and person_<id>_forecast_<t>s.bvh (10 observed + 25 forecast frames);
-    and/or, with --map, a top-down picture of everyone's paths and forecasts."""
+    --map: a PNG of everyone's paths and forecasts seen from above."""
     from vidforecast.outputs.bvh import read_forecasts
 
     planned: list[Planned] = []

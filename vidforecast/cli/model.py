@@ -242,8 +242,10 @@ def evaluate(
     ),
     with_peer: bool = typer.Option(True, "--with-peer/--no-peer", help="Score the peer forecaster too."),
 ) -> None:
-    """Held-out errors of 2CH-TR (and the siMLPe peer) against zero-velocity, the least-squares line (and damped
-    constant velocity), clean and occluded; or the Human3.6M benchmark protocols on one subject."""
+    """Measure the forecaster's errors on held-out motion capture, beside the baselines.
+
+    2CH-TR (and the siMLPe peer) against zero-velocity, the least-squares line (and damped constant
+    velocity), clean and occluded; or the Human3.6M benchmark protocols on one subject."""
     from vidforecast.forecast.weights import DEFAULT_WEIGHTS, H36M_WEIGHTS, PEER_H36M_WEIGHTS, PEER_WEIGHTS
 
     smpl = protocol is EvalProtocol.SMPL
@@ -321,7 +323,9 @@ def bench(
     ),
     long_clip: bool = typer.Option(True, help="Also measure `run`'s peak memory and time on 1- and 2-minute clips."),
 ) -> None:
-    """Latency (batch 1, one thread and all threads) and batch-256 throughput of every configuration,
+    """Time the model configurations, the run, the pose estimator, the stream engine and batch.
+
+    Latency (batch 1, one thread and all threads) and batch-256 throughput of every configuration,
     the real-time factor of `run` with and without rendering, and of the CPU pose estimator; the stream
     engine's cost per frame, alone and with each frame estimated (`stream --live`); the map's cost; the
     batch engines; `run`'s memory on long clips."""

@@ -28,8 +28,10 @@ def stream(
     *,
     opts: RunOptions,
 ) -> None:
-    """Print one JSON line per forecast (the fields of a JSON forecast entry, plus "person") as each frame's
-    detections are pushed into the causal stream engine: every line uses only the frames up to its own."""
+    """Print each forecast as a JSON line as soon as its frame is read, as a robot's controller would read them.
+
+    Each line holds the fields of a JSON forecast entry, plus "person"; the frames' detections are
+    pushed into the causal stream engine, so every line uses only the frames up to its own."""
     from vidforecast.stream.run import stream_video
 
     try:

@@ -20,8 +20,10 @@ def score_tracks(
     ),
     json_out: Path | None = typer.Option(None, "--json", help="Also write the scores as JSON here."),
 ) -> None:
-    """Score tracks against MOTChallenge ground truth (py-motmetrics, IoU >= 0.3): recall, precision, ID
-    switches, MOTA, IDF1, mostly tracked / lost, and recall by box height."""
+    """Score tracks (`run --mot`) against MOTChallenge ground truth.
+
+    py-motmetrics, IoU >= 0.3: recall, precision, ID switches, MOTA, IDF1, mostly tracked / lost, and
+    recall by box height."""
     from vidforecast.evaluation.tracks import print_track_tables
     from vidforecast.evaluation.tracks import score_tracks as score
 
