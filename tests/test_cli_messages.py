@@ -111,3 +111,20 @@ def test_every_commands_help_is_whole_sentences_that_the_terminal_wraps():
         r = CliRunner().invoke(app, [*name.split(), "--help"], env={"COLUMNS": "80"})
         shown = " ".join(r.output.split())
         assert r.exit_code == 0 and all(" ".join(p.split()) in shown for p in paragraphs), name
+
+
+def test_run_with_no_video_and_no_other_output_is_refused_before_any_work(tmp_path, monkeypatch):
+    import vidforecast.run.pipeline as pipeline
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("run_clip was called")
+
+    monkeypatch.setattr(pipeline, "run_clip", no_work)
+    video = _video(tmp_path / "clip.mp4")
+    for target in (video, tmp_path / "absent.mp4"):  # said before the video is even opened
+        r = CliRunner().invoke(app, ["run", str(target), "--no-video"])
+        assert r.exit_code == 1, r.output
+        assert _said(r) == (
+            "error: --no-video writes no video, so give --json FILE or --mot FILE, or there is nothing to write."
+        )
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["clip.mp4"]

@@ -128,7 +128,8 @@ def test_the_human36m_weights_say_what_they_are_for():
 
 
 def test_run_with_the_human36m_weights_is_one_sentence_not_a_traceback(tmp_path: Path):
-    r = CliRunner().invoke(app, ["run", str(SAMPLE), "--no-video", "--quiet", "--weights", str(H36M_WEIGHTS)])
+    args = ["run", str(SAMPLE), "--no-video", "--json", str(tmp_path / "f.json"), "--quiet"]
+    r = CliRunner().invoke(app, [*args, "--weights", str(H36M_WEIGHTS)])
     assert r.exit_code == 1 and not isinstance(r.exception, ValueError), r.output
     out = " ".join(r.output.split())
     assert "Human3.6M exp-map weights" in out and "`run` needs SMPL + translation weights" in out, r.output

@@ -57,7 +57,16 @@ def test_one_person_seen_in_one_frame_is_said_so_not_that_nobody_was_found(tmp_p
     mocap = tmp_path / "mocap"
     mocap.mkdir()
     shutil.copy(sample / "walk_turn" / "mocap" / "00000_prediction_result.pkl", mocap)  # one person
-    r = CliRunner().invoke(app, ["run", str(sample / "walk_turn.mp4"), "--mocap", str(mocap), "--no-video", "--quiet"])
+    args = [
+        "run",
+        str(sample / "walk_turn.mp4"),
+        "--mocap",
+        str(mocap),
+        "--no-video",
+        "--json",
+        str(tmp_path / "f.json"),
+    ]
+    r = CliRunner().invoke(app, [*args, "--quiet"])
     said = " ".join(r.output.split())
     assert (
         r.exit_code == 0

@@ -119,7 +119,7 @@ def test_json_v2_stores_each_forecast_once_and_every_frame_refers_to_one(clip, t
 
 
 def test_bad_inputs_get_one_sentence_and_a_nonzero_exit(clip, tmp_path):
-    weights = ["--weights", clip / "tiny.safetensors", "--no-video"]
+    weights = ["--weights", clip / "tiny.safetensors", "--no-video", "--json", tmp_path / "f.json"]
     r = _run(tmp_path / "missing.mp4", *weights)
     assert r.exit_code == 1 and "missing.mp4" in r.output
     empty = tmp_path / "empty_mocap"
@@ -154,7 +154,9 @@ def test_a_malicious_frame_among_good_ones_is_skipped_and_named(clip, tmp_path, 
     mocap = tmp_path / "mocap"
     shutil.copytree(clip / "walk" / "mocap", mocap)
     (mocap / "00020_prediction_result.pkl").write_bytes(pickle.dumps(_Evil()))
-    r = _run(clip / "walk.mp4", "--mocap", mocap, "--no-video", "--weights", clip / "tiny.safetensors")
+    r = _run(
+        clip / "walk.mp4", "--mocap", mocap, "--no-video", "--json", "f.json", "--weights", clip / "tiny.safetensors"
+    )
     assert r.exit_code == 0, r.output
     assert "00020_prediction_result.pkl" in r.output and "refusing to run code" in r.output
     assert not (tmp_path / "EVIL_MARKER").exists()
@@ -191,6 +193,8 @@ def test_a_person_with_too_little_history_is_skipped_and_said(tmp_path):
         "--mocap",
         tmp_path / "short" / "mocap",
         "--no-video",
+        "--json",
+        tmp_path / "f.json",
         "--weights",
         tmp_path / "tiny.safetensors",
     )
@@ -289,7 +293,7 @@ def _weights_with(tmp_path, **shape):
 )
 def test_bad_weights_are_one_sentence_before_the_pickles_are_read(make, said, mocap_reads, tmp_path):
     weights = make(tmp_path)
-    r = _run(SAMPLE, "--mocap", SAMPLE_MOCAP, "--no-video", "--weights", weights)
+    r = _run(SAMPLE, "--mocap", SAMPLE_MOCAP, "--no-video", "--json", tmp_path / "f.json", "--weights", weights)
     assert r.exit_code == 1, r.output
     message = r.output.strip()
     assert message.startswith("error:") and str(weights.name) in message and said in message

@@ -82,6 +82,8 @@ def run(
     """Forecast the next second of every person in VIDEO (from its FrankMocap outputs, or estimated on the CPU)."""
     from vidforecast.run.pipeline import run_clip
 
+    if no_video and json_out is None and mot is None:  # said before the minutes of work that would be thrown away
+        fail("--no-video writes no video, so give --json FILE or --mot FILE, or there is nothing to write.")
     if out is None and not no_video:
         out = default_output(video)
     opts = replace(opts, out_video=None if no_video else out, json_out=json_out, mot_out=mot)
