@@ -97,3 +97,41 @@ def test_run_records_the_up_direction_it_was_given_and_refuses_two_at_once(tmp_p
     r = CliRunner().invoke(app, [*base, "--json", str(tmp_path / "x.json"), "--up", "0,0"])
     assert r.exit_code == 1 and "is not three numbers" in " ".join(r.output.split())
     assert not (tmp_path / "x.json").exists()
+
+
+def test_the_run_summary_line_says_the_angles_and_whence_or_why_level_was_assumed():
+    rng = np.random.default_rng(2)
+    people = [np.array([_seen_by(upright_pose(yaw, rng, noise=0.02), 25.0, -4.0) for _ in range(40)]) for yaw in (0, 1)]
+    up = estimate_up(people)
+    assert up.summary() == (
+        f"camera: pitch {up.pitch_deg:.1f} deg (looking down), roll {up.roll_deg:.1f} deg, estimated from 80 detections"
+    )
+    few = estimate_up([people[0][: MIN_SAMPLES - 1]])
+    assert few.summary() == f"camera assumed level: {MIN_SAMPLES - 1} detections, {MIN_SAMPLES} needed to estimate"
+    lying = estimate_up([np.array([_seen_by(upright_pose(0.0, rng), 85.0) for _ in range(40)])])
+    assert lying.summary().startswith("camera assumed level: the bodies' up direction is ")
+    assert CameraUp(up_from_pitch_roll(-10.0, 2.0), "--pitch/--roll").summary() == (
+        "camera: pitch -10.0 deg (looking up), roll 2.0 deg, as given by --pitch/--roll"
+    )
+    assert CameraUp(LEVEL_UP, "level", note="--level").summary() == "camera: level, as given by --level"
+
+
+def test_run_prints_the_camera_it_forecast_in(tmp_path):
+    """The up direction was only in the JSON: run's summary says it, as the JSON records it."""
+    import json
+    from pathlib import Path
+
+    from typer.testing import CliRunner
+
+    from vidforecast.cli.app import app
+
+    sample = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
+    js = tmp_path / "f.json"
+    r = CliRunner().invoke(app, ["run", str(sample), "--no-video", "--json", str(js), "--quiet"])
+    assert r.exit_code == 0, r.output
+    camera = json.loads(js.read_text())["camera"]
+    line = next(line for line in r.output.splitlines() if line.startswith("camera"))
+    assert (
+        line.startswith(f"camera: pitch {camera['pitch_deg']:.1f} deg") and f"roll {camera['roll_deg']:.1f} deg" in line
+    )
+    assert line.endswith(f"estimated from {camera['up_samples']} detections")

@@ -58,6 +58,20 @@ class CameraUp:
         """(3, 3) ``R_CW``: ``v_world = R_CW @ v_camera``."""
         return rotation_from_up(self.up_camera)
 
+    def summary(self) -> str:
+        """The line ``run`` prints of it: the angles and where they came from, or why a level camera was assumed."""
+        if self.source == "level":
+            if self.note == "--level":
+                return "camera: level, as given by --level"
+            why = (self.note or "").removeprefix("level camera assumed").lstrip(": ")
+            return f"camera assumed level: {why}" if why else "camera assumed level"
+        pitch, roll = self.pitch_deg, self.roll_deg
+        facing = "" if abs(pitch) < 1.0 else f" (looking {'down' if pitch > 0 else 'up'})"
+        how = (
+            f"estimated from {self.samples} detections" if self.source == "estimated" else f"as given by {self.source}"
+        )
+        return f"camera: pitch {pitch:.1f} deg{facing}, roll {roll:.1f} deg, {how}"
+
     def as_dict(self) -> dict:
         """What the forecasts' JSON records of it."""
         return {

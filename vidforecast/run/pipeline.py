@@ -249,6 +249,7 @@ def _run_checked(
     info, model, weights, mocap = inputs.info, inputs.model, inputs.weights, inputs.mocap
     intr = Intrinsics.default(info.width, info.height, opts.focal_px)
     persons, up, tracks = _forecast(model, mocap, info, intr, opts, summary)
+    summary.camera = up.summary()
     summary.persons = len(persons)
     summary.frames_forecast = int(sum(len(p.frames) for p in persons))
     summary.video_s = info.n_frames / info.fps

@@ -38,6 +38,7 @@ class ClipSummary:
     notes: list[str] = field(default_factory=list)
     stage_s: dict[str, float] = field(default_factory=dict)
     people: list[PersonSummary] = field(default_factory=list)
+    camera: str | None = None  # CameraUp.summary(): the up direction the forecasts were made in, and whence
 
     @property
     def realtime_factor(self) -> float:
@@ -51,12 +52,14 @@ class ClipSummary:
         self.stage_s[name] = round(time.perf_counter() - t0, 3)
 
     def lines(self, wrote: list[Path]) -> list[str]:
-        """What ``run`` prints (rich markup): the notes, one line per person, the totals."""
+        """What ``run`` prints (rich markup): the notes, one line per person, the camera's up, the totals."""
         out = [f"[yellow]note[/yellow] {note}" for note in self.notes]
         out += [
             f"person {p.id}: {count(p.frames_tracked, 'frame')} tracked, {count(p.forecasts, 'forecast')}"
             for p in self.people
         ]
+        if self.camera is not None:
+            out.append(self.camera)
         written = ", ".join(display_path(p) for p in wrote)
         tracked = max(len(self.people), self.persons)
         why = "" if tracked else f" ({self.notes[-1] if self.notes else 'nobody was found'})"
