@@ -54,3 +54,36 @@ def test_shipped_weights_load_and_forecast_a_generated_window():
     assert forecast.shape == (2, 25, 75) and torch.isfinite(forecast).all()
     # it keeps walking forward, not backward
     assert (forecast[:, -1, 72] > observed[:, -1, 72]).all()
+
+
+def test_info_says_every_training_stage_of_the_default_weights_not_only_the_last():
+    """The shipped card records its last stage and, under initialised_from, the ones before: info said "800
+    steps in 813 s" of weights that took 166 minutes in three stages."""
+    from rich.console import Console
+
+    from vidforecast.forecast.weights import DEFAULT_WEIGHTS, read_card
+    from vidforecast.run.info import print_info
+
+    stages, stage = [], read_card(DEFAULT_WEIGHTS)["training"]
+    while stage:
+        stages.append(stage)
+        stage = stage.get("initialised_from")
+    minutes = sum(s["seconds"] for s in stages) / 60
+    console = Console(record=True, width=300)
+    print_info(console)
+    said = " ".join(console.export_text().split())
+    assert f"trained in {len(stages)} stages: {sum(s['steps'] for s in stages):,} steps in {minutes:.0f} min" in said
+    assert f"the last {stages[0]['steps']} steps in {stages[0]['seconds'] / 60:.0f} min" in said
+    assert len(stages) == 3 and round(minutes) == 166  # what the README says of them
+
+
+def test_a_card_of_one_stage_or_one_missing_a_stages_time_is_said_as_it_is():
+    from vidforecast.run.info import training_summary
+
+    one = {"steps": 500, "seconds": 30.0, "hardware": "cpu"}
+    assert training_summary(one) == "500 steps in 30 s on cpu"
+    two = {"steps": 800, "seconds": 813.1, "hardware": "cpu", "initialised_from": {"weights": "a", "steps": 2000}}
+    assert (
+        training_summary(two) == "trained in 2 stages: 2,800 steps in over 14 min on cpu, the last 800 steps in 14 min"
+    )
+    assert training_summary({}) == "its card records no training"

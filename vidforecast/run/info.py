@@ -21,6 +21,37 @@ from vidforecast.forecast.model import (
 from vidforecast.forecast.weights import DEFAULT_WEIGHTS, read_card
 
 
+def _minutes(seconds: float) -> str:
+    return f"{seconds / 60:.0f} min" if seconds >= 60 else f"{seconds:.0f} s"
+
+
+def training_summary(training: dict) -> str:
+    """How the weights were trained, from the card's ``training``: every stage, following the chain of
+    ``initialised_from`` (a fine-tuned card records the weights it started from, and their training), so
+    that fine-tuned weights are not said to have cost only their last stage."""
+    stages, stage = [], training
+    while isinstance(stage, dict) and stage:
+        stages.append(stage)
+        stage = stage.get("initialised_from")
+    if not stages:
+        return "its card records no training"
+    last = stages[0]
+    steps = [s.get("steps") for s in stages]
+    seconds = [s.get("seconds") for s in stages]
+    hardware = ", ".join(dict.fromkeys(str(s["hardware"]) for s in stages if s.get("hardware"))) or "?"
+    if len(stages) <= 1:
+        took = f" in {_minutes(last['seconds'])}" if last.get("seconds") is not None else ""
+        return f"{last.get('steps', '?')} steps{took} on {hardware}"
+    total_steps = f"{sum(steps):,}" if None not in steps else f"over {sum(s for s in steps if s):,}"
+    known = [s for s in seconds if s is not None]
+    total_time = f"{'' if len(known) == len(seconds) else 'over '}{_minutes(sum(known))}"
+    last_took = f" in {_minutes(last['seconds'])}" if last.get("seconds") is not None else ""
+    return (
+        f"trained in {len(stages)} stages: {total_steps} steps in {total_time} on {hardware}, "
+        f"the last {last.get('steps', '?')} steps{last_took}"
+    )
+
+
 def print_info(console: Console) -> None:
     console.print(
         f"vidforecast {__version__}  (python {platform.python_version()}, torch {torch.__version__}, "
@@ -46,11 +77,11 @@ def print_info(console: Console) -> None:
     console.print(table)
     if DEFAULT_WEIGHTS.exists():
         card = read_card(DEFAULT_WEIGHTS) or {}
-        tr = card.get("training", {})
         console.print(
             f"default weights: {DEFAULT_WEIGHTS} (config {card.get('config_name', '?')}, "
-            f"{tr.get('steps', '?')} steps in {tr.get('seconds', '?')} s on {tr.get('hardware', '?')}; "
-            f"data: {', '.join(card.get('data', {}))})"
+            f"{training_summary(card.get('training', {}))}; data: {', '.join(card.get('data', {}))})",
+            highlight=False,
+            soft_wrap=True,
         )
     else:
         console.print(f"default weights: missing ({DEFAULT_WEIGHTS})")
