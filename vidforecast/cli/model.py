@@ -244,8 +244,7 @@ def evaluate(
 ) -> None:
     """Measure the forecaster's errors on held-out motion capture, beside the baselines.
 
-    2CH-TR (and the siMLPe peer) against zero-velocity, the least-squares line (and damped constant
-    velocity), clean and occluded; or the Human3.6M benchmark protocols on one subject."""
+    2CH-TR and the siMLPe peer, clean and occluded; or the Human3.6M benchmark protocols on one subject."""
     from vidforecast.forecast.weights import DEFAULT_WEIGHTS, H36M_WEIGHTS, PEER_H36M_WEIGHTS, PEER_WEIGHTS
 
     smpl = protocol is EvalProtocol.SMPL
