@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import inspect
 import json
 import signal
 import sys
 from dataclasses import replace
 from pathlib import Path
 
+import click
 import typer
 from rich.console import Console
+from typer.core import TyperGroup
 
 from vidforecast.batch import ENGINES
 from vidforecast.cli.common import (
@@ -27,7 +30,31 @@ from vidforecast.core.errors import InputError
 from vidforecast.run.options import BATCH, ESTIMATE, RUN, RunOptions, default_output
 
 Engine = choice_type("Engine", ENGINES)
-app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
+# --help's panels, in this order, and each panel's commands in theirs: what a user runs first comes first
+PANELS = {
+    "Forecast": ("run", "estimate", "batch", "stream"),
+    "Score and export": ("score", "score-tracks", "export"),
+    "Reference": ("schema", "info"),
+    "Models and data": ("data", "train", "evaluate", "bench", "results", "export-model"),
+}
+ORDER = [name for names in PANELS.values() for name in names]
+
+
+class CommandsInOrder(TyperGroup):
+    """The commands in :data:`ORDER` (typer lists them as they were registered, the model commands first)."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        names = super().list_commands(ctx)
+        return sorted(names, key=lambda n: ORDER.index(n) if n in ORDER else len(ORDER))
+
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    cls=CommandsInOrder,
+    help="Forecast where each person in a video moves over the next second; score, export and stream the "
+    "forecasts, and train and evaluate the forecaster.",
+)
 
 
 register(app)
@@ -55,6 +82,8 @@ def run(
     """Forecast the next second of every person in VIDEO (from its FrankMocap outputs, or estimated on the CPU)."""
     from vidforecast.run.pipeline import run_clip
 
+    if no_video and json_out is None and mot is None:  # said before the minutes of work that would be thrown away
+        fail("--no-video writes no video, so give --json FILE or --mot FILE, or there is nothing to write.")
     if out is None and not no_video:
         out = default_output(video)
     opts = replace(opts, out_video=None if no_video else out, json_out=json_out, mot_out=mot)
@@ -116,19 +145,46 @@ def score(
         help="Score each forecast pelvis against MOTChallenge ground-truth boxes (gt.txt) instead: where each "
         "person really was.",
     ),
+    plot: Path | None = typer.Option(
+        None,
+        "--plot",
+        help="Also draw a PNG: the median error against the horizon, one panel per measure (2D % box, pelvis "
+        "3D m, root-relative mm), a line per forecaster.",
+    ),
 ) -> None:
-    """Score a run's forecasts against what the same run observed later, beside zero-velocity, damped
-    constant velocity and the least-squares line (no ground truth needed), or against ground truth."""
+    """Score a run's forecasts against what the same run observed later (no ground truth needed), or
+    against MOTChallenge ground-truth boxes (--gt).
+
+    Beside the forecasts of the run's model: zero-velocity, damped constant velocity and the
+    least-squares line, on the same windows and targets. Exit 1, with one sentence, when no forecast
+    has a later observation to compare with (a clip too short, or its people unseen later).
+    """
+    from vidforecast.cli.common import check_png_target, write_png
     from vidforecast.evaluation.ground_truth import print_truth_tables, score_against_boxes
-    from vidforecast.evaluation.score import print_score_tables, score_file
+    from vidforecast.evaluation.score import nothing_compared, print_score_tables, score_file
 
     try:
-        if gt is not None and truth is not None:
-            raise InputError(None, "give --truth (another run) or --gt (ground-truth boxes), not both")
-        result = score_against_boxes(forecasts, gt) if gt is not None else score_file(forecasts, truth)
-        (print_truth_tables if gt is not None else print_score_tables)(result, tables_console())
+        if gt is not None and (truth is not None or plot is not None):
+            raise InputError(None, "--gt scores against ground-truth boxes alone: give it without --truth and --plot")
+        if gt is not None:
+            result = score_against_boxes(forecasts, gt)
+            print_truth_tables(result, tables_console())
+            if json_out:
+                write_json_atomic(json_out, result)
+            return
+        if plot is not None:
+            check_png_target(plot, "--plot", [(forecasts, "the forecasts file"), (truth, "the --truth file")])
+        result = score_file(forecasts, truth)
+        if (nothing := nothing_compared(result)) is not None:
+            fail(nothing)
+        print_score_tables(result, tables_console())
         if json_out:
             write_json_atomic(json_out, result)
+        if plot is not None:
+            from vidforecast.evaluation.score_plot import score_plot
+
+            write_png(plot, score_plot(result))
+            console.print(f"wrote {plot}", highlight=False, soft_wrap=True)
     except InputError as err:
         fail(str(err))
 
@@ -159,8 +215,9 @@ def batch(
     *,
     opts: RunOptions,
 ) -> None:
-    """Run every video in IN_DIR with the options `run` takes; a failing clip does not stop the others;
-    exit 0 only if all succeeded."""
+    """Run every video in IN_DIR with the options `run` takes.
+
+    A failing clip does not stop the others; exit 0 only if all succeeded."""
     from vidforecast.batch.runner import print_batch_table, run_batch
 
     try:
@@ -193,10 +250,36 @@ def schema() -> None:
 
 @app.command()
 def info() -> None:
-    """Version, model configurations, default weights and what this machine can do."""
+    """Show the version, the model configurations, the default weights and what this machine can do."""
     from vidforecast.run.info import print_info
 
     print_info(Console())
+
+
+def reflowed(doc: str | None) -> str | None:
+    """A docstring as --help shows it well: each paragraph one line, so rich wraps it at the terminal's width
+    (in rich markup mode typer keeps the docstring's own line breaks, which cut sentences short mid-line)."""
+    if doc is None:
+        return None
+    return "\n\n".join(" ".join(p.split()) for p in inspect.cleandoc(doc).split("\n\n"))
+
+
+def _tidy_help(typer_app: typer.Typer, panels: bool = True) -> None:
+    """Every command's help reflowed and, on the main app, put in its panel of :data:`PANELS`."""
+    panel_of = {name: panel for panel, names in PANELS.items() for name in names}
+    for info in typer_app.registered_commands:
+        name = info.name or info.callback.__name__.replace("_", "-")
+        info.help = reflowed(info.help or info.callback.__doc__)
+        if panels:
+            info.rich_help_panel = panel_of.get(name)
+    for group in typer_app.registered_groups:
+        group.help = reflowed(group.help or group.typer_instance.info.help)
+        if panels:
+            group.rich_help_panel = panel_of.get(group.name)
+        _tidy_help(group.typer_instance, panels=False)
+
+
+_tidy_help(app)
 
 
 def _terminated(signum: int, _frame) -> None:

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import typer
 
-from vidforecast.cli.common import console, fail
+from vidforecast.cli.common import check_png_target, console, fail, write_png
 from vidforecast.core.errors import InputError
 from vidforecast.core.wording import count
 
@@ -44,9 +44,10 @@ def export_model(
     onnx: Path = typer.Option(..., "--onnx", help="The ONNX file to write (replaced if it exists)."),
     weights: Path | None = typer.Option(None, help="Weights file (default: the shipped weights)."),
 ) -> None:
-    """Write the forecaster (2CH-TR or the siMLPe peer) as ONNX for ONNX Runtime and other runtimes: batch
-    axis dynamic, the model card's essentials (configuration, weights sha256, training steps, input/output
-    layout) in its metadata."""
+    """Write the forecaster (2CH-TR or the siMLPe peer) as ONNX, for ONNX Runtime and other runtimes.
+
+    The batch axis is dynamic; the model card's essentials (configuration, weights sha256, training steps,
+    input/output layout) are in its metadata."""
     from vidforecast.forecast.model import ARCHITECTURE_NAMES, architecture_of
     from vidforecast.forecast.onnx_model import export_weights, layout
     from vidforecast.forecast.weights import DEFAULT_WEIGHTS
@@ -84,9 +85,11 @@ def export(
     ),
     person: list[int] | None = typer.Option(None, "--person", help="Only these track ids (repeatable)."),
 ) -> None:
-    """Export each person's observed motion and forecasts as BVH (SMPL skeleton, metres, y up, 25 fps):
+    """Export a run's forecasts as BVH animations and/or a top-down map of everyone's paths.
+
+    --bvh: each person's observed motion and forecasts as BVH (SMPL skeleton, metres, y up, 25 fps),
     person_<id>_observed.bvh and person_<id>_forecast_<t>s.bvh (10 observed + 25 forecast frames);
-    and/or, with --map, a top-down picture of everyone's paths and forecasts."""
+    --map: a PNG of everyone's paths and forecasts seen from above."""
     from vidforecast.outputs.bvh import read_forecasts
 
     planned: list[Planned] = []
@@ -245,13 +248,7 @@ def _times_note(times: list[float]) -> str:
 
 def _check_map_target(target: Path, source: Path) -> None:
     """The --map target names a PNG file that can be written and is not the forecasts file."""
-    from vidforecast.core.files import check_not_overwriting, check_output_file, ensure_writable_folder
-
-    if Path(target).suffix.lower() != ".png":
-        raise InputError(target, "is no .png file name; --map writes a PNG picture, so name one ending in .png")
-    check_output_file(target, "--map")
-    check_not_overwriting([(Path(target), "--map")], [(Path(source), "the forecasts file")])
-    ensure_writable_folder(target)
+    check_png_target(target, "--map", [(Path(source), "the forecasts file")])
 
 
 def map_picture(run, ids: list[int], times: list[float]):
@@ -278,16 +275,3 @@ def map_picture(run, ids: list[int], times: list[float]):
         f"bright: {_times_note(times)}, 1 s ahead, a dot every 0.2 s",
     ]
     return clip_map(paths, None, lines)
-
-
-def write_png(target: Path, picture) -> None:
-    """``picture`` (BGR uint8) as a PNG at ``target``, written to a temporary file beside it and renamed."""
-    import cv2
-
-    from vidforecast.core.files import atomic_path
-
-    ok, data = cv2.imencode(".png", picture)
-    if not ok:
-        raise InputError(target, "could not be encoded as PNG")
-    with atomic_path(Path(target)) as tmp:
-        tmp.write_bytes(data.tobytes())
