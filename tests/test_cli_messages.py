@@ -43,14 +43,14 @@ def _said(r) -> str:
     ids=["score", "score-truth", "export", "score-tracks", "score-tracks-gt"],
 )
 def test_a_video_where_a_text_file_is_read_is_one_sentence_saying_what_is_read(tmp_path, args, said):
-    from test_score import _still_or_moving
+    from helpers.forecast_json import still_or_moving_doc
 
     v = _video(tmp_path / "clip.mp4")
     t = tmp_path / "f.json" if "--truth" in args else tmp_path / "gt.txt"
     if "--truth" in args:
         import json
 
-        t.write_text(json.dumps(_still_or_moving(np.array([0.03, 0.0, 0.01]), exact=True)))
+        t.write_text(json.dumps(still_or_moving_doc(np.array([0.03, 0.0, 0.01]), exact=True)))
     else:
         t.write_text("1,1,10,10,20,40,1,1,1\n")
     fill = {"v": str(v), "t": str(t), "o": str(tmp_path / "out")}

@@ -7,22 +7,14 @@ from pathlib import Path
 import jsonschema
 import numpy as np
 import pytest
+from helpers.forecast_json import still_or_moving_doc
 from typer.testing import CliRunner
 
 from vidforecast.cli.app import app
 from vidforecast.evaluation.score import HORIZONS_S, MEASURES, MODELS, score_file
-from vidforecast.forecast.predict import PersonForecasts
-from vidforecast.geometry.camera import Intrinsics, project
-from vidforecast.outputs.export import document, schema
+from vidforecast.outputs.export import schema
 
 SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "walk_turn.mp4"
-INTR = Intrinsics(fx=500.0, fy=500.0, cx=320.0, cy=240.0, width=640, height=480)
-META = {
-    "video": {"path": "v.mp4", "fps": 25.0, "width": 640, "height": 480, "frames": 60},
-    "camera": {"fx": 500.0, "fy": 500.0, "cx": 320.0, "cy": 240.0},
-    "model": {"name": "2CH-TR", "weights": "w", "sha256": "0" * 64},
-    "forecast_fps": 25.0,
-}
 
 
 @pytest.fixture(scope="module")
@@ -119,39 +111,6 @@ def test_sample_export_is_v2_with_unique_forecasts_and_frames_that_refer_to_them
             assert len(f["observed"]["joints_m"]) == 10 and len(f["observed"]["time_s"]) == 10
 
 
-def _still_or_moving(velocity: np.ndarray, exact: bool, n_steps: int = 60, filled_steps=()) -> dict:
-    """A person whose 24 joints move at ``velocity`` m per 40 ms (the limbs wobbling unless it is 0);
-    every grid step a forecast, which, when ``exact``, is what was observed later, else the last frame held."""
-    rng = np.random.default_rng(0)
-    base = np.array([0.0, 0.0, 4.0]) + rng.normal(0, 0.3, (24, 3)) * [1, 3, 0.3]
-    t = np.arange(n_steps + 26)
-    wobble = 0.02 * np.any(velocity) * np.sin(t / 3)[:, None, None] * (np.arange(24) > 0)[None, :, None]
-    joints = base[None] + t[:, None, None] * velocity + wobble  # (T, 24, 3), camera frame
-    steps = np.arange(9, n_steps)
-    obs = steps[:, None] + np.arange(-9, 1)
-    fut = steps[:, None] + np.arange(1, 26) if exact else np.repeat(steps[:, None], 25, 1)
-    k = len(steps)
-    p = PersonForecasts(
-        person_id=0,
-        frames=steps,
-        frame_forecast=np.arange(k),
-        steps=steps,
-        time_s=steps / 25,
-        observed_time_s=obs / 25,
-        observed_pose_aa=np.zeros((k, 10, 72)),
-        observed_translation_m=joints[obs][:, :, 0],
-        observed_filled=np.isin(obs, filled_steps),
-        observed_joints_m=joints[obs],
-        observed_joints_px=project(joints[obs], INTR),
-        forecast_time_s=(steps[:, None] + np.arange(1, 26)) / 25,
-        pose_aa=np.zeros((k, 25, 72)),
-        translation_m=joints[fut][:, :, 0],
-        joints_m=joints[fut],
-        joints_px=project(joints[fut], INTR),
-    )
-    return document(**META, persons=[p])
-
-
 def _score(tmp_path, doc) -> dict:
     path = tmp_path / "f.json"
     path.write_text(json.dumps(doc))
@@ -165,7 +124,7 @@ def _zero(res, model, atol):
 
 
 def test_a_forecast_that_is_what_was_observed_later_scores_zero(tmp_path):
-    res = _score(tmp_path, _still_or_moving(np.array([0.03, 0.0, 0.01]), exact=True))
+    res = _score(tmp_path, still_or_moving_doc(np.array([0.03, 0.0, 0.01]), exact=True))
     _zero(res, "2CH-TR", atol=1e-3)  # the JSON's rounding: 0.1 mm, 0.01 px
     assert res["models"]["zero-velocity"]["pelvis_3d_m"]["median"][-1] > 0.7  # 25 x 3.2 cm
     # the pelvis walks a straight line: the least-squares line continues it, damped constant velocity falls short
@@ -177,16 +136,16 @@ def test_a_forecast_that_is_what_was_observed_later_scores_zero(tmp_path):
 
 
 def test_a_person_standing_still_scores_zero_for_the_baselines(tmp_path):
-    res = _score(tmp_path, _still_or_moving(np.zeros(3), exact=False))
+    res = _score(tmp_path, still_or_moving_doc(np.zeros(3), exact=False))
     for model in MODELS:  # the forecast held the last frame too
         _zero(res, model, atol=1e-3)
 
 
 def test_filled_targets_are_not_compared_and_a_thinned_file_still_scores(tmp_path):
     moving = np.array([0.03, 0.0, 0.01])
-    res = _score(tmp_path, _still_or_moving(moving, exact=True, filled_steps=(30, 31)))
+    res = _score(tmp_path, still_or_moving_doc(moving, exact=True, filled_steps=(30, 31)))
     assert res["compared"] == [44, 39, 34, 29, 26]  # steps 30 and 31 are no target (at 1 s none would be)
-    thinned = _still_or_moving(moving, exact=True)
+    thinned = still_or_moving_doc(moving, exact=True)
     thinned["persons"][0]["forecasts"] = thinned["persons"][0]["forecasts"][::3]  # as --json-every 3
     res = _score(tmp_path, thinned)
     assert all(n > 0 for n in res["compared"])  # targets found in later forecasts' observed windows
@@ -194,7 +153,7 @@ def test_filled_targets_are_not_compared_and_a_thinned_file_still_scores(tmp_pat
 
 
 def _v2(tmp_path) -> dict:
-    return _still_or_moving(np.zeros(3), exact=False, n_steps=12)
+    return still_or_moving_doc(np.zeros(3), exact=False, n_steps=12)
 
 
 @pytest.mark.parametrize(
@@ -232,11 +191,11 @@ def _drop_observed(doc: dict, k: int) -> dict:
 
 
 def test_forecasts_are_split_into_people_standing_still_and_moving(tmp_path):
-    moving = _score(tmp_path, _still_or_moving(np.array([0.03, 0.0, 0.01]), exact=True))
+    moving = _score(tmp_path, still_or_moving_doc(np.array([0.03, 0.0, 0.01]), exact=True))
     assert moving["by_motion"]["moving"]["forecasts"] == 51 and moving["by_motion"]["still"]["forecasts"] == 0
     assert moving["by_motion"]["moving"]["models"] == moving["models"]  # every forecast is in the one group
     assert moving["by_motion"]["still"]["compared"] == [0] * 5
-    still = _score(tmp_path, _still_or_moving(np.zeros(3), exact=False))
+    still = _score(tmp_path, still_or_moving_doc(np.zeros(3), exact=False))
     assert still["by_motion"]["still"]["forecasts"] == 51 and still["by_motion"]["moving"]["forecasts"] == 0
 
 
@@ -402,7 +361,7 @@ def test_plot_draws_the_median_error_against_the_horizon_for_each_forecaster(sam
 )
 def test_a_plot_target_that_cannot_be_written_is_refused_before_scoring(tmp_path, target, said):
     path = tmp_path / "f.json"
-    path.write_text(json.dumps(_still_or_moving(np.zeros(3), exact=False)))
+    path.write_text(json.dumps(still_or_moving_doc(np.zeros(3), exact=False)))
     (tmp_path / "d.png").mkdir()
     r = CliRunner().invoke(app, ["score", str(path), "--plot", str(tmp_path / target)])
     message = " ".join(r.output.split())

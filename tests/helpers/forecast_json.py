@@ -8,6 +8,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from vidforecast.forecast.predict import PersonForecasts
+from vidforecast.geometry.camera import Intrinsics, project
 from vidforecast.geometry.camera_up import rotation_from_up
 from vidforecast.geometry.trajectory import R_CW, world_to_camera
 from vidforecast.outputs.export import document, write_document
@@ -100,3 +101,48 @@ def write_forecast_json(path: Path, up_camera: np.ndarray | None = None, persons
     doc = document(video, camera, model, 25.0, persons or [walking_person_doc(pose_c, trans_c)])
     write_document(path, doc)
     return np.round(pose_c, 5), np.round(trans_c, 4)
+
+
+# the scoring tests' clip: 640x480 at 25 fps
+SCORE_INTR = Intrinsics(fx=500.0, fy=500.0, cx=320.0, cy=240.0, width=640, height=480)
+
+
+SCORE_META = {
+    "video": {"path": "v.mp4", "fps": 25.0, "width": 640, "height": 480, "frames": 60},
+    "camera": {"fx": 500.0, "fy": 500.0, "cx": 320.0, "cy": 240.0},
+    "model": {"name": "2CH-TR", "weights": "w", "sha256": "0" * 64},
+    "forecast_fps": 25.0,
+}
+
+
+def still_or_moving_doc(velocity: np.ndarray, exact: bool, n_steps: int = 60, filled_steps=()) -> dict:
+    """A person whose 24 joints move at ``velocity`` m per 40 ms (the limbs wobbling unless it is 0);
+    every grid step a forecast, which, when ``exact``, is what was observed later, else the last frame held."""
+    rng = np.random.default_rng(0)
+    base = np.array([0.0, 0.0, 4.0]) + rng.normal(0, 0.3, (24, 3)) * [1, 3, 0.3]
+    t = np.arange(n_steps + 26)
+    wobble = 0.02 * np.any(velocity) * np.sin(t / 3)[:, None, None] * (np.arange(24) > 0)[None, :, None]
+    joints = base[None] + t[:, None, None] * velocity + wobble  # (T, 24, 3), camera frame
+    steps = np.arange(9, n_steps)
+    obs = steps[:, None] + np.arange(-9, 1)
+    fut = steps[:, None] + np.arange(1, 26) if exact else np.repeat(steps[:, None], 25, 1)
+    k = len(steps)
+    p = PersonForecasts(
+        person_id=0,
+        frames=steps,
+        frame_forecast=np.arange(k),
+        steps=steps,
+        time_s=steps / 25,
+        observed_time_s=obs / 25,
+        observed_pose_aa=np.zeros((k, 10, 72)),
+        observed_translation_m=joints[obs][:, :, 0],
+        observed_filled=np.isin(obs, filled_steps),
+        observed_joints_m=joints[obs],
+        observed_joints_px=project(joints[obs], SCORE_INTR),
+        forecast_time_s=(steps[:, None] + np.arange(1, 26)) / 25,
+        pose_aa=np.zeros((k, 25, 72)),
+        translation_m=joints[fut][:, :, 0],
+        joints_m=joints[fut],
+        joints_px=project(joints[fut], SCORE_INTR),
+    )
+    return document(**SCORE_META, persons=[p])

@@ -152,12 +152,12 @@ def score(
         "3D m, root-relative mm), a line per forecaster.",
     ),
 ) -> None:
-    """Score a run's forecasts against what the same run observed later (no ground truth needed), or
-    against MOTChallenge ground-truth boxes (--gt).
+    """Score a run's forecasts against what the same run observed later, or against true boxes (--gt).
 
     Beside the forecasts of the run's model: zero-velocity, damped constant velocity and the
-    least-squares line, on the same windows and targets. Exit 1, with one sentence, when no forecast
-    has a later observation to compare with (a clip too short, or its people unseen later).
+    least-squares line, on the same windows and targets; no ground truth is needed without --gt. Exit 1,
+    with one sentence, when no forecast has a later observation to compare with (a clip too short, or
+    its people unseen later).
     """
     from vidforecast.cli.common import check_png_target, write_png
     from vidforecast.evaluation.ground_truth import print_truth_tables, score_against_boxes
