@@ -336,7 +336,7 @@ def test_estimate_writes_into_the_cache_at_the_rate_given_and_a_run_at_another_r
     assert [p.name for p in videos.iterdir()] == ["clip.mp4"]
     assert json.loads((cache / estimate.SUMMARY_FILE).read_text())["fps"] == 12.0
     made = []
-    monkeypatch.setattr(estimate, "estimate_with_progress", lambda v, out, *a, **k: made.append((out, a[-1])))
+    monkeypatch.setattr(estimate, "estimate_with_progress", lambda v, out, *a, **k: made.append((out, a[2])))
     assert estimate.mocap_folder(video, "mediapipe", quiet=True, fps=12.0) == cache and made == []
     assert estimate.mocap_folder(video, "mediapipe", quiet=True, fps=10.0) == cache and made == [(cache, 10.0)]
     for command in ("run", "stream", "batch", "estimate"):
