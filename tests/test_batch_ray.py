@@ -2,6 +2,7 @@
 a clip that raises, whose worker is killed, or that runs over ``--timeout-s`` fails alone, leaves no
 temporary file, and a rerun finishes only what is missing; Ctrl-C ends it as it ends the local engine."""
 
+import contextlib
 import os
 import signal
 import socket
@@ -166,16 +167,40 @@ def test_the_local_engine_never_imports_ray(tmp_path):
     ]
 
 
-def _listening_beyond_loopback() -> set[tuple[str, str]]:
-    """(address, port) in hex of every TCP socket listening on an address other than the loopback."""
+def _descendants(root: int) -> set[int]:
+    """``root`` and every process under it (Ray's gcs_server, raylet and workers are the driver's)."""
+    parent = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        parent[int(stat.parent.name)] = int(fields[1])
+    found, grew = {root}, True
+    while grew:
+        more = {pid for pid, ppid in parent.items() if ppid in found} - found
+        found |= more
+        grew = bool(more)
+    return found
+
+
+def _listening_beyond_loopback(pids: set[int]) -> set[tuple[str, str]]:
+    """(address, port) in hex of every TCP socket of ``pids`` listening on an address other than the loopback."""
+    inodes = set()
+    for pid in pids:
+        for fd in Path(f"/proc/{pid}/fd").glob("*"):
+            with contextlib.suppress(OSError):
+                link = os.readlink(fd)
+                if link.startswith("socket:["):
+                    inodes.add(link[8:-1])
     loopback = {"0100007F", "00000000000000000000000001000000", "0000000000000000FFFF00000100007F"}
     found = set()
     for table in ("/proc/net/tcp", "/proc/net/tcp6"):
         with open(table) as f:
             for line in f.readlines()[1:]:
-                local, state = line.split()[1], line.split()[3]
-                address, port = local.split(":")
-                if state == "0A" and address not in loopback:
+                cells = line.split()
+                address, port = cells[1].split(":")
+                if cells[3] == "0A" and cells[9] in inodes and address not in loopback:
                     found.add((address, port))
     return found
 
@@ -186,10 +211,9 @@ def test_a_local_ray_listens_on_the_loopback_only():
     """Ray has no authentication: the Ray a batch starts for itself must not be reachable from outside."""
     from vidforecast.batch import ray_engine as batch_ray
 
-    before = _listening_beyond_loopback()
     with batch_ray._connected(ray, None, 1):
         assert ray.get(ray.remote(lambda: 1).remote()) == 1  # a worker started too
-        opened = _listening_beyond_loopback() - before
+        opened = _listening_beyond_loopback(_descendants(os.getpid()))
     assert not opened, f"Ray listens beyond the loopback: {sorted(opened)}"
     assert os.environ.get(batch_ray._RAY_CLUSTER_SWITCH) is None  # the environment as it was
 

@@ -15,7 +15,7 @@ import pytest
 
 from vidforecast.outputs import render
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 SAMPLE = REPO / "samples" / "walk_turn.mp4"
