@@ -2,7 +2,7 @@
 a clip that raises, whose worker is killed, or that runs over ``--timeout-s`` fails alone, leaves no
 temporary file, and a rerun finishes only what is missing; Ctrl-C ends it as it ends the local engine."""
 
-import contextlib
+import json
 import os
 import signal
 import socket
@@ -167,15 +167,19 @@ def test_the_local_engine_never_imports_ray(tmp_path):
     ]
 
 
-def _descendants(root: int) -> set[int]:
-    """``root`` and every process under it (Ray's gcs_server, raylet and workers are the driver's)."""
+# Run in a fresh interpreter, so that nothing else of this test module (its `ray start` cluster, a
+# driver that joined it) is among the processes looked at: this one's Ray and what it started.
+_LISTENING = """
+import contextlib, json, os, sys
+from pathlib import Path
+import ray
+from vidforecast.batch import ray_engine
+
+def descendants(root):
     parent = {}
     for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        parent[int(stat.parent.name)] = int(fields[1])
+        with contextlib.suppress(OSError, IndexError):
+            parent[int(stat.parent.name)] = int(stat.read_text().rsplit(")", 1)[1].split()[1])
     found, grew = {root}, True
     while grew:
         more = {pid for pid, ppid in parent.items() if ppid in found} - found
@@ -183,9 +187,7 @@ def _descendants(root: int) -> set[int]:
         grew = bool(more)
     return found
 
-
-def _listening_beyond_loopback(pids: set[int]) -> set[tuple[str, str]]:
-    """(address, port) in hex of every TCP socket of ``pids`` listening on an address other than the loopback."""
+def listening_beyond_loopback(pids):
     inodes = set()
     for pid in pids:
         for fd in Path(f"/proc/{pid}/fd").glob("*"):
@@ -194,28 +196,32 @@ def _listening_beyond_loopback(pids: set[int]) -> set[tuple[str, str]]:
                 if link.startswith("socket:["):
                     inodes.add(link[8:-1])
     loopback = {"0100007F", "00000000000000000000000001000000", "0000000000000000FFFF00000100007F"}
-    found = set()
+    found = []
     for table in ("/proc/net/tcp", "/proc/net/tcp6"):
-        with open(table) as f:
-            for line in f.readlines()[1:]:
-                cells = line.split()
-                address, port = cells[1].split(":")
-                if cells[3] == "0A" and cells[9] in inodes and address not in loopback:
-                    found.add((address, port))
+        for line in open(table).readlines()[1:]:
+            cells = line.split()
+            address = cells[1].split(":")[0]
+            if cells[3] == "0A" and cells[9] in inodes and address not in loopback:
+                found.append(cells[1])
     return found
+
+with ray_engine._connected(ray, None, 1):
+    assert ray.get(ray.remote(lambda: 1).remote()) == 1  # a worker started too
+    opened = listening_beyond_loopback(descendants(os.getpid()))
+print(json.dumps({"opened": opened, "switch": os.environ.get(ray_engine._RAY_CLUSTER_SWITCH)}))
+"""
 
 
 @pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="reads the listening sockets from Linux's /proc")
 def test_a_local_ray_listens_on_the_loopback_only():
     """Ray has no authentication: the Ray a batch starts for itself must not be reachable from outside."""
-    from vidforecast.batch import ray_engine as batch_ray
-
-    with batch_ray._connected(ray, None, 1):
-        assert ray.get(ray.remote(lambda: 1).remote()) == 1  # a worker started too
-        opened = _listening_beyond_loopback(_descendants(os.getpid()))
-    assert not opened, f"Ray listens beyond the loopback: {sorted(opened)}"
-    assert os.environ.get(batch_ray._RAY_CLUSTER_SWITCH) is None  # the environment as it was
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    r = subprocess.run([sys.executable, "-c", _LISTENING], capture_output=True, text=True, timeout=300, env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    result = json.loads(r.stdout.strip().splitlines()[-1])
+    assert result["opened"] == [], f"Ray listens beyond the loopback: {result['opened']}"
+    assert result["switch"] is None  # the environment as it was
 
 
 @pytest.mark.slow

@@ -555,7 +555,7 @@ def test_hostile_inputs_print_their_sentence_or_notes_and_nothing_else(short, tm
         if rc:
             assert words.startswith("error:") and words.endswith(".") and words.count("error:") == 1, (name, lines)
         else:
-            said = ("note ", "person ", "0 people", "2 people")
+            said = ("note ", "person ", "camera", "0 people", "1 person ", "2 people")
             assert lines and all(line.startswith(said) for line in lines), (name, lines)
         for noise in ("Traceback", "Warning", "[h264", "[mov", "[ERROR", "moov atom", "Invalid NAL"):
             assert noise not in words, (name, words)

@@ -110,7 +110,7 @@ def test_the_sample_with_a_gap_bridged_by_the_tracker_exports_no_made_up_forecas
     for f in range(150, 174):
         (tmp_path / "walk_turn" / "mocap" / f"{f:05d}_prediction_result.pkl").unlink()
     js = tmp_path / "f.json"
-    summary = run_clip(tmp_path / "walk_turn.mp4", RunOptions(json_out=js, quiet=True))
+    summary = run_clip(tmp_path / "walk_turn.mp4", RunOptions(json_out=js, quiet=True, json_every=1))
     gap_note = "person 0: 11 forecasts dropped (frames 161-173): no observed sample"
     assert any(n.startswith(gap_note) for n in summary.notes), summary.notes
     doc = json.loads(js.read_text())
