@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-$(shell cat pyproject.toml | sha1sum | cut -c1-12)
 DATA ?= ../shared/data
 
-.PHONY: help install system-libs lint format test test-fast demo bench docs data-check data-build clean
+.PHONY: help install system-libs lint typecheck format test test-fast demo bench docs data-check data-build clean
 
 help: ## List the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
@@ -37,10 +37,14 @@ system-libs: ## Install the OpenGL/OSMesa system libraries (root, Debian/Ubuntu)
 	  apt-get install -y -qq libgl1 libosmesa6 >/dev/null 2>&1 || (apt-get update -qq && apt-get install -y -qq libgl1 libosmesa6); \
 	else echo "OSMesa is missing: install it yourself (Debian/Ubuntu: sudo apt-get install libgl1 libosmesa6); rendering is skipped until then"; fi
 
-lint: $(STAMP) ## ruff: lint and format check (CI runs it)
+lint: $(STAMP) ## ruff: lint and format check, then the type check (CI runs it)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	@$(PY) scripts/long_modules.py
+	@$(MAKE) --no-print-directory typecheck
+
+typecheck: $(STAMP) ## mypy on the package (settings in pyproject.toml)
+	$(VENV)/bin/mypy
 
 format: $(STAMP) ## ruff: fix what it can and format the tree
 	$(VENV)/bin/ruff check --fix .
@@ -79,4 +83,4 @@ docs: demo ## The results tables (from the model cards) and the pictures (from m
 	else echo "$(REAL_CLIP) is absent: the real-footage pictures are left as they are"; fi
 
 clean: ## Remove .venv, out/ and caches
-	rm -rf $(VENV) out .pytest_cache .ruff_cache
+	rm -rf $(VENV) out .pytest_cache .ruff_cache .mypy_cache
