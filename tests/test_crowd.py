@@ -33,6 +33,12 @@ def test_pitched_camera_puts_the_floor_ahead_on_the_centre_row():
     assert np.allclose(SceneCamera(960, 540).r_cw, np.diag([1.0, -1.0, -1.0]))
 
 
+def test_a_camera_that_sees_no_floor_is_refused_in_a_sentence():
+    # pitched up past half its view, the bottom row is above the horizon: there is no floor to walk on
+    with pytest.raises(ValueError, match="sees no floor"):
+        crowd_scene(0, CrowdSpec(pitch_deg=(-40.0, -40.0)))
+
+
 def test_crowd_scene_is_set_by_its_seed():
     a, b, c = crowd_scene(5, SMALL), crowd_scene(5, SMALL), crowd_scene(6, SMALL)
     assert len(a.people) == SMALL.walkers + SMALL.standing

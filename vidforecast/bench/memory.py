@@ -42,7 +42,7 @@ def long_clip(folder: Path, minutes: float, sample: Path = SAMPLE) -> Path:
     cap.release()
     n = int(round(minutes * 60 * fps))
     video = folder / f"long_{minutes:g}min.mp4"
-    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter.fourcc(*"mp4v"), fps, (width, height))
     grey = np.full((height, width, 3), 96, np.uint8)
     for _ in range(n):
         writer.write(grey)

@@ -21,6 +21,7 @@ from rich.table import Table
 
 from vidforecast.bench import SAMPLE
 from vidforecast.core.video import probe, read_frames
+from vidforecast.forecast.model import ForecastBackend
 from vidforecast.inputs.frankmocap import Detection, load_mocap
 from vidforecast.stream.engine import ForecastStream
 from vidforecast.tracking.tracker import track
@@ -51,7 +52,7 @@ def people_frames(n_people: int, sample: Path = SAMPLE) -> tuple[list[list[Detec
     return frames, info.fps, info.width, info.height
 
 
-def _push_ms(model, frames: list[list[Detection]], fps: float, width: int, height: int) -> np.ndarray:
+def _push_ms(model: ForecastBackend, frames: list[list[Detection]], fps: float, width: int, height: int) -> np.ndarray:
     """ms per pushed frame that gave at least one forecast (the frames before 400 ms of history cost
     less): the forecasts out as arrays; their JSON lines (``stream``) are the caller's and not counted."""
     stream = ForecastStream(model, fps, width, height)

@@ -89,7 +89,8 @@ class AsfSkeleton:
         Topological (depth-first) order: ``root``, then one joint per bone at the bone's start,
         and ``<bone>_end`` after each leaf bone.
         """
-        names, parents, offset_bone = ["root"], [-1], [None]
+        names, parents = ["root"], [-1]
+        offset_bone: list[str | None] = [None]
 
         def visit(bone: str, parent_joint: int, parent_bone: str | None) -> None:
             names.append(bone)

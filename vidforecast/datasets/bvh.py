@@ -18,6 +18,7 @@ import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -26,7 +27,9 @@ from vidforecast.core.errors import InputError
 from vidforecast.datasets.asfamc import CMU_UNIT_M, INCH_M
 from vidforecast.datasets.source import SourceMotion, SourceSkeleton, open_text
 
-_CHANNELS = {
+# A channel: a position along axis 0-2 (x, y, z) or a rotation about the axis named "X", "Y" or "Z".
+_Channel = tuple[Literal["pos"], int] | tuple[Literal["rot"], str]
+_CHANNELS: dict[str, _Channel] = {
     "xposition": ("pos", 0),
     "yposition": ("pos", 1),
     "zposition": ("pos", 2),
@@ -52,7 +55,7 @@ class _Joint:
     parent: int
     line: int
     offset: np.ndarray | None = None
-    channels: list[tuple[str, str | int]] = field(default_factory=list)
+    channels: list[_Channel] = field(default_factory=list)
     first_column: int = 0
 
 
@@ -74,7 +77,7 @@ def read_bvh(path: str | Path, unit_m: float | None = None) -> SourceMotion:
     local_rot, local_pos = _channels_to_transforms(joints, values)
     names = [j.name for j in joints]
     parents = np.array([j.parent for j in joints])
-    offsets = np.stack([j.offset for j in joints])
+    offsets = _offsets(joints)
     diameter = _tree_diameter(parents, offsets)
     animated = _animated_joints(joints, local_pos, tol=_ANIMATED_TOL * max(diameter, 1e-9))
     names, parents, local_rot, local_pos, animated = _fold_static_root_chain(
@@ -114,6 +117,15 @@ def _tokens(lines: list[str]) -> list[tuple[str, int]]:
         for tok in re.sub(r"([{}])", r" \1 ", line).split():
             out.append((tok, number))
     return out
+
+
+def _offsets(joints: list[_Joint]) -> np.ndarray:
+    """The joints' OFFSETs, (J, 3); every joint :func:`_parse_hierarchy` returns has one."""
+    rows = []
+    for joint in joints:
+        assert joint.offset is not None, joint.name  # _HierarchyParser.close_joint refuses a joint without one
+        rows.append(joint.offset)
+    return np.stack(rows)
 
 
 def _parse_hierarchy(path: str | Path, lines: list[str]) -> list[_Joint]:
@@ -223,7 +235,7 @@ class _HierarchyParser:
         count_tok, _ = self.need(self.i + 1)
         if not count_tok.isdigit():
             raise InputError(self.path, f"line {ln}: CHANNELS expects a count, not {count_tok!r}")
-        channels = []
+        channels: list[_Channel] = []
         for k in range(int(count_tok)):
             ch, ch_ln = self.need(self.i + 2 + k)
             if ch.lower() not in _CHANNELS:
@@ -285,15 +297,15 @@ def _channels_to_transforms(joints: list[_Joint], values: np.ndarray) -> tuple[n
     """Per-frame local rotations (F, J, 3, 3) and local translations (F, J, 3), file units."""
     n_frames = values.shape[0]
     rot = np.tile(np.eye(3), (n_frames, len(joints), 1, 1))
-    pos = np.tile(np.stack([j.offset for j in joints]), (n_frames, 1, 1))
+    pos = np.tile(_offsets(joints), (n_frames, 1, 1))
     for j, joint in enumerate(joints):
         order, columns = "", []
-        for k, (kind, axis) in enumerate(joint.channels):
+        for k, channel in enumerate(joint.channels):
             col = values[:, joint.first_column + k]
-            if kind == "pos":
-                pos[:, j, axis] = col  # position channels replace the OFFSET component
+            if channel[0] == "pos":
+                pos[:, j, channel[1]] = col  # position channels replace the OFFSET component
             else:
-                order += axis
+                order += channel[1]
                 columns.append(col)
         if order:
             # Upper-case axes = intrinsic rotations: "ZXY" -> Rz @ Rx @ Ry, as BVH means it.

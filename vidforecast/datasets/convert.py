@@ -81,6 +81,7 @@ def convert_file(spec: DatasetSpec, path: Path) -> ClipResult:
         return ClipResult(str(path), spec.split_of(path), motion, np.zeros(0), 0.0)
     if source.n_frames < 2:
         raise InputError(path, "holds fewer than 2 frames of motion")
+    assert spec.joint_map is not None, spec.name  # DatasetSpec: None only where the reader gives SMPL
     result = retarget(source, spec.joint_map(source))
     result.motion_25fps.name = str(path)
     return ClipResult(

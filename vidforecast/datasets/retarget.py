@@ -108,7 +108,7 @@ def plan_segments(joint_map: JointMap) -> list[Segment]:
     children: dict[int, list[int]] = {j: [] for j in range(smpl.N_JOINTS)}
     for j in range(1, smpl.N_JOINTS):
         children[int(smpl.PARENTS[j])].append(j)
-    segments = []
+    segments: list[Segment] = []
     for j in range(smpl.N_JOINTS):
         if j not in mapped:
             continue

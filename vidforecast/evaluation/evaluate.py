@@ -47,6 +47,8 @@ BATCH = 512  # windows per forward pass
 POSE, TRANS = slice(0, POSE_DIMS), slice(POSE_DIMS, POSE_DIMS + 3)  # a frame: 24 axis-angles, then the pelvis
 MM_PER_M = 1000.0
 DECIMALS = 2  # the tables' precision: finer differences are noise at these window counts
+# how the occluded tables fill the missing values, and their rows' label
+OCCLUDED_RECOVERIES: tuple[tuple[Recovery, str], ...] = (("model", "model recovery"), ("linear", "linear interpolation"))
 
 
 @dataclass
@@ -77,6 +79,11 @@ def errors(pred: Tensor, truth: Tensor) -> Errors:
 def _batched(fn: Callable[[Tensor], Tensor], x: Tensor, size: int = BATCH) -> Tensor:
     """Bounded memory on the CPU: the splits hold up to MAX_WINDOWS windows."""
     return torch.cat([fn(x[i : i + size]) for i in range(0, len(x), size)])
+
+
+def _clean_forecast(model: ForecastModel) -> Callable[[Tensor], Tensor]:
+    """(B, N, P) complete observations -> the forecast."""
+    return lambda obs: predict(model, obs)[0]
 
 
 def _occluded_forecast(model: ForecastModel, recovery: Recovery) -> Callable[[Tensor], Tensor]:
@@ -112,7 +119,7 @@ def evaluate_split(
     c = model.config
     obs, fut = windows[:, : c.n_observed], windows[:, c.n_observed :]
     forecasters = named_models([model, *peers])
-    clean = {name: errors(_batched(lambda o, m=m: predict(m, o)[0], obs), fut) for name, m in forecasters.items()}
+    clean = {name: errors(_batched(_clean_forecast(m), obs), fut) for name, m in forecasters.items()}
     clean["zero-velocity"] = errors(zero_velocity(obs, c.n_future), fut)
     clean["damped-const-velocity"] = errors(damped_constant_velocity(obs, c.n_future), fut)
     clean["least-squares-line"] = errors(least_squares_line(obs, c.n_future), fut)  # per axis-angle value too
@@ -124,7 +131,7 @@ def evaluate_split(
         tables[f"occluded{int(ratio * 100)}"] = {
             f"{name} ({label})": errors(_batched(_occluded_forecast(m, recovery), both), fut)
             for name, m in forecasters.items()
-            for recovery, label in (("model", "model recovery"), ("linear", "linear interpolation"))
+            for recovery, label in OCCLUDED_RECOVERIES
         }
     return tables
 

@@ -74,8 +74,9 @@ def load_subject(subject_dir: str | Path) -> dict[str, tuple[np.ndarray, np.ndar
         raise InputError(subject_dir, "is not a folder; pass a Human3.6M subject folder such as .../h36m/S11")
     out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for action in ACTIONS:
-        paths = [_find_file(subject_dir, action, sub) for sub in SUB_SEQUENCES]
-        if all(p is not None for p in paths):
+        found = [_find_file(subject_dir, action, sub) for sub in SUB_SEQUENCES]
+        paths = [p for p in found if p is not None]
+        if len(paths) == len(found):
             seq1, seq2 = (read_h36m_expmap_array(p)[::SUBSAMPLE] for p in paths)
             out[action] = (seq1, seq2)
     if not out:

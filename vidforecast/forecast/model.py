@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from numbers import Integral, Real
+from typing import Protocol, runtime_checkable
 
 import torch
 import torch.nn.functional as F
@@ -106,6 +107,7 @@ class AttentionBlock(nn.Module):
         # Sizes as constants, not read from the input: the exported ONNX graph then has no shape
         # arithmetic per call (Shape, Gather, Concat, Sqrt: a third of its nodes before).
         self.n_tokens, self.d_model, self.scale = n_tokens, c.d_model, 1.0 / math.sqrt(c.d_model // c.n_heads)
+        self.causal_mask: Tensor  # a buffer: nn.Module's attribute lookup types it Tensor | Module
         self.register_buffer(
             "causal_mask", torch.ones(n_tokens, n_tokens, dtype=torch.bool, device="cpu").tril(), persistent=False
         )
@@ -144,6 +146,7 @@ class Channel(nn.Module):
         super().__init__()
         self.causal = causal
         self.encoder = nn.Linear(n_in, c.d_model)  # X -> E
+        self.pe: Tensor  # a buffer (see AttentionBlock.causal_mask)
         self.register_buffer("pe", sinusoidal_encoding(n_tokens, c.d_model), persistent=False)
         self.dropout = nn.Dropout(c.dropout)
         self.blocks = nn.ModuleList(AttentionBlock(c, n_tokens) for _ in range(c.n_layers))
@@ -207,6 +210,27 @@ def count_parameters(model: nn.Module) -> int:
 # n_params, n_observed, n_future and n_frames. The weights file names the architecture.
 ForecastConfig = ModelConfig | SiMLPeConfig
 ForecastModel = TwoChannelTransformer | SiMLPe
+
+
+class ForecastBackend(Protocol):
+    """What forecasting (:mod:`vidforecast.forecast.predict`, the stream engine) uses of a model: its ``config``
+    and ``model(x)``, padded (B, T, P) -> (B, T, P). A :data:`ForecastModel` has it, and so has ONNX Runtime's
+    :class:`~vidforecast.forecast.onnx_model.OnnxForecaster`."""
+
+    @property
+    def config(self) -> ForecastConfig: ...
+
+    def __call__(self, x: Tensor) -> Tensor: ...
+
+
+@runtime_checkable
+class WorldStepBackend(Protocol):
+    """A backend that can run the whole world-frame step itself where ``takes_world`` (ONNX Runtime on
+    :class:`~vidforecast.forecast.predict.WorldForecaster`'s graph): ``world_forecast(observed)``."""
+
+    takes_world: bool
+
+    def world_forecast(self, observed: Tensor) -> Tensor: ...
 ARCHITECTURES: dict[str, tuple[type, type]] = {
     "2chtr": (ModelConfig, TwoChannelTransformer),
     "simlpe": (SiMLPeConfig, SiMLPe),

@@ -26,6 +26,7 @@ import warnings
 from dataclasses import asdict
 from pathlib import Path
 from types import ModuleType
+from typing import TypeVar
 
 import numpy as np
 import torch
@@ -33,7 +34,7 @@ from torch import Tensor
 
 from vidforecast.core.errors import InputError
 from vidforecast.core.files import atomic_path, check_not_overwriting, check_output_file, ensure_writable_folder
-from vidforecast.forecast.model import ForecastModel, ModelConfig, architecture_of
+from vidforecast.forecast.model import ForecastConfig, ForecastModel, ModelConfig, architecture_of
 from vidforecast.forecast.predict import WorldForecaster
 from vidforecast.geometry.canonical import POSE_DIMS
 
@@ -46,6 +47,7 @@ OPSET = 18  # LayerNormalization is a single operator from opset 17 on; ONNX Run
 # 3: SMPL models take world-frame motion, the canonical frame inside the graph).
 EXPORT_VERSION = "3"
 INSTALL = 'pip install "vidforecast[onnx]"'
+_Batch = TypeVar("_Batch", Tensor, np.ndarray)  # OnnxForecaster's input and output: torch or numpy alike
 
 
 def available() -> bool:
@@ -73,13 +75,13 @@ def require(module: str) -> ModuleType:
         ) from err
 
 
-def takes_world(config: ModelConfig) -> bool:
+def takes_world(config: ForecastConfig) -> bool:
     """Whether the export of a model of ``config`` is its whole world-frame step: SMPL motion (72
     axis-angle values and a translation), which the canonical frame applies to."""
     return config.n_params == POSE_DIMS + 3
 
 
-def layout(config: ModelConfig) -> dict:
+def layout(config: ForecastConfig) -> dict:
     """The input and output tensors, as the metadata records them (see :mod:`vidforecast.forecast.model`)."""
     n, t = config.n_observed, config.n_frames
     if takes_world(config):
@@ -163,7 +165,9 @@ def card_metadata(weights: Path, sha256: str | None = None) -> dict:
     from vidforecast.forecast.weights import read_card, sha256_of
 
     card = read_card(weights) or {}
-    training = card.get("training") if isinstance(card.get("training"), dict) else {}
+    training = card.get("training")
+    if not isinstance(training, dict):
+        training = {}
     return {
         "model": str(card.get("model", "2CH-TR")),
         "config_name": str(card.get("config_name", "")),
@@ -228,12 +232,12 @@ class OnnxForecaster:
             raise ValueError(f"{self.path} holds an SMPL model's whole step: call world_forecast(observed)")
         return self._run(x, self.config.n_frames, "padded", INPUT, OUTPUT)
 
-    def world_forecast(self, observed: Tensor) -> Tensor:
+    def world_forecast(self, observed: _Batch) -> _Batch:
         if not self.takes_world:
             raise ValueError(f"{self.path} holds the model alone (not SMPL motion): call it on padded input")
         return self._run(observed, self.config.n_observed, "observed", WORLD_INPUT, WORLD_OUTPUT)
 
-    def _run(self, x: Tensor | np.ndarray, n_frames: int, what: str, input_name: str, output_name: str):
+    def _run(self, x: _Batch, n_frames: int, what: str, input_name: str, output_name: str) -> _Batch:
         c = self.config
         if x.ndim != 3 or tuple(x.shape[1:]) != (n_frames, c.n_params):
             raise ValueError(f"expected (B, {n_frames}, {c.n_params}) {what} input, got {tuple(x.shape)}")

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from vidforecast.forecast.model import ForecastModel, pad_observation
+from vidforecast.forecast.model import ForecastBackend, ForecastModel, WorldStepBackend, pad_observation
 from vidforecast.geometry.canonical import CanonicalFrame, frame_at, from_canonical, to_canonical
 
 Recovery = Literal["model", "linear", "hold"]
@@ -128,12 +128,12 @@ def prepare(observed: Tensor, n_future: int, missing: Tensor | None = None) -> P
     return Prepared(pad_observation(to_canonical(observed, frame), n_future), frame)
 
 
-def world_step(model: ForecastModel, observed: Tensor) -> Tensor:
+def world_step(model: ForecastBackend, observed: Tensor) -> Tensor:
     """The model's whole step on world-frame motion: (B, N, 75) without gaps -> (B, N + T', 75), the
     observation's reconstruction then the forecast, in the world. Canonical frame at the last observed
     frame, the model, back. A model that runs the step itself (``takes_world``: ONNX Runtime on
     :class:`WorldForecaster`'s graph, one call where these are dozens of tiny tensor operations) does."""
-    if getattr(model, "takes_world", False):
+    if isinstance(model, WorldStepBackend) and model.takes_world:
         return model.world_forecast(observed)
     prep = prepare(observed, model.config.n_future)
     return from_canonical(model(prep.x), prep.frame)
@@ -151,7 +151,7 @@ class WorldForecaster(nn.Module):
 
 
 @torch.no_grad()
-def recover(model: ForecastModel, observed: Tensor, missing: Tensor) -> Tensor:
+def recover(model: ForecastBackend, observed: Tensor, missing: Tensor) -> Tensor:
     """The observation (B, N, 75) with its missing values replaced by the model's reconstruction
     of the prefix, from a first pass on the interpolated input (training uses the same path)."""
     recon = world_step(model, linear_fill(observed, missing))[:, : observed.shape[1]]
@@ -160,7 +160,7 @@ def recover(model: ForecastModel, observed: Tensor, missing: Tensor) -> Tensor:
 
 @torch.no_grad()
 def predict(
-    model: ForecastModel,
+    model: ForecastBackend,
     observed: Tensor,
     missing: Tensor | None = None,
     recovery: Recovery = "model",

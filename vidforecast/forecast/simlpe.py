@@ -72,6 +72,7 @@ class SiMLPe(nn.Module):
     def __init__(self, config: SiMLPeConfig):
         super().__init__()
         self.config = c = config
+        self.dct: Tensor  # a buffer: nn.Module's attribute lookup types it Tensor | Module
         self.register_buffer("dct", dct_matrix(c.n_frames), persistent=False)
         self.spatial_in = nn.Linear(c.n_params, c.n_params)
         self.blocks = nn.ModuleList(TemporalBlock(c.n_frames, c.n_params) for _ in range(c.n_blocks))

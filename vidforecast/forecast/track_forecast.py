@@ -16,7 +16,7 @@ import torch
 from vidforecast.core import skeleton as smpl
 from vidforecast.core.motion import FPS
 from vidforecast.core.video import VideoInfo
-from vidforecast.forecast.model import ForecastModel
+from vidforecast.forecast.model import ForecastBackend
 from vidforecast.forecast.predict import PersonForecasts, predict
 from vidforecast.forecast.still_gate import DEFAULT_GATE, StillGate, hold_still
 from vidforecast.geometry.camera import Intrinsics, project
@@ -71,7 +71,7 @@ def to_camera(motion_w: np.ndarray, intr: Intrinsics, r_cw: np.ndarray) -> tuple
 
 
 def _camera_arrays(
-    model: ForecastModel, grid: Resampled, w: Windows, seen: np.ndarray, intr: Intrinsics, r_cw: np.ndarray
+    model: ForecastBackend, grid: Resampled, w: Windows, seen: np.ndarray, intr: Intrinsics, r_cw: np.ndarray
 ) -> list[np.ndarray]:
     """Every window's recovered observation and forecast (those not ``seen`` keep their input) in the
     camera frame, :func:`to_camera`'s arrays, made ``BATCH`` windows at a time into float32 arrays: a
@@ -97,7 +97,7 @@ def _camera_arrays(
 
 
 def forecast_track(
-    model: ForecastModel,
+    model: ForecastBackend,
     tr: Track,
     traj: Trajectory,
     info: VideoInfo,

@@ -230,7 +230,7 @@ def _slope_shrinkage(
     resid = dev - slope * centred
     se2 = (w @ (resid * resid)) / (len(w) - 2) / var
     t2 = slope * slope / se2 if se2 > 0 else np.inf
-    return max(0.0, 1.0 - slope_t**2 / t2)
+    return float(max(0.0, 1.0 - slope_t**2 / t2))
 
 
 def _local_linear(

@@ -110,8 +110,9 @@ def _frame_indices(files: list[Path]) -> tuple[dict[Path, int], bool]:
     """Each file's video frame index, and whether the names carried the indices."""
     names = {f: f.name[: -len(SUFFIX)] for f in files}
     matches = {f: _INDEX_NAME.match(n) for f, n in names.items()}
-    if all(matches.values()):
-        return {f: int(m.group(1)) for f, m in matches.items()}, True
+    indices = {f: int(m.group(1)) for f, m in matches.items() if m}
+    if len(indices) == len(matches):
+        return indices, True
     numbered = next((f for f, m in matches.items() if m), None)
     if numbered is not None:  # numbering all by sorted name would shift the numbered files' frames
         other = next(f for f, m in matches.items() if not m)

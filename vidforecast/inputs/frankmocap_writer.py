@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import pickle
 from collections import OrderedDict
+from collections.abc import Sequence
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -233,7 +234,7 @@ def frame_file_name(frame_index: int | str) -> str:
 def write_frame(
     folder: str | Path,
     frame_index: int | str,
-    persons: list[dict | None],
+    persons: Sequence[dict | None],
     image_path: str,
     demo_type: str = "body",
     protocol: int = 4,
@@ -250,13 +251,13 @@ def write_frame(
 
 
 def frame_data(
-    persons: list[dict | None],
+    persons: Sequence[dict | None],
     image_path: str,
     demo_type: str = "body",
     save_mesh: bool = False,
     placeholders: bool = True,
     extra: dict | None = None,
-) -> OrderedDict:
+) -> OrderedDict[str, Any]:
     """What one frame's prediction file holds, unpickled.
 
     persons: dicts from :func:`person_from_params` (or any dict with its keys), ``None`` where
@@ -270,7 +271,9 @@ def frame_data(
     """
     if demo_type not in ("body", "frank"):
         raise ValueError(f"demo_type must be 'body' or 'frank', not {demo_type!r}")
-    body_bbox_list, hand_bbox_list, pred_output_list = [], [], []
+    body_bbox_list: list[np.ndarray] = []
+    hand_bbox_list: list[dict[str, None] | None] = []
+    pred_output_list: list[dict | None] = []
     for person in persons:
         if person is None:
             body_bbox_list.append(np.zeros(4, dtype=np.int32))
@@ -281,7 +284,7 @@ def frame_data(
             entry = _body_entry if demo_type == "body" else _frank_entry
             pred_output_list.append(entry(person, save_mesh, placeholders))
         hand_bbox_list.append(None if demo_type == "body" else {"left_hand": None, "right_hand": None})
-    data = OrderedDict()
+    data: OrderedDict[str, Any] = OrderedDict()
     data["demo_type"] = demo_type
     data["smpl_type"] = "smpl" if demo_type == "body" else "smplx"
     data["image_path"] = str(image_path)

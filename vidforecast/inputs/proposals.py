@@ -99,7 +99,7 @@ class MotionProposer:
         self._frames += 1
         if self._frames < 3:  # nothing learnt yet: the whole frame is foreground
             return []
-        fg = np.where(mask == 255, 255, 0).astype(np.uint8)  # 127: shadows, not people
+        fg: np.ndarray = np.where(mask == 255, 255, 0).astype(np.uint8)  # 127: shadows, not people
         fg = cv2.morphologyEx(fg, cv2.MORPH_OPEN, self._kernel)
         fg = cv2.morphologyEx(fg, cv2.MORPH_CLOSE, self._kernel, iterations=2)
         n, _, stats, _ = cv2.connectedComponentsWithStats(fg, connectivity=8)
@@ -125,7 +125,7 @@ class HogProposer:
         if not hasattr(cv2, "HOGDescriptor"):
             raise RuntimeError("this OpenCV has no HOGDescriptor (opencv-contrib-python-headless has)")
         self._hog = cv2.HOGDescriptor()
-        self._hog.setSVMDetector(cv2.HOGDescriptor_getDefaultPeopleDetector())
+        self._hog.setSVMDetector(cv2.HOGDescriptor.getDefaultPeopleDetector())
         self.zoom = zoom
 
     @staticmethod

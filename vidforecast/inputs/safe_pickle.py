@@ -38,7 +38,7 @@ import struct
 from collections import OrderedDict
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -119,20 +119,26 @@ def _index(value: Any) -> int | None:
 def _dims(shape: Any) -> tuple[int, ...]:
     """A declared array shape as ints, so its size is known before numpy allocates it."""
     shape = (shape,) if _index(shape) is not None else shape
-    dims = tuple(_index(d) for d in shape) if isinstance(shape, (tuple, list)) and len(shape) <= 64 else (None,)
-    if any(d is None or d < 0 for d in dims):
+    dims = [_index(d) for d in shape] if isinstance(shape, (tuple, list)) and len(shape) <= 64 else [None]
+    checked = tuple(d for d in dims if d is not None and d >= 0)
+    if len(checked) != len(dims):
         raise _Unsafe("declares a numpy array shape that is not a tuple of non-negative integers")
-    return dims  # type: ignore[return-value]
+    return checked
 
 
 def _plain_dtype(value: Any) -> np.dtype:
     """``value`` as a dtype without fields or subarrays: FrankMocap writes none, and they hide what arrays allocate."""
     if not isinstance(value, (np.dtype, str, bytes)):
         raise _Refused(f"a numpy dtype described by {a_or_an(type(value).__name__)}")
-    dtype = value if isinstance(value, np.dtype) else np.dtype(value)
+    dtype = value if isinstance(value, np.dtype) else _np_dtype(value)
     if dtype.fields is not None or dtype.subdtype is not None:
         raise _Refused("a structured or subarray numpy dtype")
     return dtype
+
+
+def _np_dtype(value: str | bytes, *args: Any) -> np.dtype:
+    """``np.dtype(value, *args)``: numpy takes a name as bytes too (Python 2 pickles carry those)."""
+    return np.dtype(value, *args)  # type: ignore[arg-type]  # numpy's stubs say str only; it accepts bytes
 
 
 def _copy_count(value: Any, buffer: bool) -> int:
@@ -201,8 +207,21 @@ def _ndarray_called(*args: Any, **kwargs: Any) -> None:  # numpy.ndarray: numpy'
     raise _Refused("numpy.ndarray called directly")
 
 
-def _resolver_table() -> dict[tuple[str, str], Callable[[RestrictedUnpickler], Any]]:
-    table: dict[tuple[str, str], Callable[[RestrictedUnpickler], Any]] = {
+_Resolver = Callable[["RestrictedUnpickler"], Any]  # what an admitted name resolves to, for one unpickler
+
+
+def _answer(value: Any) -> _Resolver:
+    """A resolver that answers ``value`` whichever unpickler asks."""
+    return lambda u: value
+
+
+def _counted_by(ctor: Callable) -> _Resolver:
+    """A resolver that answers ``ctor`` charged to the asking unpickler's budget (:meth:`RestrictedUnpickler.counted`)."""
+    return lambda u: u.counted(ctor)
+
+
+def _resolver_table() -> dict[tuple[str, str], _Resolver]:
+    table: dict[tuple[str, str], _Resolver] = {
         ("collections", "OrderedDict"): lambda u: u.counted(OrderedDict),
         ("numpy", "ndarray"): lambda u: _ndarray_called,
         ("numpy", "dtype"): lambda u: u.dtype,
@@ -214,12 +233,12 @@ def _resolver_table() -> dict[tuple[str, str], Callable[[RestrictedUnpickler], A
         table[(f"{pkg}.multiarray", "scalar")] = lambda u: _numpy_module("multiarray").scalar
         table[(f"{pkg}.numeric", "_frombuffer")] = lambda u: u.frombuffer
     for ctor in (dict, list, tuple, set, frozenset, bytes, bytearray):
-        table[("builtins", ctor.__name__)] = lambda u, c=ctor: u.counted(c)
-    table[("builtins", "str")] = lambda u: _text
-    for ctor in (int, float, complex, bool):  # their conversions are bounded (int from text: 4300 digits)
-        table[("builtins", ctor.__name__)] = lambda u, c=ctor: c
+        table[("builtins", ctor.__name__)] = _counted_by(ctor)
+    table[("builtins", "str")] = _answer(_text)
+    for scalar in (int, float, complex, bool):  # their conversions are bounded (int from text: 4300 digits)
+        table[("builtins", scalar.__name__)] = _answer(scalar)
     for key in TORCH_TENSOR_NAMES:
-        table[key] = lambda u, k=key: UnloadedTorchTensor if k == ("torch", "Tensor") else _unloaded_torch_tensor
+        table[key] = _answer(UnloadedTorchTensor if key == ("torch", "Tensor") else _unloaded_torch_tensor)
     return table
 
 
@@ -234,12 +253,21 @@ class RestrictedUnpickler(pickle._Unpickler):
     """An unpickler that resolves only the names FrankMocap outputs are made of, within a memory budget.
     Pure-Python (``pickle._Unpickler``) so that each step can be checked before it allocates (see the module doc)."""
 
-    dispatch = dict(pickle._Unpickler.dispatch)
+    dispatch: ClassVar[dict[int, Callable[[Any], None]]] = dict(pickle._Unpickler.dispatch)
+
+    # The pure-Python unpickler's working state and reader methods, which typeshed leaves undeclared.
+    stack: list[Any]
+    metastack: list[list[Any]]
+    read: Callable[[int], bytes]
+    readinto: Callable[[bytearray], int]
+    append: Callable[[Any], None]
 
     def __init__(self, file: Any, *, encoding: str = "latin1"):
         super().__init__(file, encoding=encoding)
-        self.dispatch = _OpcodeBudget(type(self).dispatch)
-        self.dispatch.owner = self
+        budget = _OpcodeBudget(type(self).dispatch)
+        budget.owner = self
+        # Per instance on purpose (the opcode count is this file's): typeshed declares the table a ClassVar.
+        self.dispatch = budget  # type: ignore[misc]
         self.bytes_left = MAX_FRAME_BYTES
         self._file_readline = lambda: _whole_line(file.readline())
 
@@ -285,7 +313,7 @@ class RestrictedUnpickler(pickle._Unpickler):
     def dtype(self, value: Any, *args: Any) -> np.dtype:
         if not isinstance(value, (str, bytes)):  # a list would be parsed as fields, a shared one without end
             raise _Refused(f"numpy.dtype of {a_or_an(type(value).__name__)}")
-        return _plain_dtype(np.dtype(value, *args))
+        return _plain_dtype(_np_dtype(value, *args))
 
     def counted(self, ctor: Callable) -> Callable:
         """``ctor`` charged before it runs: ``bytes``/``bytearray`` for their size (``bytearray(2e9)`` is 32 bytes
@@ -316,7 +344,7 @@ class RestrictedUnpickler(pickle._Unpickler):
             else:
                 count = sum(_copy_count(p, False) for p in (state if isinstance(state, tuple) else (state,)))
                 self.charge(count * _OBJECT_BYTES, lambda: f"object state of {count:,} items")
-        super().load_build()
+        super().load_build()  # type: ignore[misc]  # typeshed omits _Unpickler's load_* opcode methods
 
     def _check_array_state(self, state: Any) -> None:
         fields = state[1:] if isinstance(state, tuple) and len(state) == 5 else state

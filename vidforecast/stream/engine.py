@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from vidforecast.core.motion import FPS
-from vidforecast.forecast.model import ForecastModel
+from vidforecast.forecast.model import ForecastBackend
 from vidforecast.forecast.onnx_model import OnnxForecaster
 from vidforecast.forecast.predict import PersonForecasts, predict
 from vidforecast.forecast.still_gate import DEFAULT_GATE, StillGate, hold_still
@@ -92,7 +92,7 @@ class ForecastStream:
 
     def __init__(
         self,
-        model: ForecastModel,
+        model: ForecastBackend,
         fps: float,
         width: int,
         height: int,
@@ -123,8 +123,8 @@ class ForecastStream:
             person = self._people.get(tr.order)
             if person is None:
                 person = self._people[tr.order] = OnlineTrack(self.intr, self.n_observed, self.depth_window_s)
-            person.add(time_s, det, geometry.row(k))
-            self.up.add(person.last_sample[1])
+            _, pose_aa, _ = person.add(time_s, det, geometry.row(k))
+            self.up.add(pose_aa)
             if person.person_id is not None:
                 self.detections[person.person_id] += 1
         step = int(np.floor(time_s * FPS + GRID_EPS))
@@ -142,7 +142,7 @@ class ForecastStream:
                 person.last_forecast = _shown_at(person.last_forecast, frame)
         self._forecast(due, frame)
         return [
-            StreamForecast(p.person_id, frame, p.last_forecast)
+            StreamForecast(p.last_forecast.person_id, frame, p.last_forecast)
             for p in self._people.values()
             if p.last_forecast is not None and p.last_forecast.frames[0] == frame
         ]
@@ -180,7 +180,7 @@ class ForecastStream:
             person.last_forecast = _row(p, k, person.person_id)
 
 
-def _world_step(model: ForecastModel, motion: np.ndarray, observed: np.ndarray) -> np.ndarray:
+def _world_step(model: ForecastBackend, motion: np.ndarray, observed: np.ndarray) -> np.ndarray:
     """(K, N, 75) world-frame windows, (K, N) observed -> (K, N + T', 75): the recovered observation,
     then the forecast. A backend that runs the whole step (ONNX Runtime) is called on the arrays
     themselves where nothing is missing (the usual frame), sparing torch's conversions."""

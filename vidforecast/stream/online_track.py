@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -30,6 +31,12 @@ from vidforecast.core.motion import FPS
 from vidforecast.core.rotations import slerp_aa
 from vidforecast.geometry.camera import Intrinsics
 from vidforecast.geometry.trajectory import DetectionGeometry, detection_geometry, smoothed_scale
+
+if TYPE_CHECKING:  # named in annotations only: the predict module would import torch here
+    from vidforecast.forecast.predict import PersonForecasts
+    from vidforecast.inputs.frankmocap import Detection
+
+Sample = tuple[float, np.ndarray, np.ndarray]  # (time_s, pose_aa (72,), translation_m (3,)), camera frame
 
 EPS_S = 1e-9  # resample_to's slack on sample times
 # How far back the depth is smoothed. The offline smoother's 0.3 s, centred, reads a line at the
@@ -70,19 +77,20 @@ class OnlineTrack:
         self.n_detections = 0
         self.first_step: int | None = None
         self.last_step: int | None = None  # the last grid step made so far
-        self.last_sample: tuple[float, np.ndarray, np.ndarray] | None = None  # (time_s, pose_aa, translation_m)
+        self.last_sample: Sample | None = None
         # the detections the depth is smoothed over: time, body scale (px per m), box cut by the frame's edge
         self._recent: deque[tuple[float, float, bool]] = deque()
         self._grid: deque[tuple[int, np.ndarray, np.ndarray, bool]] = deque(maxlen=n_observed)
         self.last_window: Window | None = None
-        self.last_forecast = None  # what the engine made of last_window
+        self.last_forecast: PersonForecasts | None = None  # what the engine made of last_window
 
-    def add(self, time_s: float, det, geo: DetectionGeometry | None = None) -> None:
-        """One detection at ``time_s`` (after every earlier one): a sample, and the grid up to it.
+    def add(self, time_s: float, det: Detection, geo: DetectionGeometry | None = None) -> Sample:
+        """One detection at ``time_s`` (after every earlier one): a sample, and the grid up to it; returns
+        the track's last sample (this one, or the one already at that time).
         ``geo``: its :func:`~vidforecast.geometry.trajectory.detection_geometry` if already made (the engine
         makes one for all of a frame's detections at once)."""
         if self.last_sample is not None and time_s <= self.last_sample[0] + EPS_S:
-            return  # a second detection at the same time: the first one stands
+            return self.last_sample  # a second detection at the same time: the first one stands
         geo = geo if geo is not None else detection_geometry([det], self.intr)
         self._recent.append((time_s, float(geo.px_per_m[0]), bool(geo.cut[0])))
         while self._recent[0][0] < time_s - self.depth_window_s - EPS_S:
@@ -95,6 +103,7 @@ class OnlineTrack:
         self._extend_grid(time_s, geo.pose_aa[0], translation)
         self.last_sample = (time_s, geo.pose_aa[0], translation)
         self.n_detections += 1
+        return self.last_sample
 
     def _extend_grid(self, time_s: float, pose_aa: np.ndarray, translation_m: np.ndarray) -> None:
         last = int(np.floor(time_s * FPS + EPS_S * FPS))

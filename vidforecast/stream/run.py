@@ -19,7 +19,7 @@ from rich.console import Console
 from vidforecast.core.errors import InputError
 from vidforecast.core.video import VideoInfo, probe, read_frames
 from vidforecast.core.wording import count, unknown_persons
-from vidforecast.forecast.model import ForecastModel
+from vidforecast.forecast.model import ForecastBackend
 from vidforecast.forecast.predict import PersonForecasts
 from vidforecast.forecast.still_gate import DEFAULT_GATE, StillGate
 from vidforecast.geometry.camera_up import CameraUp
@@ -64,7 +64,7 @@ def gather(person_id: int, shown: list[StreamForecast]) -> PersonForecasts:
 
 
 def forecast_online(
-    model: ForecastModel,
+    model: ForecastBackend,
     mocap: MocapFrames,
     info: VideoInfo,
     focal_px: float | None,
@@ -131,7 +131,7 @@ def _note(console: Console, text: str) -> None:
 Frames = Iterator[tuple[int, list[Detection]]]
 
 
-def _folder_source(video: Path, opts: RunOptions, console: Console) -> tuple[VideoInfo, ForecastModel, Frames]:
+def _folder_source(video: Path, opts: RunOptions, console: Console) -> tuple[VideoInfo, ForecastBackend, Frames]:
     """The detections of a folder (FrankMocap's, given, or the estimator's, made first if needed)."""
     inputs = load_inputs(video, opts, console)
     for note in inputs.notes:
@@ -140,7 +140,7 @@ def _folder_source(video: Path, opts: RunOptions, console: Console) -> tuple[Vid
     return inputs.info, inputs.model, ((f, mocap.frames.get(f, [])) for f in range(inputs.info.n_frames))
 
 
-def _live_source(video: Path, opts: RunOptions, console: Console) -> tuple[VideoInfo, ForecastModel, Frames]:
+def _live_source(video: Path, opts: RunOptions, console: Console) -> tuple[VideoInfo, ForecastBackend, Frames]:
     """Each frame's detections made as the frame is read (:class:`~vidforecast.inputs.live.LiveEstimator`);
     the notes ``stream`` prints of a folder's video, and "nobody was found" once the video has ended."""
     from vidforecast.inputs.live import LiveEstimator

@@ -109,26 +109,43 @@ def floor_point(cam: SceneCamera, u: float, v: float) -> np.ndarray | None:
     return np.array([cam.position_m[0] + s * ray[0], cam.position_m[2] + s * ray[2]])
 
 
+def _floor_below_horizon(cam: SceneCamera, u: float, v: float) -> np.ndarray:
+    """:func:`floor_point` at a pixel the scene needs to see the floor; a camera that does not is refused."""
+    point = floor_point(cam, u, v)
+    if point is None:
+        raise ValueError(
+            f"a camera pitched {cam.pitch_deg:g} degrees sees no floor at image row {v:g} (its horizon is at "
+            f"row {cam.horizon_row:.0f}); pitch it further down"
+        )
+    return point
+
+
 def _visible_floor(cam: SceneCamera, spec: CrowdSpec) -> tuple[float, float, Callable[[float], float]]:
     """The floor the camera sees, as depths along -z (near, far, clipped to the spec's range) and the
     half-width of the view at a depth."""
-    near = -floor_point(cam, cam.width / 2, cam.height - 1)[1]
+    near = -_floor_below_horizon(cam, cam.width / 2, cam.height - 1)[1]
     top = floor_point(cam, cam.width / 2, 0)
     far = spec.far_m if top is None else min(-top[1], spec.far_m)
     near = max(near, spec.near_m)
+    # the image's side edges, on the floor, widen linearly with depth
+    lo = _floor_below_horizon(cam, 0, cam.height - 1)
+    hi = _floor_below_horizon(cam, 0, max(cam.horizon_row + 1, 0))
 
     def half_width(depth: float) -> float:
-        # the image's side edges, on the floor, widen linearly with depth
-        lo, hi = floor_point(cam, 0, cam.height - 1), floor_point(cam, 0, max(cam.horizon_row + 1, 0))
         t = (depth + lo[1]) / max(-hi[1] + lo[1], 1e-9)
         return abs(lo[0] + t * (hi[0] - lo[0]))
 
     return near, far, half_width
 
 
+def _rgb(values: np.ndarray) -> tuple[float, float, float]:
+    r, g, b = (float(c) for c in values)
+    return r, g, b
+
+
 def _colours(rng: np.random.Generator) -> MannequinColours:
-    shirt = tuple(float(c) for c in rng.uniform(0.15, 0.9, 3))
-    trousers = tuple(float(c) for c in rng.uniform(0.1, 0.5, 1).repeat(3) + rng.uniform(-0.05, 0.05, 3))
+    shirt = _rgb(rng.uniform(0.15, 0.9, 3))
+    trousers = _rgb(rng.uniform(0.1, 0.5, 1).repeat(3) + rng.uniform(-0.05, 0.05, 3))
     tone = rng.uniform(0.45, 0.9)
     skin = (tone, tone * 0.8, tone * 0.68)
     return MannequinColours(shirt=shirt, trousers=trousers, skin=skin)
@@ -214,9 +231,10 @@ def render_frame(
     painted = painter.paint_people(img, [(truths[p].joints_cam[i], scene.people[p].colours) for p in present])
     rows = []
     for k, p in enumerate(present):
-        if painted.boxes[k] is None:
+        box = painted.boxes[k]
+        if box is None:
             continue
-        x0, y0, x1, y1 = painted.boxes[k]
+        x0, y0, x1, y1 = box
         vis, inside = painted.visibility(k), _inside_fraction(truths[p].joints_cam[i], scene.camera)
         conf = int(vis >= MIN_VISIBILITY and inside >= MIN_INSIDE)
         rows.append(GtBox(i, p, (x0, y0, x1 - x0, y1 - y0), conf, vis, inside))

@@ -95,19 +95,19 @@ class _Open:
     """A track being built: its boxes feed the prediction, its last pose the pose term."""
 
     order: int  # creation order, for numbering
-    frames: list[int] = field(default_factory=list)
+    rotmats: np.ndarray  # (24, 3, 3) of the last detection
+    frames: list[float] = field(default_factory=list)  # video frame indices (a live source's may be fractional)
     boxes: list[np.ndarray] = field(default_factory=list)  # (cx, cy, w, h)
     detections: list[Detection] = field(default_factory=list)
-    rotmats: np.ndarray | None = None  # (24, 3, 3) of the last detection
 
-    def add(self, frame: int, det: Detection, box: np.ndarray, rotmats: np.ndarray) -> None:
+    def add(self, frame: float, det: Detection, box: np.ndarray, rotmats: np.ndarray) -> None:
         """Extend the track by one detection (frames arrive in increasing order)."""
         self.frames.append(frame)
         self.boxes.append(box)
         self.detections.append(det)
         self.rotmats = rotmats
 
-    def predict(self, frame: int, fps: float, history_s: float) -> np.ndarray:
+    def predict(self, frame: float, fps: float, history_s: float) -> np.ndarray:
         """Box (cx, cy, w, h) at ``frame``: a line through the recent centres, the last size held.
 
         The size is not extrapolated: a few noisy boxes of a small false detection would otherwise
@@ -161,7 +161,7 @@ def _rotmats(det: Detection) -> np.ndarray:
 
 
 def _pair_cost(
-    tr: _Open, pred: np.ndarray, frame: int, gap_s: float, box: np.ndarray, rots: np.ndarray, cfg: TrackerConfig
+    tr: _Open, pred: np.ndarray, frame: float, gap_s: float, box: np.ndarray, rots: np.ndarray, cfg: TrackerConfig
 ) -> float:
     """Cost of linking the detection (``box``, ``rots``) to ``tr`` predicted at ``pred``.
 
@@ -194,7 +194,7 @@ def _pair_cost(
 
 def _cost_matrix(
     open_tracks: list[_Open],
-    frame: int,
+    frame: float,
     boxes: list[np.ndarray],
     rots: list[np.ndarray],
     fps: float,
@@ -213,7 +213,7 @@ def _cost_matrix(
 def _assign(
     open_tracks: list[_Open],
     cost: np.ndarray,
-    frame: int,
+    frame: float,
     dets: list[Detection],
     boxes: list[np.ndarray],
     rots: list[np.ndarray],
@@ -256,7 +256,8 @@ class OnlineTracker:
         """Link one frame's detections to the open tracks (closing those unseen for longer than the
         gap); the track each detection joined or started, in the order of ``dets``."""
         cfg, fps = self.cfg, self.fps
-        still, closed = [], self.closed if self.keep_history else []
+        still: list[_Open] = []
+        closed = self.closed if self.keep_history else []
         for tr in self.open:
             (still if frame - tr.frames[-1] <= cfg.max_gap_s * fps + _FRAME_EPS else closed).append(tr)
         self.open = still
@@ -268,7 +269,7 @@ class OnlineTracker:
         joined = _assign(self.open, cost, frame, dets, boxes, rots)
         for j, det in enumerate(dets):
             if j not in joined:
-                tr = _Open(order=self.n_made)
+                tr = _Open(order=self.n_made, rotmats=rots[j])
                 self.n_made += 1
                 tr.add(frame, det, boxes[j], rots[j])
                 self.open.append(tr)

@@ -97,6 +97,8 @@ class WindowSet:
         """Sample ``shares[name]`` of each batch from that source (uniformly within it); the
         sources not named share the rest in proportion to their window counts. Small data sets
         of motion the others lack (CMU's sports) would otherwise be a percent of every batch."""
+        if self.source is None:  # a set made without sources (windows_from_clips always gives them)
+            raise ValueError("data set shares need each window's source, which these windows lack")
         unknown = set(shares) - set(self.source_names)
         if unknown:
             raise ValueError(f"no data set named {', '.join(sorted(unknown))} among {', '.join(self.source_names)}")

@@ -91,7 +91,7 @@ def run_training(cfg: TrainConfig, run: TrainRun, console: Console) -> dict:
     )
     start = time.time()
     model, state = _train_with_progress(windows, cfg, run, console, init)
-    card = make_card(state.config or cfg, model, state, datasets, len(windows.starts))
+    card = make_card(state.config, model, state, datasets, len(windows.starts))
     if run.init is not None:
         card["training"]["initialised_from"] = init_record(run.init)
     save_model(model, run.out, card)
@@ -158,7 +158,7 @@ def _train_with_progress(
         bar = progress.add_task("train", total=cfg.steps, loss=float("nan"))
 
         def on_step(state: TrainState) -> None:
-            progress.update(bar, completed=state.step, total=(state.config or cfg).steps, loss=state.losses[-1])
+            progress.update(bar, completed=state.step, total=state.config.steps, loss=state.losses[-1])
 
         return train(
             windows,

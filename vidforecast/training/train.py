@@ -147,7 +147,7 @@ def make_batch(
         )
         missing[-n_occ:] = expand_mask(torch.from_numpy(m))
         n_rec = int(round(n_occ * cfg.recovered_share)) if model is not None else 0
-        if n_rec:
+        if n_rec and model is not None:
             was_training = model.training
             model.eval()
             observed = observed.clone()
@@ -196,11 +196,11 @@ class TrainState:
     """Progress of a run; ``config`` is the recipe actually followed (``train`` fits or extends the
     step count on a copy, never on its caller's config), which is what the model card records."""
 
+    config: TrainConfig
     step: int = 0
     losses: list[float] = field(default_factory=list)
     seconds: float = 0.0
     resumed_at_step: int | None = None  # the step the latest --resume started from
-    config: TrainConfig | None = None
 
 
 def train(
@@ -272,7 +272,7 @@ def _step(
         x, target, missing = make_expmap_batch(windows, cfg, mc, rng)
     else:
         x, target, missing = make_batch(windows, cfg, mc, rng, model)
-    if getattr(mc, "expmap_columns", None) is not None:  # the loss in the representation the model writes
+    if isinstance(mc, ModelConfig) and mc.expmap_columns is not None:  # the loss in the representation the model writes
         target = continuous_expmap(target, *mc.expmap_columns)
     loss = loss_fn(
         model(x.to(device)), target.to(device), cfg, mc.n_observed, None if missing is None else missing.to(device)
@@ -309,7 +309,7 @@ def _resume(
     rng.bit_generator.state = meta["rng"]
     progress = {k: v for k, v in meta["state"].items() if k != "config"}
     steps = max(meta["config"]["steps"], extend_to or 0)
-    return replace(TrainState(**progress), resumed_at_step=progress["step"], config=replace(cfg, steps=steps))
+    return replace(TrainState(config=replace(cfg, steps=steps), **progress), resumed_at_step=progress["step"])
 
 
 def _save_checkpoint(
