@@ -22,6 +22,7 @@ import time
 from collections import deque
 from contextlib import suppress
 from multiprocessing.connection import Connection, wait
+from types import FrameType
 
 from vidforecast.batch.jobs import BatchProgress, BatchRow, ClipJob, run_job, sweep
 from vidforecast.batch.stopping import STOP_GRACE_S, signals_deferred
@@ -34,7 +35,7 @@ _SERVE = "from vidforecast.batch.local_engine import serve; serve()"
 FINALIZER_RETRY_S = 0.05  # how soon a signal that landed in a finalizer is delivered again
 
 
-def _end_by_signal(signum: int, frame) -> None:
+def _end_by_signal(signum: int, frame: FrameType | None) -> None:
     """A worker's SIGTERM: SystemExit, which unwinds its clip. Inside a finalizer (a ``__del__``,
     a weakref callback: pyrender's renderer, mid-render) Python prints such an exception as a
     traceback and drops it, the clip going on; there the signal is sent again a moment later."""
@@ -70,10 +71,15 @@ class _Worker:
     """A worker process, whether it has started, and the clip it holds, if any."""
 
     def __init__(self, threads: int):
-        session = {"start_new_session": True} if os.name == "posix" else {"creationflags": 0x200}  # new group
+        posix = os.name == "posix"
         self.proc = subprocess.Popen(
-            [sys.executable, "-c", _SERVE, str(threads)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, **session
+            [sys.executable, "-c", _SERVE, str(threads)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            start_new_session=posix,  # a new process group: POSIX's session, Windows' CREATE_NEW_PROCESS_GROUP
+            creationflags=0 if posix else 0x200,
         )
+        assert self.proc.stdin is not None and self.proc.stdout is not None  # both pipes, as asked
         self.jobs = Connection(os.dup(self.proc.stdin.fileno()), readable=False)
         self.conn = Connection(os.dup(self.proc.stdout.fileno()), writable=False)
         self.proc.stdin.close()
@@ -98,8 +104,9 @@ class _Worker:
 
     def collect(self, ready: list, timeout_s: float | None) -> BatchRow | None:
         """The clip's row once there is one: sent back, or failed because the worker ended or ran
-        over the time; None while it works."""
+        over the time; None while it works. Only for a worker holding a clip (``_pool`` watches those)."""
         job = self.job
+        assert job is not None, "collect() on a worker without a clip"
         if self.conn in ready:
             try:
                 row = self.conn.recv()

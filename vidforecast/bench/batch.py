@@ -17,6 +17,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from rich.table import Table
 
@@ -64,7 +65,13 @@ def bench_batch_engines(clips: int = 6, cpus: int = 2, rounds: int = 3, sample: 
                 out = Path(tmp) / f"out-{engine}-{r}"  # a new folder: no clip is up to date
                 walls[engine].append(_timed_batch(in_dir, out, engine, cpus))
                 shutil.rmtree(out)
-    result = {"clips": clips, "cpus": cpus, "rounds": rounds, "sample": str(sample), "ray_version": ray.__version__}
+    result: dict[str, Any] = {
+        "clips": clips,
+        "cpus": cpus,
+        "rounds": rounds,
+        "sample": str(sample),
+        "ray_version": ray.__version__,
+    }
     result["machine_cpus"] = os.cpu_count()
     for engine, w in walls.items():
         result[engine] = {

@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager, nullcontext
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from rich.table import Table
@@ -42,8 +43,8 @@ def _timed_map(spent_s: list[float]) -> Iterator[None]:
     build, draw = overlay.map_inset, MapInset.draw
     total = [0.0]
 
-    def timed(fn):
-        def wrapper(*args, **kwargs):
+    def timed(fn: Callable[..., Any]) -> Callable[..., Any]:
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
             t0 = time.perf_counter()
             try:
                 return fn(*args, **kwargs)
@@ -52,11 +53,12 @@ def _timed_map(spent_s: list[float]) -> Iterator[None]:
 
         return wrapper
 
-    overlay.map_inset, MapInset.draw = timed(build), timed(draw)
+    # patched for the block on purpose (the method too, which mypy refuses on principle), restored after it
+    overlay.map_inset, MapInset.draw = timed(build), timed(draw)  # type: ignore[method-assign]
     try:
         yield
     finally:
-        overlay.map_inset, MapInset.draw = build, draw
+        overlay.map_inset, MapInset.draw = build, draw  # type: ignore[method-assign]
         spent_s.append(total[0])
 
 

@@ -8,13 +8,23 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import torch
 from rich.console import Console
 from rich.table import Table
+from torch import Tensor
 
-from vidforecast.forecast.model import CONFIGS, DEFAULT_CONFIG, TwoChannelTransformer, build_model, count_parameters
+from vidforecast.forecast.model import (
+    CONFIGS,
+    DEFAULT_CONFIG,
+    ModelConfig,
+    TwoChannelTransformer,
+    build_model,
+    count_parameters,
+)
 
 
 def _times_ms(fn, repeats: int, warmup: int = 20) -> np.ndarray:
@@ -69,9 +79,12 @@ def bench_backends(config_name: str = DEFAULT_CONFIG, repeats: int = 300, rounds
     from vidforecast.forecast.onnx_model import OnnxForecaster, export_onnx, require
     from vidforecast.forecast.predict import world_step
 
+    config = CONFIGS[config_name]
+    if not isinstance(config, ModelConfig):
+        raise ValueError(f"the backends' benchmark times a 2CH-TR; {config_name!r} is another architecture")
     ort = require("onnxruntime")
     torch.manual_seed(0)
-    model = TwoChannelTransformer(CONFIGS[config_name]).eval()
+    model = TwoChannelTransformer(config).eval()
     for channel in (model.temporal_channel, model.spatial_channel):  # decoders start at zero: X_hat == X
         torch.nn.init.normal_(channel.decoder.weight, std=0.05)
     c, n_all = model.config, os.cpu_count() or 1
@@ -80,11 +93,14 @@ def bench_backends(config_name: str = DEFAULT_CONFIG, repeats: int = 300, rounds
     threads_before = torch.get_num_threads()
     with tempfile.TemporaryDirectory() as tmp:
         path = export_onnx(model, Path(tmp) / "model.onnx", {})
-        engines = {
+        engines: dict[str, Callable[[Tensor], Tensor]] = {
             "torch": lambda x: world_step(model, x),
             "onnxruntime": OnnxForecaster(path, threads=1).world_forecast,
         }
-        wide = {"torch": engines["torch"], "onnxruntime": OnnxForecaster(path, threads=n_all).world_forecast}
+        wide: dict[str, Callable[[Tensor], Tensor]] = {
+            "torch": engines["torch"],
+            "onnxruntime": OnnxForecaster(path, threads=n_all).world_forecast,
+        }
     lat: dict[str, list] = {k: [] for k in [*engines, "torch_model_alone"]}
     big: dict[str, list] = {k: [] for k in engines}
     per_round = max(1, repeats // max(1, rounds))
@@ -119,7 +135,7 @@ def bench_all(repeats: int = 300) -> dict:
     torch beside ONNX Runtime on the default one (``{"skipped": why}`` without onnxruntime)."""
     from vidforecast.core.errors import InputError
 
-    result = {
+    result: dict[str, Any] = {
         "default": DEFAULT_CONFIG,
         "threads_all": os.cpu_count(),
         "torch": torch.__version__,

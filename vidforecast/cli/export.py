@@ -102,11 +102,11 @@ def export(
         _check_shown(run, ids, times, explicit=bool(at))  # before any work on the files
         if bvh is not None:
             planned, notes = plan(run, bvh, ids, times, explicit=bool(at))
-        picture = map_picture(run, ids, times) if map_png is not None else None
+        picture = (map_png, map_picture(run, ids, times)) if map_png is not None else None
         if bvh is not None:
             write_all(planned, bvh, forecasts)
         if picture is not None:
-            write_png(map_png, picture)
+            write_png(*picture)
     except InputError as err:
         fail(str(err))
     lines = [*notes, *(p.note for p in planned)]

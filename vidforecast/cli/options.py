@@ -9,6 +9,7 @@ import typing
 from collections.abc import Callable
 from dataclasses import Field, fields
 from enum import Enum
+from typing import Any
 
 import typer
 
@@ -22,7 +23,9 @@ def choice_type(name: str, choices: tuple[str, ...]) -> type[Enum]:
     """A str Enum of ``choices`` (typer lists an Enum's values in --help and refuses others)."""
     key = (name, choices)
     if key not in _CHOICE_TYPES:
-        _CHOICE_TYPES[key] = Enum(name, {c.upper().replace("-", "_"): c for c in choices}, type=str)  # type: ignore[misc]
+        # Enum's functional API on names known at run time only: mypy takes only literal ones
+        made: type[Enum] = Enum(name, {c.upper().replace("-", "_"): c for c in choices}, type=str)  # type: ignore[misc]
+        _CHOICE_TYPES[key] = made
     return _CHOICE_TYPES[key]
 
 
@@ -41,10 +44,10 @@ def _cli_fields(command: str) -> list[Field]:
     return [f for f in fields(RunOptions) if command in f.metadata.get("cli", {}).get("commands", ())]
 
 
-def _flag(f: Field, hint: object) -> tuple[inspect.Parameter, Callable[[object], object]]:
-    """The typer parameter of one field, and what turns the flag's value into the field's."""
+def _flag(f: Field, hint: object) -> tuple[inspect.Parameter, Callable[[Any], object]]:
+    """The typer parameter of one field, and what turns the flag's value (as typer parses it) into the field's."""
     cli = f.metadata["cli"]
-    convert: Callable[[object], object] = lambda v: v  # noqa: E731
+    convert: Callable[[Any], object] = lambda v: v  # noqa: E731
     default = f.default
     if cli["choices"]:
         hint = choice_type(f.name.title().replace("_", ""), cli["choices"])
@@ -52,7 +55,7 @@ def _flag(f: Field, hint: object) -> tuple[inspect.Parameter, Callable[[object],
         convert = lambda v: getattr(v, "value", v)  # noqa: E731
     elif f.name == "up":
         hint = str | None
-        convert = parse_up  # type: ignore[assignment]
+        convert = parse_up
     elif any(typing.get_origin(t) is tuple for t in typing.get_args(hint)):
         hint = list[int] | None  # a repeatable flag
         convert = lambda v: tuple(v) if v else None  # noqa: E731
@@ -60,7 +63,7 @@ def _flag(f: Field, hint: object) -> tuple[inspect.Parameter, Callable[[object],
     return inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, default=option, annotation=hint), convert
 
 
-def with_run_options(command: str, **fixed: object) -> Callable[[Callable], Callable]:
+def with_run_options(command: str, **fixed: Any) -> Callable[[Callable], Callable]:
     """Decorate a typer command whose last parameter is ``opts: RunOptions``: it gets a flag for every
     option that applies to ``command`` and is called with the options they give (``fixed``: set,
     not offered)."""
@@ -72,8 +75,8 @@ def with_run_options(command: str, **fixed: object) -> Callable[[Callable], Call
         made = {f.name: _flag(f, hints[f.name]) for f in _cli_fields(command) if f.name not in fixed}
 
         @functools.wraps(fn)
-        def command_fn(**kwargs: object) -> object:
-            values = {name: convert(kwargs.pop(name)) for name, (_, convert) in made.items()}
+        def command_fn(**kwargs: Any) -> object:
+            values: dict[str, Any] = {name: convert(kwargs.pop(name)) for name, (_, convert) in made.items()}
             return fn(**kwargs, opts=RunOptions(**values, **fixed))
 
         params = own + [p for p, _ in made.values()]

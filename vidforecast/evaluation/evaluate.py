@@ -48,7 +48,10 @@ POSE, TRANS = slice(0, POSE_DIMS), slice(POSE_DIMS, POSE_DIMS + 3)  # a frame: 2
 MM_PER_M = 1000.0
 DECIMALS = 2  # the tables' precision: finer differences are noise at these window counts
 # how the occluded tables fill the missing values, and their rows' label
-OCCLUDED_RECOVERIES: tuple[tuple[Recovery, str], ...] = (("model", "model recovery"), ("linear", "linear interpolation"))
+OCCLUDED_RECOVERIES: tuple[tuple[Recovery, str], ...] = (
+    ("model", "model recovery"),
+    ("linear", "linear interpolation"),
+)
 
 
 @dataclass

@@ -231,6 +231,8 @@ class WorldStepBackend(Protocol):
     takes_world: bool
 
     def world_forecast(self, observed: Tensor) -> Tensor: ...
+
+
 ARCHITECTURES: dict[str, tuple[type, type]] = {
     "2chtr": (ModelConfig, TwoChannelTransformer),
     "simlpe": (SiMLPeConfig, SiMLPe),

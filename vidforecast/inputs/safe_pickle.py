@@ -216,7 +216,7 @@ def _answer(value: Any) -> _Resolver:
 
 
 def _counted_by(ctor: Callable) -> _Resolver:
-    """A resolver that answers ``ctor`` charged to the asking unpickler's budget (:meth:`RestrictedUnpickler.counted`)."""
+    """A resolver that answers ``ctor`` charged to the asking unpickler's budget (``RestrictedUnpickler.counted``)."""
     return lambda u: u.counted(ctor)
 
 

@@ -275,7 +275,6 @@ def frame_detections(
         bbox, person = _prediction(truths[p], frame, boxes[p], cam, noise, draws, crop_relative_orientation)
         if none_person == p:
             reasons[p] = NONE_ENTRY
-            person = None
-        detected.append((bbox[2] * bbox[3], p, person))
+        detected.append((bbox[2] * bbox[3], p, None if none_person == p else person))
     detected.sort(key=lambda d: -d[0])
     return FrameResult([d[2] for d in detected], [d[1] for d in detected], reasons)

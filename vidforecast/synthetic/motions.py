@@ -170,7 +170,9 @@ def splice(
         raise ValueError(f"blend_frames must be 1..{min(len(a), len(b))}, not {blend_frames}")
     i, j = _best_cut(a, b, n, a_window, b_window)
     parts = [a.slice(0, i), _cross_fade(a.slice(i, i + n), b.slice(j, j + n)), b.slice(j + n, len(b))]
-    rot, height, step, turn = (np.concatenate([getattr(p, k) for p in parts]) for k in ("rot", "height", "step", "turn"))
+    rot, height, step, turn = (
+        np.concatenate([getattr(p, k) for p in parts]) for k in ("rot", "height", "step", "turn")
+    )
     out = LocalMotion(rot, height, step, turn, fps=a.fps, name=f"{a.name}+{b.name}")
     return out, i, j
 
