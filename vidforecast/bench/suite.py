@@ -67,6 +67,18 @@ def _stats(ms: list[float]) -> dict:
     return {"median": round(float(np.median(ms)), 3), "p90": round(float(np.percentile(ms, 90)), 3)}
 
 
+def _timed_transformer(config_name: str) -> TwoChannelTransformer:
+    """The 2CH-TR of ``config_name``, in eval mode, its decoders random (they start at zero: X_hat == X)."""
+    config = CONFIGS[config_name]
+    if not isinstance(config, ModelConfig):
+        raise ValueError(f"the backends' benchmark times a 2CH-TR; {config_name!r} is another architecture")
+    torch.manual_seed(0)
+    model = TwoChannelTransformer(config).eval()
+    for channel in (model.temporal_channel, model.spatial_channel):
+        torch.nn.init.normal_(channel.decoder.weight, std=0.05)
+    return model
+
+
 def bench_backends(config_name: str = DEFAULT_CONFIG, repeats: int = 300, rounds: int = 5) -> dict:
     """The same forecaster in torch and in ONNX Runtime, side by side in one run: the whole step on
     world-frame motion (:func:`~vidforecast.forecast.predict.world_step`: canonical frame, model, back; what
@@ -79,14 +91,8 @@ def bench_backends(config_name: str = DEFAULT_CONFIG, repeats: int = 300, rounds
     from vidforecast.forecast.onnx_model import OnnxForecaster, export_onnx, require
     from vidforecast.forecast.predict import world_step
 
-    config = CONFIGS[config_name]
-    if not isinstance(config, ModelConfig):
-        raise ValueError(f"the backends' benchmark times a 2CH-TR; {config_name!r} is another architecture")
     ort = require("onnxruntime")
-    torch.manual_seed(0)
-    model = TwoChannelTransformer(config).eval()
-    for channel in (model.temporal_channel, model.spatial_channel):  # decoders start at zero: X_hat == X
-        torch.nn.init.normal_(channel.decoder.weight, std=0.05)
+    model = _timed_transformer(config_name)
     c, n_all = model.config, os.cpu_count() or 1
     x1, x256 = torch.randn(1, c.n_observed, c.n_params) * 0.3, torch.randn(256, c.n_observed, c.n_params) * 0.3
     padded = torch.randn(1, c.n_frames, c.n_params) * 0.3
