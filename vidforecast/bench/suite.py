@@ -8,13 +8,23 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import torch
 from rich.console import Console
 from rich.table import Table
+from torch import Tensor
 
-from vidforecast.forecast.model import CONFIGS, DEFAULT_CONFIG, TwoChannelTransformer, build_model, count_parameters
+from vidforecast.forecast.model import (
+    CONFIGS,
+    DEFAULT_CONFIG,
+    ModelConfig,
+    TwoChannelTransformer,
+    build_model,
+    count_parameters,
+)
 
 
 def _times_ms(fn, repeats: int, warmup: int = 20) -> np.ndarray:
@@ -57,6 +67,18 @@ def _stats(ms: list[float]) -> dict:
     return {"median": round(float(np.median(ms)), 3), "p90": round(float(np.percentile(ms, 90)), 3)}
 
 
+def _timed_transformer(config_name: str) -> TwoChannelTransformer:
+    """The 2CH-TR of ``config_name``, in eval mode, its decoders random (they start at zero: X_hat == X)."""
+    config = CONFIGS[config_name]
+    if not isinstance(config, ModelConfig):
+        raise ValueError(f"the backends' benchmark times a 2CH-TR; {config_name!r} is another architecture")
+    torch.manual_seed(0)
+    model = TwoChannelTransformer(config).eval()
+    for channel in (model.temporal_channel, model.spatial_channel):
+        torch.nn.init.normal_(channel.decoder.weight, std=0.05)
+    return model
+
+
 def bench_backends(config_name: str = DEFAULT_CONFIG, repeats: int = 300, rounds: int = 5) -> dict:
     """The same forecaster in torch and in ONNX Runtime, side by side in one run: the whole step on
     world-frame motion (:func:`~vidforecast.forecast.predict.world_step`: canonical frame, model, back; what
@@ -70,21 +92,21 @@ def bench_backends(config_name: str = DEFAULT_CONFIG, repeats: int = 300, rounds
     from vidforecast.forecast.predict import world_step
 
     ort = require("onnxruntime")
-    torch.manual_seed(0)
-    model = TwoChannelTransformer(CONFIGS[config_name]).eval()
-    for channel in (model.temporal_channel, model.spatial_channel):  # decoders start at zero: X_hat == X
-        torch.nn.init.normal_(channel.decoder.weight, std=0.05)
+    model = _timed_transformer(config_name)
     c, n_all = model.config, os.cpu_count() or 1
     x1, x256 = torch.randn(1, c.n_observed, c.n_params) * 0.3, torch.randn(256, c.n_observed, c.n_params) * 0.3
     padded = torch.randn(1, c.n_frames, c.n_params) * 0.3
     threads_before = torch.get_num_threads()
     with tempfile.TemporaryDirectory() as tmp:
         path = export_onnx(model, Path(tmp) / "model.onnx", {})
-        engines = {
+        engines: dict[str, Callable[[Tensor], Tensor]] = {
             "torch": lambda x: world_step(model, x),
             "onnxruntime": OnnxForecaster(path, threads=1).world_forecast,
         }
-        wide = {"torch": engines["torch"], "onnxruntime": OnnxForecaster(path, threads=n_all).world_forecast}
+        wide: dict[str, Callable[[Tensor], Tensor]] = {
+            "torch": engines["torch"],
+            "onnxruntime": OnnxForecaster(path, threads=n_all).world_forecast,
+        }
     lat: dict[str, list] = {k: [] for k in [*engines, "torch_model_alone"]}
     big: dict[str, list] = {k: [] for k in engines}
     per_round = max(1, repeats // max(1, rounds))
@@ -119,7 +141,7 @@ def bench_all(repeats: int = 300) -> dict:
     torch beside ONNX Runtime on the default one (``{"skipped": why}`` without onnxruntime)."""
     from vidforecast.core.errors import InputError
 
-    result = {
+    result: dict[str, Any] = {
         "default": DEFAULT_CONFIG,
         "threads_all": os.cpu_count(),
         "torch": torch.__version__,
