@@ -1,3 +1,13 @@
 """``vidforecast batch``: a folder of clips, on local worker processes or on Ray."""
 
-ENGINES = ("local", "ray")  # what hands the clips out (batch --engine)
+from enum import StrEnum
+
+
+class Engine(StrEnum):
+    """What hands the clips out (``batch --engine``)."""
+
+    LOCAL = "local"
+    RAY = "ray"
+
+
+ENGINES = tuple(e.value for e in Engine)

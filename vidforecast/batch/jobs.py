@@ -9,7 +9,7 @@ import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -78,8 +78,9 @@ def run_job(job: ClipJob) -> BatchRow:
     pool worker or a Ray worker. A clip that raises is a failed row; an interrupt is not caught."""
     video = Path(job.video)
     outs = clip_outputs(video, Path(job.out_dir), job.json_out)
+    settings: dict[str, Any] = dict(job.settings)  # the RunOptions fields batch gives every clip
     opts = RunOptions(
-        **dict(job.settings),
+        **settings,
         out_video=outs[0],
         json_out=outs[1] if job.json_out else None,
         weights=Path(job.weights) if job.weights else None,

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 from rich.console import Console
@@ -120,6 +121,7 @@ def run_batch(
     _check_out_dir(out_dir, default_output(videos[0], out_dir))
     rows, todo = _plan(videos, out_dir, json_out, force, opts)
     if todo:
+        run_engine: Callable[..., None]
         if engine == "ray":
             from vidforecast.batch.ray_engine import run_ray as run_engine
         else:

@@ -8,13 +8,13 @@ import signal
 import sys
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
-import click
 import typer
 from rich.console import Console
 from typer.core import TyperGroup
 
-from vidforecast.batch import ENGINES
+from vidforecast.batch import Engine
 from vidforecast.cli.common import (
     console,
     fail,
@@ -23,13 +23,12 @@ from vidforecast.cli.common import (
 )
 from vidforecast.cli.export import register as register_export
 from vidforecast.cli.model import EvalProtocol, TrainModel, TrainTask, register
-from vidforecast.cli.options import choice_type, with_run_options
+from vidforecast.cli.options import with_run_options
 from vidforecast.cli.stream import register as register_stream
 from vidforecast.cli.tracks import register as register_tracks
 from vidforecast.core.errors import InputError
 from vidforecast.run.options import BATCH, ESTIMATE, RUN, RunOptions, default_output
 
-Engine = choice_type("Engine", ENGINES)
 # --help's panels, in this order, and each panel's commands in theirs: what a user runs first comes first
 PANELS = {
     "Forecast": ("run", "estimate", "batch", "stream"),
@@ -43,7 +42,7 @@ ORDER = [name for names in PANELS.values() for name in names]
 class CommandsInOrder(TyperGroup):
     """The commands in :data:`ORDER` (typer lists them as they were registered, the model commands first)."""
 
-    def list_commands(self, ctx: click.Context) -> list[str]:
+    def list_commands(self, ctx: Any) -> list[str]:  # typer's own click Context
         names = super().list_commands(ctx)
         return sorted(names, key=lambda n: ORDER.index(n) if n in ORDER else len(ORDER))
 
@@ -268,15 +267,19 @@ def _tidy_help(typer_app: typer.Typer, panels: bool = True) -> None:
     """Every command's help reflowed and, on the main app, put in its panel of :data:`PANELS`."""
     panel_of = {name: panel for panel, names in PANELS.items() for name in names}
     for info in typer_app.registered_commands:
-        name = info.name or info.callback.__name__.replace("_", "-")
-        info.help = reflowed(info.help or info.callback.__doc__)
+        callback = info.callback
+        name = info.name or (callback.__name__.replace("_", "-") if callback is not None else "")
+        info.help = reflowed(info.help or (callback.__doc__ if callback is not None else None))
         if panels:
             info.rich_help_panel = panel_of.get(name)
     for group in typer_app.registered_groups:
-        group.help = reflowed(group.help or group.typer_instance.info.help)
+        sub = group.typer_instance
+        if sub is None:
+            continue
+        group.help = reflowed(group.help or sub.info.help)
         if panels:
-            group.rich_help_panel = panel_of.get(group.name)
-        _tidy_help(group.typer_instance, panels=False)
+            group.rich_help_panel = panel_of.get(group.name or "")
+        _tidy_help(sub, panels=False)
 
 
 _tidy_help(app)

@@ -6,6 +6,7 @@ import json
 import os
 import sys
 from pathlib import Path
+from typing import NoReturn
 
 import typer
 from rich.console import Console
@@ -23,7 +24,7 @@ def tables_console() -> Console:
     return Console(width=160)
 
 
-def fail(message: str) -> None:
+def fail(message: str) -> NoReturn:
     """Print ``error: message`` (one sentence naming the file and the problem) and exit 1."""
     console.print(f"[red]error:[/red] {escape(message)}", highlight=False, soft_wrap=True)  # a path or a
     # pip extra in square brackets is text, not rich markup

@@ -263,16 +263,8 @@ def evaluate(
             result = run_eval(models[0], cache_dir, peers=models[1:])
             print_tables(result, tables_console())
         else:
-            from vidforecast.evaluation import protocols as h36m
-            from vidforecast.evaluation.evaluate import named_models
-
-            forecasters = {name: h36m.model_forecaster(m) for name, m in named_models(models).items()}
-            baselines = {
-                "zero-velocity": h36m.zero_velocity_forecaster,
-                "least-squares-line": h36m.least_squares_line_forecaster,
-            }
-            result = h36m.evaluate_protocol(protocol.value, data, {**forecasters, **baselines})
-            h36m.print_table(result, tables_console())
+            assert data is not None  # checked above: the h36m protocols need --data
+            result = _evaluate_h36m(protocol.value, data, models)
     except InputError as err:
         fail(str(err))
     for note in notes:
@@ -286,6 +278,21 @@ def evaluate(
         set_card_entry(path, key, result)
 
 
+def _evaluate_h36m(protocol: str, data: Path, models: list) -> dict:
+    """A Human3.6M protocol's tables (printed) for the models beside zero-velocity and the line."""
+    from vidforecast.evaluation import protocols as h36m
+    from vidforecast.evaluation.evaluate import named_models
+
+    forecasters = {name: h36m.model_forecaster(m) for name, m in named_models(models).items()}
+    baselines = {
+        "zero-velocity": h36m.zero_velocity_forecaster,
+        "least-squares-line": h36m.least_squares_line_forecaster,
+    }
+    result = h36m.evaluate_protocol(protocol, data, {**forecasters, **baselines})
+    h36m.print_table(result, tables_console())
+    return result
+
+
 def _evaluated_models(paths: list[tuple[Path | None, bool]], smpl: bool) -> tuple[list, list[str]]:
     """The model and its peer (each a path and whether the user named it), loaded for the protocol's
     window shape; a shipped file not there yet is left out with a note, printed after the tables (a
@@ -294,7 +301,8 @@ def _evaluated_models(paths: list[tuple[Path | None, bool]], smpl: bool) -> tupl
     from vidforecast.forecast.weights import load_model
 
     expect = None if smpl else H36M_SHAPE
-    models, notes = [], []
+    models: list = []
+    notes: list[str] = []
     for p, named in paths:
         if p is None:
             continue

@@ -21,6 +21,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
+from typing import IO
 
 import cv2
 import numpy as np
@@ -223,7 +224,7 @@ def _frame_times(path: Path, container: int) -> list[float]:
             f"is a raw {fmt} stream with no container, so it has no frame rate or frame count to go by "
             "(FFmpeg assumes 25 fps); wrap it with its real rate, e.g. `ffmpeg -framerate 30 -i IN -c copy OUT.mp4`",
         )
-    return _count(path)
+    return _count(path) or []
 
 
 def _count(path: Path, packets: bool = False) -> list[float] | None:
@@ -343,7 +344,7 @@ class VideoWriter:
         self._closed = True  # until the encoder has started
         self._proc: subprocess.Popen | None = None
         self._cv: cv2.VideoWriter | None = None
-        self._stderr = None
+        self._stderr: IO[bytes] | None = None
         self._names = contextlib.ExitStack()  # the symlink _opencv_name may make
         exe = _ffmpeg_with_x264()
         self.encoder = ENCODER_X264 if exe else ENCODER_MP4V
@@ -386,7 +387,7 @@ class VideoWriter:
         self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._stderr)
 
     def _start_opencv(self) -> None:
-        fourcc = cv2.VideoWriter_fourcc(*"mp4v")
+        fourcc = cv2.VideoWriter.fourcc(*"mp4v")
         name = self._names.enter_context(_opencv_name(self._tmp))  # a name that is not UTF-8 crashes OpenCV
         self._cv = cv2.VideoWriter(name, fourcc, self.fps, (self.out_width, self.out_height))
         if not self._cv.isOpened():
@@ -421,12 +422,14 @@ class VideoWriter:
                 frame, 0, self.out_height - self.height, 0, self.out_width - self.width, cv2.BORDER_REPLICATE
             )
         if self._proc is not None:
+            assert self._proc.stdin is not None  # opened with stdin=PIPE
             try:
                 self._proc.stdin.write(cv2.cvtColor(frame, cv2.COLOR_BGR2YUV_I420).data)
             except (BrokenPipeError, OSError) as err:
                 self._proc.wait()
                 raise OSError(f"{self.path}: ffmpeg stopped while encoding ({self._ffmpeg_error() or err})") from err
         else:
+            assert self._cv is not None  # one of the two writers is open between start and close
             self._cv.write(frame)
         self.n_written += 1
 
@@ -438,11 +441,12 @@ class VideoWriter:
             if self.n_written == 0:
                 raise ValueError(f"{self.path}: no frames were written")
             if self._proc is not None:
+                assert self._proc.stdin is not None
                 self._proc.stdin.close()
                 rc = self._proc.wait()
                 if rc != 0:
                     raise OSError(f"{self.path}: ffmpeg failed (exit {rc}): {self._ffmpeg_error()}")
-            else:
+            elif self._cv is not None:
                 self._cv.release()
             if self._tmp.stat().st_size == 0:
                 raise OSError(f"{self.path}: the encoder wrote an empty file")

@@ -81,10 +81,11 @@ def person_errors(p: PersonRun, truth: dict[int, FrameTruth], video_fps: float, 
         if gt_id is None:
             continue
         seen = [_box_of(truth, frame_of(t - (n_obs - 1 - i) / grid_fps), gt_id) for i in range(n_obs)]
+        boxes = [s for s in seen if s is not None]
         true_line = None
-        if all(s is not None for s in seen):
-            centres = np.stack([s[0] for s in seen])  # (N, 2)
-            moved = np.linalg.norm(centres[-1] - centres[0]) / seen[-1][1] * 100.0
+        if len(boxes) == n_obs:
+            centres = np.stack([c for c, _ in boxes])  # (N, 2)
+            moved = np.linalg.norm(centres[-1] - centres[0]) / boxes[-1][1] * 100.0
             still[k] = float(moved <= STILL_PCT_BOX)
             future = least_squares_line(torch.from_numpy(centres[None]), pelvis["2CH-TR"].shape[1])
             true_line = future[0].numpy()

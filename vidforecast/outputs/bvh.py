@@ -91,7 +91,8 @@ def _end_site(j: int) -> tuple[float, float, float]:
     if name.endswith("_foot"):
         return _TOE_M
     bone = smpl.REST_OFFSETS_M[j]  # a hand: carry on along the wrist -> hand bone
-    return tuple(float(v) for v in _FINGER_TIP_M * bone / np.linalg.norm(bone))
+    x, y, z = (float(v) for v in _FINGER_TIP_M * bone / np.linalg.norm(bone))
+    return x, y, z
 
 
 def _vec(v) -> str:

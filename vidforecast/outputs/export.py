@@ -363,7 +363,7 @@ def document(
 ) -> dict:
     """The whole document as one dict (checked against the schema with each person's first entry)."""
     _check_persons(persons, video["width"], video["height"])
-    doc = {
+    doc: dict = {
         "schema_version": SCHEMA_VERSION,
         "video": video,
         "camera": camera,
@@ -401,7 +401,7 @@ def write_forecasts(
     from vidforecast.core.files import atomic_path
 
     _check_persons(persons, video["width"], video["height"])
-    head = {"schema_version": SCHEMA_VERSION, "video": video, "camera": camera, "model": model}
+    head: dict = {"schema_version": SCHEMA_VERSION, "video": video, "camera": camera, "model": model}
     head["forecast_fps"] = forecast_fps
     first = [
         {

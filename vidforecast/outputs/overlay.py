@@ -50,6 +50,11 @@ LABEL_ABOVE_HEAD_M = np.array([0.0, -0.25, 0.0])  # camera y is down: 25 cm abov
 N_OBSERVED, N_FUTURE = 10, 25  # the forecasts' window (the schema's); observed falls back to it with no person
 
 
+def _rgba(values: np.ndarray) -> tuple[float, float, float, float]:
+    r, g, b, a = (float(x) for x in values)
+    return r, g, b, a
+
+
 def require_renderer(advice: str) -> None:
     """Raise :class:`InputError` unless offscreen rendering works here, before any work is done:
     without this, a missing pyrender or OSMesa shows up as a traceback after the forecasts."""
@@ -67,9 +72,9 @@ def forecast_colours(n_future_shown: int) -> list[RGBA]:
         return []
     light, dark = np.array(FORECAST_LIGHT_RGBA), np.array(FORECAST_DARK_RGBA)
     if n_future_shown == 1:
-        return [tuple(float(x) for x in dark)]
+        return [_rgba(dark)]
     t = np.linspace(0.0, 1.0, n_future_shown)[:, None]
-    return [tuple(float(x) for x in row) for row in (1 - t) * light + t * dark]
+    return [_rgba(row) for row in (1 - t) * light + t * dark]
 
 
 @dataclass(frozen=True)
@@ -223,5 +228,5 @@ def render_video(
         # exactly the frames probed: a file still being written has more by now, which the forecasts do not cover
         for f, frame in enumerate(read_ahead(itertools.islice(read_frames(video), info.n_frames))):
             write.put(drawer.draw(f, frame, renderer))
-            if task is not None:
+            if task is not None and progress is not None:
                 progress.advance(task)

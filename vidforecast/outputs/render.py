@@ -52,7 +52,7 @@ def _import_pyrender() -> ModuleType:
     # pyrender 0.1.45 (its last release) still uses np.infty, which numpy 2 removed
     # (pyrender/mesh.py, Mesh.bounds).
     if not hasattr(numpy, "infty"):
-        numpy.infty = numpy.inf
+        numpy.infty = numpy.inf  # type: ignore[attr-defined]  # restored for pyrender, which numpy 2 dropped
     import pyrender
 
     return pyrender

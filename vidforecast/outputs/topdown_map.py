@@ -194,7 +194,7 @@ def _position(img: np.ndarray, pt: np.ndarray, colour: BGR, text: str, radius_px
 def draw_path(img: np.ndarray, view: MapView, ground_xz_m: np.ndarray, colour: BGR, thickness: int) -> None:
     """A path (N, 2) ground metres as a polyline, in place; non-finite points break it."""
     g = np.asarray(ground_xz_m, dtype=np.float64).reshape(-1, 2)
-    ok = np.isfinite(g).all(axis=1)
+    ok = np.asarray(np.isfinite(g).all(axis=1))
     pts = view.points(np.where(ok[:, None], g, 0.0))
     for run in np.split(np.arange(len(g)), np.flatnonzero(~ok)):
         _polyline(img, pts[run[ok[run]]], colour, thickness)
@@ -202,7 +202,8 @@ def draw_path(img: np.ndarray, view: MapView, ground_xz_m: np.ndarray, colour: B
 
 def past_colour(colour: BGR) -> BGR:
     """A track's colour halfway to the map's ground: its past, so that its forecast (full colour) stands out."""
-    return tuple(int(round((c + b) / 2)) for c, b in zip(colour, BACKGROUND_BGR))
+    b, g, r = (int(round((c + k) / 2)) for c, k in zip(colour, BACKGROUND_BGR))
+    return b, g, r
 
 
 def forecast_points(view: MapView, start_xz_m: np.ndarray, forecast_xz_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

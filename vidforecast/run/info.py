@@ -29,7 +29,8 @@ def training_summary(training: dict) -> str:
     """How the weights were trained, from the card's ``training``: every stage, following the chain of
     ``initialised_from`` (a fine-tuned card records the weights it started from, and their training), so
     that fine-tuned weights are not said to have cost only their last stage."""
-    stages, stage = [], training
+    stages: list[dict] = []
+    stage: object = training
     while isinstance(stage, dict) and stage:
         stages.append(stage)
         stage = stage.get("initialised_from")
@@ -42,7 +43,7 @@ def training_summary(training: dict) -> str:
     if len(stages) <= 1:
         took = f" in {_minutes(last['seconds'])}" if last.get("seconds") is not None else ""
         return f"{last.get('steps', '?')} steps{took} on {hardware}"
-    total_steps = f"{sum(steps):,}" if None not in steps else f"over {sum(s for s in steps if s):,}"
+    total_steps = f"{sum(s or 0 for s in steps):,}" if None not in steps else f"over {sum(s for s in steps if s):,}"
     known = [s for s in seconds if s is not None]
     total_time = f"{'' if len(known) == len(seconds) else 'over '}{_minutes(sum(known))}"
     last_took = f" in {_minutes(last['seconds'])}" if last.get("seconds") is not None else ""

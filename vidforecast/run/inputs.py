@@ -9,7 +9,7 @@ from pathlib import Path
 from rich.console import Console
 
 from vidforecast.core.video import VideoInfo, probe
-from vidforecast.forecast.model import ForecastModel, ModelConfig
+from vidforecast.forecast.model import ForecastBackend, ModelConfig
 from vidforecast.inputs.frankmocap import MocapFrames, load_mocap
 from vidforecast.run.options import RunOptions
 from vidforecast.run.summary import video_notes
@@ -18,7 +18,7 @@ from vidforecast.run.summary import video_notes
 RUN_MODEL_SHAPE = ModelConfig()
 
 
-def load_model(opts: RunOptions, model: ForecastModel | None) -> tuple[ForecastModel, Path]:
+def load_model(opts: RunOptions, model: ForecastBackend | None) -> tuple[ForecastBackend, Path]:
     """The model (``model`` if given, e.g. by ``bench``) and its weights file, checked for the
     run's window before any FrankMocap pickle is read."""
     from vidforecast.forecast.onnx_model import resolve_backend
@@ -55,13 +55,13 @@ class Inputs:
     the detections of the frames that decode, and notes on what was left out."""
 
     info: VideoInfo
-    model: ForecastModel
+    model: ForecastBackend
     weights: Path
     mocap: MocapFrames
     notes: list[str]
 
 
-def load_inputs(video: Path, opts: RunOptions, console: Console, model: ForecastModel | None = None) -> Inputs:
+def load_inputs(video: Path, opts: RunOptions, console: Console, model: ForecastBackend | None = None) -> Inputs:
     """The video probed, the model loaded and the detections found, given or estimated (``run``,
     ``run --online`` and ``stream`` alike)."""
     info = probe(video, opts.fps)

@@ -33,7 +33,7 @@ from vidforecast.core.files import (
 from vidforecast.core.motion import FPS
 from vidforecast.core.video import VideoInfo
 from vidforecast.core.wording import count, unknown_persons
-from vidforecast.forecast.model import ARCHITECTURE_NAMES, ForecastModel, architecture_of
+from vidforecast.forecast.model import ARCHITECTURE_NAMES, ForecastBackend, architecture_of
 from vidforecast.forecast.predict import PersonForecasts
 from vidforecast.forecast.track_forecast import forecast_track
 from vidforecast.geometry.camera import Intrinsics
@@ -100,11 +100,12 @@ def camera_up_of(trajectories: list[Trajectory], opts: RunOptions) -> CameraUp:
 
 
 def _forecast_all(
-    model: ForecastModel, tracks: list[Track], info: VideoInfo, intr: Intrinsics, opts: RunOptions
+    model: ForecastBackend, tracks: list[Track], info: VideoInfo, intr: Intrinsics, opts: RunOptions
 ) -> tuple[list[PersonForecasts], list[str], CameraUp]:
     """Every track's forecasts, notes (each track too short to forecast, each forecast dropped) and
     the camera's up direction they were made with."""
-    persons, notes = [], []
+    persons: list[PersonForecasts] = []
+    notes: list[str] = []
     trajectories = [trajectory_of(tr, info.fps, intr, opts.focal_px is not None) for tr in tracks]
     up = camera_up_of(trajectories, opts)
     r_cw = up.camera_to_world()
@@ -119,7 +120,7 @@ def _forecast_all(
 
 
 def _forecast(
-    model: ForecastModel,
+    model: ForecastBackend,
     mocap: MocapFrames,
     info: VideoInfo,
     intr: Intrinsics,
@@ -162,6 +163,7 @@ def _render(
     Returns the notes on it (no map where the frame is too small for one)."""
     from vidforecast.outputs.overlay import map_note, render_video
 
+    assert opts.out_video is not None  # called only when a video is wanted
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
     with Progress(*columns, console=console, transient=True, disable=opts.quiet) as progress:
         render_video(
@@ -185,7 +187,7 @@ def _write_json(
     opts: RunOptions,
     info: VideoInfo,
     intr: Intrinsics,
-    made_by: tuple[ForecastModel, Path],
+    made_by: tuple[ForecastBackend, Path],
     persons: list[PersonForecasts],
     up: CameraUp,
 ) -> None:
@@ -193,6 +195,8 @@ def _write_json(
     (``made_by``: the forecaster and its weights file)."""
     from vidforecast.forecast.onnx_model import OnnxForecaster
     from vidforecast.forecast.weights import sha256_of
+
+    assert opts.json_out is not None  # called only when a JSON is wanted
 
     model, weights = made_by
     write_forecasts(
@@ -227,7 +231,7 @@ def _write_json(
 
 
 def run_clip(
-    video: Path, opts: RunOptions, console: Console | None = None, model: ForecastModel | None = None
+    video: Path, opts: RunOptions, console: Console | None = None, model: ForecastBackend | None = None
 ) -> ClipSummary:
     """Run every stage on one video; raises :class:`InputError` on bad input (nothing half-written)."""
     console = console or Console(stderr=True)
@@ -243,7 +247,7 @@ def run_clip(
 
 
 def _run_checked(
-    video: Path, opts: RunOptions, console: Console, model: ForecastModel | None, start: float
+    video: Path, opts: RunOptions, console: Console, model: ForecastBackend | None, start: float
 ) -> ClipSummary:
     summary = ClipSummary(video=str(video))
     with summary.stage("load"):
