@@ -14,7 +14,7 @@ import numpy as np
 import torch
 
 from vidforecast.core import skeleton as smpl
-from vidforecast.core.motion import FPS
+from vidforecast.core.motion import FPS, grid_step_at
 from vidforecast.core.video import VideoInfo
 from vidforecast.forecast.model import ForecastBackend
 from vidforecast.forecast.predict import PersonForecasts, predict
@@ -51,7 +51,7 @@ def _windows(tr: Track, grid: Resampled, video_fps: float, n_observed: int) -> W
     track shows the one ending at the last grid time at or before it."""
     first_grid = int(round(grid.times_s[0] * FPS))
     frames = np.arange(tr.frames[0], tr.frames[-1] + 1)
-    g = np.floor(frames / video_fps * FPS + 1e-6).astype(int) - first_grid
+    g = grid_step_at(frames / video_fps) - first_grid
     ok = (g >= n_observed - 1) & (g < len(grid.times_s))
     ends = np.arange(n_observed - 1, len(grid.times_s))
     idx = ends[:, None] - np.arange(n_observed - 1, -1, -1)[None, :]

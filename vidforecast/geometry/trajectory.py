@@ -22,7 +22,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from vidforecast.core.motion import FPS
+from vidforecast.core.motion import FPS, SAMPLE_SLACK_S, grid_span
 from vidforecast.core.rotations import rotate_aa, rotate_by_matrix, slerp_aa
 from vidforecast.geometry.camera import (
     Intrinsics,
@@ -247,9 +247,8 @@ def resample_to(pose_aa, translation_m, times_s, fps_out: float = FPS, max_gap_s
         raise ValueError("times_s must be strictly increasing")
     if t.size == 0:
         return Resampled(np.zeros(0), np.zeros((0, 72)), np.zeros((0, 3)), np.zeros(0, dtype=bool), fps_out)
-    eps = 1e-9
-    first = int(np.ceil(t[0] * fps_out - eps * fps_out))
-    last = int(np.floor(t[-1] * fps_out + eps * fps_out))
+    eps = SAMPLE_SLACK_S
+    first, last = grid_span(float(t[0]), float(t[-1]), fps_out)
     grid = np.arange(first, last + 1) / fps_out
     if grid.size == 0:
         return Resampled(grid, np.zeros((0, 72)), np.zeros((0, 3)), np.zeros(0, dtype=bool), fps_out)

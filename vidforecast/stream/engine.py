@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 
-from vidforecast.core.motion import FPS
+from vidforecast.core.motion import FPS, grid_step_at
 from vidforecast.forecast.model import ForecastBackend
 from vidforecast.forecast.onnx_model import OnnxForecaster
 from vidforecast.forecast.predict import PersonForecasts, predict
@@ -37,8 +37,6 @@ from vidforecast.inputs.frankmocap import Detection
 from vidforecast.outputs.export import forecast_json, refusals
 from vidforecast.stream.online_track import DEPTH_WINDOW_S, OnlineTrack, Window
 from vidforecast.tracking.tracker import OnlineTracker, TrackerConfig
-
-GRID_EPS = 1e-6  # a frame time this close below a grid time counts as on it (track_forecast's rule)
 
 
 class OnlineUp:
@@ -127,7 +125,7 @@ class ForecastStream:
             self.up.add(pose_aa)
             if person.person_id is not None:
                 self.detections[person.person_id] += 1
-        step = int(np.floor(time_s * FPS + GRID_EPS))
+        step = int(grid_step_at(time_s))
         due = []
         for person in self._people.values():
             if person.n_detections < self.tracker.cfg.min_frames:

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from vidforecast.core.motion import FPS
+from vidforecast.core.motion import FPS, SAMPLE_SLACK_S, grid_span
 from vidforecast.core.rotations import slerp_aa
 from vidforecast.geometry.camera import Intrinsics
 from vidforecast.geometry.trajectory import DetectionGeometry, detection_geometry, smoothed_scale
@@ -38,7 +38,6 @@ if TYPE_CHECKING:  # named in annotations only: the predict module would import 
 
 Sample = tuple[float, np.ndarray, np.ndarray]  # (time_s, pose_aa (72,), translation_m (3,)), camera frame
 
-EPS_S = 1e-9  # resample_to's slack on sample times
 # How far back the depth is smoothed. The offline smoother's 0.3 s, centred, reads a line at the
 # middle of its samples; read at their end, a line through 0.3 s of noisy body scales swings much
 # more, so the past-only line looks further back (docs/streaming.md compares 0.3, 0.8 and 1.6 s).
@@ -89,11 +88,11 @@ class OnlineTrack:
         the track's last sample (this one, or the one already at that time).
         ``geo``: its :func:`~vidforecast.geometry.trajectory.detection_geometry` if already made (the engine
         makes one for all of a frame's detections at once)."""
-        if self.last_sample is not None and time_s <= self.last_sample[0] + EPS_S:
+        if self.last_sample is not None and time_s <= self.last_sample[0] + SAMPLE_SLACK_S:
             return self.last_sample  # a second detection at the same time: the first one stands
         geo = geo if geo is not None else detection_geometry([det], self.intr)
         self._recent.append((time_s, float(geo.px_per_m[0]), bool(geo.cut[0])))
-        while self._recent[0][0] < time_s - self.depth_window_s - EPS_S:
+        while self._recent[0][0] < time_s - self.depth_window_s - SAMPLE_SLACK_S:
             self._recent.popleft()
         times, px_per_m, cut = (np.array(v) for v in zip(*self._recent))
         scale = smoothed_scale(px_per_m, cut, times, 2 * self.depth_window_s, True, DEPTH_SLOPE_T)[-1:]
@@ -106,23 +105,22 @@ class OnlineTrack:
         return self.last_sample
 
     def _extend_grid(self, time_s: float, pose_aa: np.ndarray, translation_m: np.ndarray) -> None:
-        last = int(np.floor(time_s * FPS + EPS_S * FPS))
+        first, last = grid_span(self.last_sample[0] if self.last_sample is not None else time_s, time_s)
         if self.last_sample is None:
-            first = int(np.ceil(time_s * FPS - EPS_S * FPS))
             if first <= last:
                 self._grid.append((first, pose_aa, translation_m, True))
                 self.first_step = self.last_step = first
             return
         t0, pose0, trans0 = self.last_sample
-        start = int(np.ceil(t0 * FPS - EPS_S * FPS)) if self.last_step is None else self.last_step + 1
+        start = first if self.last_step is None else self.last_step + 1
         steps = np.arange(start, last + 1)
         if not len(steps):
             return
         w = (steps / FPS - t0) / (time_s - t0)
         poses = slerp_aa(pose0.reshape(24, 3), pose_aa.reshape(24, 3), w[:, None])
         trans = trans0 + (translation_m - trans0) * w[:, None]
-        on_sample = (np.abs(steps / FPS - t0) <= EPS_S) | (np.abs(steps / FPS - time_s) <= EPS_S)
-        observed = on_sample | (time_s - t0 <= self.max_gap_s + EPS_S)
+        on_sample = (np.abs(steps / FPS - t0) <= SAMPLE_SLACK_S) | (np.abs(steps / FPS - time_s) <= SAMPLE_SLACK_S)
+        observed = on_sample | (time_s - t0 <= self.max_gap_s + SAMPLE_SLACK_S)
         for k, s in enumerate(steps.tolist()):
             self._grid.append((s, poses[k].reshape(72), trans[k], bool(observed[k])))
         if self.first_step is None:
