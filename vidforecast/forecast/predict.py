@@ -13,6 +13,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from vidforecast.core.motion import FPS
 from vidforecast.forecast.model import ForecastBackend, ForecastModel, WorldStepBackend, pad_observation
 from vidforecast.geometry.canonical import CanonicalFrame, frame_at, from_canonical, to_canonical
 
@@ -69,6 +70,40 @@ class PersonForecasts:
         "joints_m",
         "joints_px",
     )
+
+    @classmethod
+    def of_windows(
+        cls,
+        person_id: int,
+        frames: np.ndarray,
+        frame_forecast: np.ndarray,
+        steps: np.ndarray,
+        filled: np.ndarray,
+        observed: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+        forecast: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    ) -> PersonForecasts:
+        """K forecasts made at grid ``steps`` from their (K, N) windows (``filled``: recovered, not
+        seen): ``observed`` and ``forecast`` each (pose_aa, translation_m, joints_m, joints_px); the
+        times follow from the steps on the 25 fps grid."""
+        n_observed, n_future = observed[0].shape[1], forecast[0].shape[1]
+        return cls(
+            person_id=person_id,
+            frames=frames,
+            frame_forecast=frame_forecast,
+            steps=steps,
+            time_s=steps / FPS,
+            observed_time_s=(steps[:, None] + np.arange(1 - n_observed, 1)) / FPS,
+            observed_pose_aa=observed[0],
+            observed_translation_m=observed[1],
+            observed_filled=filled,
+            observed_joints_m=observed[2],
+            observed_joints_px=observed[3],
+            forecast_time_s=(steps[:, None] + np.arange(1, n_future + 1)) / FPS,
+            pose_aa=forecast[0],
+            translation_m=forecast[1],
+            joints_m=forecast[2],
+            joints_px=forecast[3],
+        )
 
     @property
     def n_forecasts(self) -> int:

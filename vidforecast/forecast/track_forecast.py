@@ -119,24 +119,8 @@ def forecast_track(
     seen = grid.observed[w.idx].any(axis=1)  # windows to forecast; the others keep their input, and are dropped
     obs_pose, obs_trans, obs_joints, obs_px, pose, trans, joints, px = _camera_arrays(model, grid, w, seen, intr, r_cw)
     steps = int(round(grid.times_s[0] * FPS)) + w.ends
-    p = PersonForecasts(
-        person_id=tr.id,
-        frames=w.frames,
-        frame_forecast=w.row,
-        steps=steps,
-        time_s=steps / FPS,
-        observed_time_s=(steps[:, None] + np.arange(1 - c.n_observed, 1)) / FPS,
-        observed_pose_aa=obs_pose,
-        observed_translation_m=obs_trans,
-        observed_filled=~grid.observed[w.idx],
-        observed_joints_m=obs_joints,
-        observed_joints_px=obs_px,
-        forecast_time_s=(steps[:, None] + np.arange(1, c.n_future + 1)) / FPS,
-        pose_aa=pose,
-        translation_m=trans,
-        joints_m=joints,
-        joints_px=px,
-    )
+    observed, forecast = (obs_pose, obs_trans, obs_joints, obs_px), (pose, trans, joints, px)
+    p = PersonForecasts.of_windows(tr.id, w.frames, w.row, steps, ~grid.observed[w.idx], observed, forecast)
     if gate is not None:
         p = hold_still(p, gate, intr)
     reasons = {NO_SAMPLE: ~seen, **refusals(p, info.width, info.height)}

@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 
-from vidforecast.core.motion import FPS, grid_step_at
+from vidforecast.core.motion import grid_step_at
 from vidforecast.forecast.model import ForecastBackend
 from vidforecast.forecast.onnx_model import OnnxForecaster
 from vidforecast.forecast.predict import PersonForecasts, predict
@@ -195,26 +195,10 @@ def _forecasts(
     """The K windows' forecasts shown at ``frame`` as one :class:`PersonForecasts` (the gate and the
     checks run on all at once): ``arrays``, :func:`to_camera`'s, observation then forecast in time."""
     steps = np.array([w.step for w in windows])
-    pose, trans, joints, px = arrays
-    n_future = pose.shape[1] - n_obs
-    return PersonForecasts(
-        person_id=-1,
-        frames=np.full(len(windows), frame),
-        frame_forecast=np.arange(len(windows)),
-        steps=steps,
-        time_s=steps / FPS,
-        observed_time_s=(steps[:, None] + np.arange(1 - n_obs, 1)) / FPS,
-        observed_pose_aa=pose[:, :n_obs],
-        observed_translation_m=trans[:, :n_obs],
-        observed_filled=~observed,
-        observed_joints_m=joints[:, :n_obs],
-        observed_joints_px=px[:, :n_obs],
-        forecast_time_s=(steps[:, None] + np.arange(1, n_future + 1)) / FPS,
-        pose_aa=pose[:, n_obs:],
-        translation_m=trans[:, n_obs:],
-        joints_m=joints[:, n_obs:],
-        joints_px=px[:, n_obs:],
-    )
+    k, (pose, trans, joints, px) = len(windows), arrays
+    past = (pose[:, :n_obs], trans[:, :n_obs], joints[:, :n_obs], px[:, :n_obs])
+    future = (pose[:, n_obs:], trans[:, n_obs:], joints[:, n_obs:], px[:, n_obs:])
+    return PersonForecasts.of_windows(-1, np.full(k, frame), np.arange(k), steps, ~observed, past, future)
 
 
 def _row(p: PersonForecasts, k: int, person_id: int) -> PersonForecasts:
