@@ -156,3 +156,18 @@ def test_run_imports_no_training_evaluation_or_synthetic(tmp_path):
     assert "vidforecast.run.pipeline" in modules and "vidforecast.forecast.predict" in modules  # it did run
     assert [m for m in modules if m.startswith(NOT_ON_RUN_PATH)] == []
     assert (tmp_path / "f.json").stat().st_size > 0
+
+
+def test_the_tests_mirror_the_packages_folders():
+    """Each test folder is a stage of the package (helpers/ holds what tests share); only the tests of
+    the package as a whole sit at the top."""
+    tests = Path(__file__).resolve().parent
+    folders = {p.name for p in tests.iterdir() if p.is_dir() and not p.name.startswith((".", "__"))}
+    stages = {p.name for p in PACKAGE.iterdir() if (p / "__init__.py").is_file()}
+    assert folders - {"helpers"} <= stages, folders - {"helpers"} - stages
+    assert {p.stem for p in tests.glob("test_*.py")} <= {
+        "test_code_shape",
+        "test_docs_code",
+        "test_packaging",
+        "test_results_doc",
+    }

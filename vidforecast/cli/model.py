@@ -87,7 +87,7 @@ def data_show(
 
 class TrainModel(StrEnum):
     """``train --config``: the keys of ``vidforecast.forecast.model.CONFIGS``, listed rather than imported so
-    that the command line starts without torch (tests/test_training_run.py checks that they agree)."""
+    that the command line starts without torch (tests/training/test_training_run.py checks that they agree)."""
 
     PAPER = "paper"
     SMALL = "small"
@@ -217,7 +217,7 @@ def _speed_range(text: str) -> tuple[float, float]:
 class EvalProtocol(StrEnum):
     """``evaluate --protocol``: "smpl" and the keys of ``vidforecast.evaluation.protocols.PROTOCOLS``, listed
     rather than imported so that the command line starts without loading the evaluation (or numpy and torch);
-    tests/test_evaluate.py checks that they agree."""
+    tests/evaluation/test_evaluate.py checks that they agree."""
 
     SMPL = "smpl"
     H36M_EULER = "h36m-euler"
