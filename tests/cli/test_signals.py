@@ -27,6 +27,8 @@ def _start_render(tmp_path: Path, *extra: str) -> subprocess.Popen:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         env={**os.environ, "OMP_NUM_THREADS": "1"},
+        # as from a terminal: a suite run under nohup would hand its ignored SIGHUP down (run keeps an ignored one)
+        preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 120
     video_tmp = re.compile(r"\.annotated\.mp4\..{8}\.mp4")  # the render's temporary file: rendering has begun
