@@ -41,12 +41,23 @@ def report_parameter_counts() -> dict[str, int]:
     return counts
 
 
+def expected_parameters(c: ModelConfig) -> int:
+    """The count the architecture gives, written out: per attention block W^Q, W^K, W^V, W^O, the
+    feed-forward and two LayerNorms; per channel an encoder, L blocks and a decoder; two channels,
+    whose tokens are the T frames (P values each) and the P parameters (T values each)."""
+    d, f = c.d_model, c.d_ff
+    block = (d * 3 * d + 3 * d) + (d * d + d) + (d * f + f + f * d + d) + 2 * (2 * d)
+    channel = lambda n_in: (n_in * d + d) + c.n_layers * block + (d * n_in + n_in)  # noqa: E731
+    return channel(c.n_params) + channel(c.n_frames)
+
+
 def test_parameter_counts():
     counts = report_parameter_counts()
     assert {"paper", "small", "tiny"} <= counts.keys()
     assert CONFIGS["paper"].n_params == 75
-    assert 2_300_000 <= counts["paper"] <= 2_900_000
-    assert all(n > 0 for n in counts.values())
+    for name, c in TRANSFORMERS.items():
+        assert counts[name] == expected_parameters(c), name
+    assert counts["paper"] == 2_407_790  # the paper configuration: D 128, 8 heads, 6 layers a channel, d_ff 512
 
 
 @pytest.mark.parametrize("name", sorted(TRANSFORMERS))
