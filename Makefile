@@ -80,7 +80,7 @@ docs: demo ## The results tables (from the model cards) and the pictures (from m
 	$(VENV)/bin/vidforecast results
 	$(PY) scripts/make_figures.py out/walk_turn_forecast.mp4 out/walk_turn_forecast.json
 	@if [ -f $(REAL_CLIP) ]; then \
-	  mkdir -p out/real && cp -n $(REAL_CLIP) out/real/clip.mp4 && \
+	  mkdir -p out/real && { test -f out/real/clip.mp4 || cp $(REAL_CLIP) out/real/clip.mp4; } && \
 	  $(VENV)/bin/vidforecast run out/real/clip.mp4 --out out/real/clip_forecast.mp4 --json out/real/clip_forecast.json --quiet && \
 	  $(PY) scripts/make_figures.py out/real/clip_forecast.mp4 out/real/clip_forecast.json --real; \
 	else echo "$(REAL_CLIP) is absent: the real-footage pictures are left as they are"; fi

@@ -199,3 +199,14 @@ def test_real_clip_no_false_people_on_the_table(estimator):
     counts = {i: len(estimator(frame, 10.0)) for i, frame in _frames(REAL, 0, 96)}
     assert [i for i in range(51) if counts[i]] == []
     assert sum(counts[i] == 1 for i in range(80, 96)) >= 14
+
+
+@pytest.mark.slow
+def test_real_clip_the_table_base_on_a_zoom_tile_is_no_person(estimator):
+    """Real footage, frames 700-745: a person leaves by frame 710 and the room stays empty until 745; a
+    zoom tile once saw the table's base as a small person (presence 0.68) and started a track on it."""
+    if not REAL.is_file():
+        pytest.skip("../shared/video is absent (a user machine has no shared video)")
+    estimator.reset()
+    counts = {i: len(estimator(frame, 10.0)) for i, frame in _frames(REAL, 0, 746)}
+    assert [i for i in range(715, 746) if counts[i]] == []

@@ -262,7 +262,8 @@ class BlazePoseEstimator:
                 # nobody tracked: the full frame alone (one detector call) finds someone entering at once
                 self._detect(frame_bgr, with_tiles=False)
         if self._zoom:
-            self._admit(frame_bgr, self._zoom_detections(frame_bgr, fps))
+            # a zoomed tile sees furniture as a small person: its new people need a proposal's presence
+            self._admit(frame_bgr, self._zoom_detections(frame_bgr, fps), self.config.min_proposal_presence)
         return [t.output() for t in self._tracks]
 
     def _follow_tracks(self, frame: np.ndarray) -> bool:
@@ -290,8 +291,9 @@ class BlazePoseEstimator:
         """
         self._admit(frame, self._detections(frame, with_tiles))
 
-    def _admit(self, frame: np.ndarray, detections: list[Detection]) -> None:
-        """Refresh the scores of tracked people the detections are on; start tracks for the others."""
+    def _admit(self, frame: np.ndarray, detections: list[Detection], min_presence: float = 0.0) -> None:
+        """Refresh the scores of tracked people the detections are on; start tracks for the others
+        (those that pass the gate, and whose landmark presence reaches ``min_presence``)."""
         found = [d for d in detections if d.score >= self.config.min_score]
         for det in merge_detections(found):
             roi = detection_to_roi(det)
@@ -302,7 +304,8 @@ class BlazePoseEstimator:
                 result = self._landmarker(frame, roi)
                 new = _Track(self._next_id, det.score, result)
                 # its landmarks may have slid onto someone already tracked
-                if passes_gate(self.config, det.score, result) and not any(t.same_as(new) for t in self._tracks):
+                person = passes_gate(self.config, det.score, result) and result.presence >= min_presence
+                if person and not any(t.same_as(new) for t in self._tracks):
                     self._tracks.append(new)
                     self._next_id += 1
 
