@@ -359,3 +359,25 @@ def test_an_estimate_an_earlier_version_put_in_the_path_named_cache_folder_is_re
     notes: list[str] = []
     assert estimate.mocap_folder(video, "auto", quiet=True, notes=notes) == old
     assert notes[0].startswith(f"reused the CPU estimator's poses from {old} (made ")
+
+
+def test_an_estimate_made_with_other_settings_is_made_again(tmp_path, monkeypatch):
+    """A cached estimate records the estimator's settings; a run asking for others (a larger
+    --max-people, an upgraded estimator) estimates again instead of reusing it."""
+    from vidforecast.inputs.blazepose import EstimatorConfig
+
+    video = tmp_path / "clip.mp4"
+    shutil.copy(SAMPLE, video)
+    cached = estimate.default_estimate_dir(video)
+    cached.mkdir(parents=True)
+    made_with = EstimatorConfig(max_people=4)
+    (cached / estimate.SUMMARY_FILE).write_text(json.dumps({**_summary(), "config": estimate.config_record(made_with)}))
+    made = []
+    monkeypatch.setattr(estimate, "estimator_problem", lambda: None)
+    monkeypatch.setattr(estimate, "estimate_with_progress", lambda v, out, *a, **k: made.append(out))
+    assert estimate.mocap_folder(video, "auto", quiet=True, config=made_with) == cached and made == []
+    assert estimate.mocap_folder(video, "auto", quiet=True, config=EstimatorConfig(max_people=16)) == cached
+    assert made == [cached]  # estimated again, into the same cache folder
+    (cached / estimate.SUMMARY_FILE).write_text(json.dumps(_summary()))  # from before settings were recorded
+    estimate.mocap_folder(video, "auto", quiet=True, config=made_with)
+    assert made == [cached, cached]

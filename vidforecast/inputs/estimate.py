@@ -17,7 +17,7 @@ import os
 import re
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -176,7 +176,8 @@ def estimate_video(
     with built:
         summary = EstimateSummary(mocap_dir=target, fps=info.fps)
         intr = Intrinsics.default(info.width, info.height)
-        estimator = BlazePoseEstimator(config or EstimatorConfig())
+        config = config or EstimatorConfig()
+        estimator = BlazePoseEstimator(config)
         start = time.perf_counter()
         rows: list[tuple[int, PoseLandmarks]] = []
         # the frames probed: a file still being written has more by now
@@ -191,14 +192,15 @@ def estimate_video(
                 on_frame(frame + 1, info.n_frames)
         _write_chunk(building, rows, intr, video, summary)
         summary.wall_s = time.perf_counter() - start
-        _write_summary(building / SUMMARY_FILE, video, summary)
+        _write_summary(building / SUMMARY_FILE, video, summary, config)
         _replace_folder(building, target)
     return summary
 
 
-def _write_summary(path: Path, video: Path, summary: EstimateSummary) -> None:
+def _write_summary(path: Path, video: Path, summary: EstimateSummary, config: EstimatorConfig) -> None:
     doc = {
         "estimator": ESTIMATOR_NAME,
+        "config": config_record(config),
         "video": str(video),
         "frames": summary.frames,
         "frames_with_people": summary.frames_with_people,
@@ -226,10 +228,19 @@ def _summary_of(folder: Path) -> dict:
     return doc if isinstance(doc, dict) else {}
 
 
-def _estimated_and_current(folder: Path, video: Path, fps: float | None = None) -> bool:
+def config_record(config: EstimatorConfig) -> dict:
+    """The estimator's settings as its summary records them (JSON values)."""
+    return json.loads(json.dumps(asdict(config)))
+
+
+def _estimated_and_current(
+    folder: Path, video: Path, fps: float | None = None, config: EstimatorConfig | None = None
+) -> bool:
     """Whether ``folder`` holds this estimator's outputs for ``video`` as it is now (a rerun reuses them):
-    in its content's cache folder, or elsewhere newer than the video; and, where ``fps`` is given and the
-    summary says, read at that rate (its re-detections are every 0.25 s of it)."""
+    in its content's cache folder, or elsewhere newer than the video; where ``fps`` is given and the
+    summary says, read at that rate (its re-detections are every 0.25 s of it); and, where ``config``
+    is given, made with those settings (an estimate from other settings, or from before the summary
+    recorded them, is made again)."""
     if not is_estimated(folder):
         return False
     if folder != user_mocap_cache(video):  # named by path, not content: the video may have been replaced
@@ -238,7 +249,10 @@ def _estimated_and_current(folder: Path, video: Path, fps: float | None = None) 
                 return False
         except OSError:
             return False
-    made_at = _summary_of(folder).get("fps")
+    summary = _summary_of(folder)
+    if config is not None and summary.get("config") != config_record(config):
+        return False
+    made_at = summary.get("fps")
     return fps is None or not isinstance(made_at, (int, float)) or abs(made_at - fps) <= 1e-3 * fps
 
 
@@ -263,7 +277,9 @@ def reused_note(folder: Path) -> str:
     return f"reused the CPU estimator's poses from {folder} (made {when.astimezone():%Y-%m-%d %H:%M})"
 
 
-def existing_mocap_folder(video: Path, source: str = "auto", fps: float | None = None) -> Path | None:
+def existing_mocap_folder(
+    video: Path, source: str = "auto", fps: float | None = None, config: EstimatorConfig | None = None
+) -> Path | None:
     """The folder :func:`mocap_folder` would read for ``video`` as things are, estimating nothing:
     None where it would estimate. Raises :class:`InputError` as it does (``frankmocap`` with no outputs,
     outputs only in a shared folder)."""
@@ -274,7 +290,7 @@ def existing_mocap_folder(video: Path, source: str = "auto", fps: float | None =
         # FrankMocap's own outputs; the estimator's only under auto, and only while current
         # (a clip replaced under the same name would be forecast from the old clip's people)
         def accept(folder: Path) -> bool:
-            return not is_estimated(folder) or (source == "auto" and _estimated_and_current(folder, video, fps))
+            return not is_estimated(folder) or (source == "auto" and _estimated_and_current(folder, video, fps, config))
 
         try:
             return find_mocap_dir(video, accept)
@@ -283,7 +299,7 @@ def existing_mocap_folder(video: Path, source: str = "auto", fps: float | None =
         except InputError:
             if source == "frankmocap":
                 raise
-    return next((f for f in estimate_places(video) if _estimated_and_current(f, video, fps)), None)
+    return next((f for f in estimate_places(video) if _estimated_and_current(f, video, fps, config)), None)
 
 
 def mocap_folder(
@@ -304,7 +320,7 @@ def mocap_folder(
     :class:`InputError` with one sentence when there is nothing to read.
     """
     video = Path(video)
-    found = existing_mocap_folder(video, source, fps)
+    found = existing_mocap_folder(video, source, fps, config)
     if found is not None:
         if notes is not None and is_estimated(found):
             notes.append(reused_note(found))

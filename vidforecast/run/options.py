@@ -104,8 +104,8 @@ class RunOptions:
         16,
         "--max-people",
         "The CPU estimator tracks at most this many people at once (each costs about 20 ms a frame on 2 cores); "
-        "more people in view are left out until one of them leaves. A clip's estimate, once made, is reused as "
-        "it is: `vidforecast estimate VIDEO --max-people N` makes it again.",
+        "more people in view are left out until one of them leaves. An estimate is reused only when made "
+        "with the same settings.",
         (RUN, STREAM, BATCH, ESTIMATE),
         min=1,
     )
