@@ -67,16 +67,19 @@ def _box_of(truth: dict[int, FrameTruth], frame: int, person: int) -> tuple[np.n
 
 
 def person_errors(p: PersonRun, truth: dict[int, FrameTruth], video_fps: float, grid_fps: float) -> dict:
-    """{model: (H, K) errors in % of box height, NaN where there is no target} and (K,) still flags
-    (True: standing, False: moving, NaN-like None: unknown) for one person's K forecasts."""
+    """{"errors": {model: (H, K) errors in % of box height, NaN where there is no target}, "still": (K,)
+    1.0 standing, 0.0 moving, NaN unknown} for one person's K forecasts."""
     pelvis = {m: px[:, :, 0] for m, (_, px) in model_forecasts(p).items()}  # (K, 25, 2) each
     n_obs = p.observed_px.shape[1]
     k_total = len(p.steps)
     errors = {m: np.full((len(HORIZONS_S), k_total), np.nan) for m in [*pelvis, TRUE_LINE]}
     still = np.full(k_total, np.nan)
+
+    def frame_of(time_s: float) -> int:  # the video frame nearest a time
+        return int(round(time_s * video_fps))
+
     for k, step in enumerate(p.steps):
         t = step / grid_fps
-        frame_of = lambda s: int(round(s * video_fps))  # noqa: E731
         gt_id = person_at(truth.get(frame_of(t)), p.observed_px[k, -1, 0])
         if gt_id is None:
             continue
